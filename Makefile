@@ -1,0 +1,34 @@
+# The suite's two commands: `make reproduce` (every notebook, PROFILE=paper by default) and `make test`.
+# Both create .venv if missing and install environment.lock into it first.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+PROFILE ?= paper
+ONLY ?=
+STAMP := $(VENV)/.installed
+
+.PHONY: setup reproduce test bench clean
+
+$(STAMP): environment.lock pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	# torch first, pinned, so that pip takes its CPU wheel and nothing pulls a CUDA build
+	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -r environment.lock
+	$(PY) -m pip install --quiet --no-deps -e .
+	$(PY) -m ipykernel install --sys-prefix --name python3 --display-name "Python 3 (carl)" > /dev/null
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+reproduce: $(STAMP)
+	$(PY) -m carl_lib run --profile $(PROFILE) $(if $(ONLY),--only $(ONLY),)
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) -m carl_lib bench
+
+clean:
+	rm -rf runs artifacts/smoke

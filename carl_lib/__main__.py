@@ -1,0 +1,76 @@
+"""Command line: ``python -m carl_lib {run,rollout,bench} ...``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+
+
+def _run(args: argparse.Namespace) -> int:
+    from carl_lib.notebooks import run_notebooks
+
+    run_notebooks(args.profile, args.only or None, progress=not args.quiet)
+    return 0
+
+
+def _rollout(args: argparse.Namespace) -> int:
+    from carl_lib.config import load_profile
+    from carl_lib.grid import Task, grid_tasks, load_metrics, parse_seeds, run_grid
+
+    cfg = load_profile(args.profile)
+    seeds = parse_seeds(args.seeds) if args.seeds else list(range(cfg.rollout.n_seeds))
+    penetrations = [args.penetration] if args.penetration is not None else list(cfg.rollout.penetrations)
+    tasks = grid_tasks(args.method or cfg.rollout.methods, penetrations, seeds)
+    if args.method == ["idm"] and args.penetration not in (None, 0.0):
+        raise SystemExit("error: idm is the 100 % HV baseline and runs at penetration 0 only")
+    timing = run_grid(cfg, tasks, Path(args.out), workers=args.workers)
+    for t, r in zip(tasks, load_metrics(tasks, Path(args.out))):
+        print(f"{t.method:>5} {t.penetration:4.0%} seed {t.seed}: TTC {r['ttc_s']} s, DRAC {r['drac_mps2']} m/s2, "
+              f"FE {r['fuel_economy_mpg']:.2f} mpg, throughput {r['throughput_vph']:.0f} veh/h")
+    print(f"{timing['rollouts_run']} run, {timing['rollouts_skipped']} already done, {timing['wall_s']:.1f} s wall")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from carl_lib.bench import main as bench_main
+
+    return bench_main(args.steps, args.profile)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m carl_lib", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="execute the notebooks in order through papermill")
+    run.add_argument("--profile", default="paper", help="params/<profile>.yaml (default: paper)")
+    run.add_argument("--only", nargs="+", help="notebook numbers or names, e.g. 07")
+    run.add_argument("--quiet", action="store_true", help="no progress bars")
+    run.set_defaults(func=_run)
+
+    ro = sub.add_parser("rollout", help="evaluation rollouts: trajectory.parquet and metrics.json per seed")
+    ro.add_argument("--method", nargs="+", help="registered controller(s); default: the profile's methods")
+    ro.add_argument("--penetration", type=float, help="RV share in [0, 1]; default: the profile's penetrations")
+    ro.add_argument("--seeds", help="e.g. 0-9 or 0,3,5-6; default: 0..n_seeds-1")
+    ro.add_argument("--profile", default="paper")
+    ro.add_argument("--out", required=True, help="output folder (rollouts already there are kept, not redone)")
+    ro.add_argument("--workers", type=int, help="parallel processes; default: the profile's")
+    ro.set_defaults(func=_rollout)
+
+    be = sub.add_parser("bench", help="speed benchmarks (ratios measured in one run)")
+    be.add_argument("--steps", type=int, default=3000)
+    be.add_argument("--profile", default="paper")
+    be.set_defaults(func=_bench)
+
+    args = parser.parse_args(argv)
+    warnings.filterwarnings("ignore", message="no behavioural-cloning model")
+    try:
+        return args.func(args)
+    except (ValueError, KeyError, FileNotFoundError, PermissionError, RuntimeError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,115 @@
+"""Where products go, and how they are written: atomically, with their provenance."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from carl_lib.config import REPO_ROOT
+
+PROVENANCE_PACKAGES = ("numpy", "eclipse-sumo", "libsumo", "torch", "stable-baselines3", "pandas", "pyarrow")
+
+
+class MissingArtifactError(FileNotFoundError):
+    """An input that an earlier notebook or command writes is not there yet."""
+
+
+def artifacts_root() -> Path:
+    """``$CARL_ARTIFACTS`` if set, else ``artifacts/`` at the top of the repository."""
+    return Path(os.environ.get("CARL_ARTIFACTS", REPO_ROOT / "artifacts"))
+
+
+def notebook_dir(profile: str, notebook: str) -> Path:
+    """``artifacts/<profile>/<notebook>/``, created."""
+    path = artifacts_root() / profile / notebook
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def require(path: Path, made_by: str) -> Path:
+    """Stop with a message naming what to run first when ``path`` does not exist."""
+    if not Path(path).exists():
+        raise MissingArtifactError(f"{path} is missing: run {made_by} first")
+    return Path(path)
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None  # JSON has no inf or NaN; null means "not finite"
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if hasattr(value, "item"):  # numpy scalars
+        return _json_safe(value.item())
+    return value
+
+
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Write to a temporary file beside ``path``, then rename: readers never see half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_json(path: Path, data: dict[str, Any]) -> Path:
+    """Atomic JSON with sorted keys (byte-stable for equal data); non-finite floats become null."""
+    return write_text_atomic(path, json.dumps(_json_safe(data), indent=2, sort_keys=True) + "\n")
+
+
+def publish_dir(tmp_dir: Path, final_dir: Path) -> None:
+    """Move a fully written directory into place in one rename, replacing an older one."""
+    final_dir.parent.mkdir(parents=True, exist_ok=True)
+    if final_dir.exists():
+        old = final_dir.with_name(f".{final_dir.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(final_dir, old)
+        os.replace(tmp_dir, final_dir)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(tmp_dir, final_dir)
+
+
+def git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, check=True)
+        return out.stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def provenance() -> dict[str, Any]:
+    """Git commit, Python and package versions."""
+    versions = {}
+    for name in PROVENANCE_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return {"git_commit": git_commit(), "python": platform.python_version(), "packages": versions}
+
+
+def write_meta(folder: Path, parameters: dict[str, Any], seed: int | None = None) -> Path:
+    """``meta.json``: parameters, seed, git commit, package versions."""
+    return write_json(Path(folder) / "meta.json", {"parameters": parameters, "seed": seed, **provenance()})
+
+
+def write_summary(folder: Path, summary: dict[str, Any]) -> Path:
+    """``summary.json``: the headline numbers the notebook's last cell prints."""
+    return write_json(Path(folder) / "summary.json", summary)

@@ -1,0 +1,331 @@
+"""Parameter profiles: typed dataclasses loaded from ``params/<profile>.yaml``.
+
+A profile file holds ``profile: <name>`` and ``config: {section: {key: value}}``. A ``config.base`` key names
+another profile whose values fill every key the file leaves out (``smoke`` builds on ``paper``). Unknown
+sections or keys are errors that list the valid names, so a typo never silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+PARAMS_DIR = REPO_ROOT / "params"
+
+
+class ConfigError(ValueError):
+    """A profile is missing, malformed, or holds a key that does not exist."""
+
+
+@dataclass(frozen=True)
+class RingConfig:
+    """The single-lane ring road and its simulation clock."""
+
+    length_m: float = 260.0
+    """Lap length L in metres (exact: the network is built with explicit edge lengths)."""
+    n_vehicles: int = 22
+    """Vehicles on the ring, HVs and RVs together."""
+    speed_limit_mps: float = 30.0
+    """Lane speed limit and vehicle maximum speed."""
+    step_s: float = 0.1
+    """Simulation step (Euler update)."""
+    vehicle_length_m: float = 5.0
+    """Vehicle length; the bumper-to-bumper gap is the front-bumper distance minus this."""
+    initial_speed_mps: float = 0.0
+    """Speed of every vehicle at t = 0."""
+    warmup_steps: int = 2500
+    """Steps during which RVs drive as IDM HVs before their own controller takes over."""
+
+
+@dataclass(frozen=True)
+class IDMParams:
+    """Intelligent Driver Model of the human vehicles, with FLOW's Gaussian acceleration noise."""
+
+    a: float = 1.0
+    """Maximum acceleration (m/s^2)."""
+    b: float = 1.5
+    """Comfortable deceleration (m/s^2)."""
+    T: float = 1.0
+    """Desired time headway (s)."""
+    delta: float = 4.0
+    """Acceleration exponent."""
+    s0: float = 2.0
+    """Minimum gap (m)."""
+    v0: float = 30.0
+    """Desired speed (m/s)."""
+    noise_sigma: float = 0.2
+    """Noise: a += sqrt(dt) * N(0, sigma) every step."""
+
+
+@dataclass(frozen=True)
+class RVConfig:
+    """Settings shared by every robot-vehicle controller."""
+
+    accel_bound_mps2: float = 3.0
+    """RV accelerations are clipped to [-bound, bound]."""
+
+
+@dataclass(frozen=True)
+class FailsafeConfig:
+    """A safe-speed cap on the commanded speed, standing in for SUMO's speed mode 25 of the original runs."""
+
+    scope: str = "all"
+    """Vehicles whose next speed is capped: "all", "hv" (human vehicles only) or "none"."""
+    decel_mps2: float = 4.5
+    """Braking the cap assumes for the vehicle and its leader (the original vType's decel)."""
+    min_gap_m: float = 0.1
+    """Gap the cap keeps at a standstill (the original's SUMO minGap at test)."""
+
+
+@dataclass(frozen=True)
+class FollowerStopperParams:
+    """FollowerStopper (Stern et al. 2018)."""
+
+    dx0_m: tuple[float, float, float] = (4.5, 5.25, 6.0)
+    """Base thresholds Delta x_k^0 of the three regions."""
+    d_mps2: tuple[float, float, float] = (1.5, 1.0, 0.5)
+    """Decelerations d_k that widen the thresholds with the closing speed."""
+    desired_speed_mps: float = 4.55
+    """Command speed U in free conditions."""
+    third_branch_uses_ego_speed: bool = False
+    """Use the ego speed in (U - v) of the third region, as the original code did, instead of the paper's v."""
+
+
+@dataclass(frozen=True)
+class PIWSParams:
+    """Proportional-integral controller with saturation (Stern et al. 2018)."""
+
+    history_steps: int = 379
+    """Length of the speed history whose mean is the target speed U."""
+    v_catch_mps: float = 1.0
+    """Catch-up speed added when the gap is large."""
+    g_lower_m: float = 7.0
+    """Gap below which no catch-up speed is added."""
+    g_upper_m: float = 30.0
+    """Gap above which the full catch-up speed is added."""
+    gamma_m: float = 2.0
+    """Width of the blending region of alpha."""
+    max_accel_mps2: float = 2.6
+    """Upper bound on the commanded acceleration before the RV clip."""
+
+
+@dataclass(frozen=True)
+class BCMParams:
+    """Bilateral control module (Horn 2013)."""
+
+    k_d: float = 1.0
+    """Gain on the difference of leader and follower gaps."""
+    k_v: float = 1.0
+    """Gain on the difference of leader and follower relative speeds."""
+    k_c: float = 1.0
+    """Gain on the desired-speed error."""
+    desired_speed_mps: float = 4.55
+    """Desired speed v_des."""
+
+
+@dataclass(frozen=True)
+class LACCParams:
+    """Linear adaptive cruise control, constant time-headway (Rajamani 2011)."""
+
+    k1: float = 0.3
+    """Gain on the gap error e_x = s - h v."""
+    k2: float = 0.4
+    """Gain on the relative speed to the leader."""
+    h_s: float = 1.0
+    """Desired time gap."""
+    tau_s: float = 0.1
+    """First-order lag of the actuator."""
+    command_delay_steps: int = 1
+    """1: a_t uses a_cmd of t-1 (the paper); 0: the current command (the original code)."""
+
+
+@dataclass(frozen=True)
+class PerturbationConfig:
+    """Acceleration perturbations of the human vehicles (CARL's hybrid model)."""
+
+    frequency_scope: str = "per_hv"
+    """"per_hv": each HV draws its own count per period; "shared_total": one count for all HVs (original)."""
+    frequency_range: tuple[int, int] = (10, 30)
+    """Inclusive range of the uniformly drawn count per frequency period."""
+    frequency_period_s: float = 360.0
+    """Period the count refers to; counts scale with the perturbation window."""
+    intensity_range_mps2: tuple[float, float] = (-3.0, 3.0)
+    """Uniform range of the sampled intensity."""
+    intensity_min_abs_mps2: float = 0.0
+    """Intensities with a smaller magnitude are redrawn (original: 1.0)."""
+    close_headway_m: float = 5.0
+    """At or below this gap a perturbed HV takes the behavioural-cloning model's acceleration."""
+    tau_min_s: float = 0.1
+    """Shortest perturbation duration."""
+    tau_max_s: float = 2.5
+    """Longest perturbation duration."""
+    duration_mode_trend: str = "negative"
+    """"negative": stronger perturbations have shorter modal durations (paper); "positive": the original."""
+    start_step: int = 8000
+    """First step of the perturbation window."""
+    end_step: int = 11600
+    """Step after the last one of the perturbation window."""
+
+
+@dataclass(frozen=True)
+class RolloutConfig:
+    """The evaluation protocol and the rollout grid."""
+
+    total_steps: int = 17500
+    """Steps per rollout, warm-up included."""
+    window_start_step: int = 8000
+    """First step of the metric window."""
+    window_end_step: int = 11600
+    """Step after the last one of the metric window."""
+    n_seeds: int = 10
+    """Rollouts per method and penetration."""
+    methods: tuple[str, ...] = ("idm", "fs", "piws", "bcm", "lacc")
+    """Controllers evaluated by the grid (idm is the 100 % HV baseline)."""
+    penetrations: tuple[float, ...] = (0.05, 0.2, 0.4, 0.6)
+    """RV shares of the fleet; rounded to whole vehicles."""
+    workers: int = 2
+    """Parallel worker processes of the grid (one SUMO each)."""
+    trajectory: str = "full"
+    """What trajectory.parquet holds: "full" (every step), "window" (the metric window) or "none"."""
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """Safety and efficiency metrics."""
+
+    drac_gap_factor: float = 1.0
+    """DRAC = v_rel^2 / (factor * gap): 1 as the original code, 2 as the textbook."""
+    baseline_safety_scope: str = "all"
+    """Vehicles of the 100 % HV baseline's TTC and DRAC: "all" (paper) or "first" (original)."""
+    petrol_density_g_per_l: float = 737.0
+    """Converts SUMO's fuel mass (mg/s) to volume."""
+
+
+@dataclass(frozen=True)
+class Config:
+    """A whole profile."""
+
+    seed: int = 0
+    ring: RingConfig = field(default_factory=RingConfig)
+    idm: IDMParams = field(default_factory=IDMParams)
+    rv: RVConfig = field(default_factory=RVConfig)
+    failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
+    follower_stopper: FollowerStopperParams = field(default_factory=FollowerStopperParams)
+    piws: PIWSParams = field(default_factory=PIWSParams)
+    bcm: BCMParams = field(default_factory=BCMParams)
+    lacc: LACCParams = field(default_factory=LACCParams)
+    perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+    rollout: RolloutConfig = field(default_factory=RolloutConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain nested dict (tuples as lists), the inverse of :func:`from_dict`."""
+        return _plain(dataclasses.asdict(self))
+
+    def replace(self, **sections: dict[str, Any]) -> "Config":
+        """Copy with some keys of some sections changed, validated like a profile."""
+        return from_dict(_merge(self.to_dict(), sections))
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _build(cls: type, values: dict[str, Any], where: str) -> Any:
+    if not isinstance(values, dict):
+        raise ConfigError(f"{where} must be a mapping of keys to values, got {values!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(fields))
+    if unknown:
+        raise ConfigError(f"unknown key(s) {unknown} in {where}; valid keys: {sorted(fields)}")
+    kwargs = {}
+    for name, value in values.items():
+        f = fields[name]
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if dataclasses.is_dataclass(default):
+            kwargs[name] = _build(type(default), value, f"{where}.{name}")
+        elif isinstance(default, tuple):
+            if not isinstance(value, (list, tuple)):
+                raise ConfigError(f"{where}.{name} must be a list, got {value!r}")
+            kwargs[name] = tuple(value)
+        elif isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f"{where}.{name} must be true or false, got {value!r}")
+            kwargs[name] = value
+        elif isinstance(default, (int, float)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f"{where}.{name} must be a number, got {value!r}")
+            if isinstance(default, int) and not float(value).is_integer():
+                raise ConfigError(f"{where}.{name} must be a whole number, got {value!r}")
+            kwargs[name] = type(default)(value)
+        else:
+            kwargs[name] = value
+    return cls(**kwargs)
+
+
+def from_dict(config: dict[str, Any]) -> Config:
+    """Validate a ``config`` mapping (as in a profile file) into a :class:`Config`.
+
+    A ``base`` key names a profile in ``params/`` whose values fill the keys left out.
+    """
+    config = dict(config)
+    base = config.pop("base", None)
+    if base is not None:
+        config = _merge(_read_profile(base)["config"], config)
+        config.pop("base", None)
+    return _build(Config, config, "config")
+
+
+def _read_profile(name: str) -> dict[str, Any]:
+    path = Path(name) if name.endswith((".yaml", ".yml")) else PARAMS_DIR / f"{name}.yaml"
+    if not path.is_file():
+        known = sorted(p.stem for p in PARAMS_DIR.glob("*.yaml"))
+        raise ConfigError(f"no profile {name!r} (looked for {path}); profiles: {known}")
+    data = yaml.safe_load(path.read_text())
+    if not isinstance(data, dict) or "config" not in data:
+        raise ConfigError(f"{path} must hold 'profile: <name>' and a 'config:' mapping")
+    extra = sorted(set(data) - {"profile", "config"})
+    if extra:
+        raise ConfigError(f"unknown top-level key(s) {extra} in {path}; valid: ['config', 'profile']")
+    base = data["config"].get("base")
+    if base is not None:
+        data = dict(data, config=_merge(_read_profile(base)["config"], data["config"]))
+        data["config"].pop("base", None)
+    return data
+
+
+def profile_parameters(name: str) -> dict[str, Any]:
+    """The papermill parameters of a profile: exactly what ``papermill -f params/<name>.yaml`` injects."""
+    path = Path(name) if name.endswith((".yaml", ".yml")) else PARAMS_DIR / f"{name}.yaml"
+    if not path.is_file():
+        _read_profile(name)  # raises the helpful error
+    return yaml.safe_load(path.read_text())
+
+
+def load_profile(name: str) -> Config:
+    """Load ``params/<name>.yaml`` (or a path to a YAML file) into a validated :class:`Config`."""
+    return from_dict(_read_profile(name)["config"])
+
+
+def resolve(profile: str, config: dict[str, Any] | None = None) -> Config:
+    """What a notebook's parameters mean: the injected ``config`` if papermill gave one, else the profile file."""
+    return from_dict(config) if config else load_profile(profile)

@@ -1,0 +1,121 @@
+"""One control step of the whole fleet: who drives by which rule at this step.
+
+HVs drive IDM with noise, or follow a perturbation while one is active. RVs drive IDM with noise until the end
+of warm-up (as in the original), then their registered controller, clipped to the RV acceleration bound.
+Finally a safe-speed cap (``failsafe``) keeps each vehicle able to stop behind its leader, as SUMO's speed mode
+25 did in the original runs; ``failsafe.scope: none`` turns it off and lets collisions happen (and be counted). The
+same object drives every backend, so SUMO and any other ring see identical commands for identical states.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from carl_lib.config import Config
+from carl_lib.controllers import get_controller, idm, idm_noise
+from carl_lib.perturbations import BCModel, PerturbationSchedule
+from carl_lib.ring import Fleet, Neighbourhood
+
+
+FAILSAFE_SCOPES = ("all", "hv", "none")
+
+
+def safe_speed(gap: np.ndarray, leader_speed: np.ndarray, decel: float, reaction_s: float) -> np.ndarray:
+    """Largest speed from which a vehicle can still stop behind a leader that brakes at the same rate
+    (Krauss): v = -b tau + sqrt((b tau)^2 + v_l^2 + 2 b gap)."""
+    bt = decel * reaction_s
+    return -bt + np.sqrt(bt * bt + leader_speed**2 + 2.0 * decel * np.maximum(gap, 0.0))
+
+
+class FleetController:
+    """Stateful wrapper around the pure controller functions for one rollout.
+
+    Parameters
+    ----------
+    cfg : Config
+        The profile.
+    fleet : Fleet
+        Vehicle roles; ``fleet.method`` names the RV controller in the registry.
+    rng : numpy.random.Generator
+        Source of the IDM noise, drawn for all vehicles at every step, whatever the method.
+    schedule : PerturbationSchedule, optional
+        Perturbations of this rollout.
+    bc_model : callable, optional
+        Behavioural-cloning model for perturbed HVs at close headway; without it the sampled intensity is used
+        there too, and a warning says so once.
+    """
+
+    def __init__(
+        self,
+        cfg: Config,
+        fleet: Fleet,
+        rng: np.random.Generator,
+        schedule: PerturbationSchedule | None = None,
+        bc_model: BCModel | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.fleet = fleet
+        self.rng = rng
+        self.schedule = schedule
+        self.bc_model = bc_model
+        if cfg.failsafe.scope not in FAILSAFE_SCOPES:
+            raise ValueError(f"failsafe.scope must be one of {FAILSAFE_SCOPES}, got {cfg.failsafe.scope!r}")
+        self.spec = get_controller(fleet.method)
+        self.params = self.spec.params(cfg)
+        self.rv_index = np.flatnonzero(fleet.is_rv)
+        self.memory = None
+        self.rv_active = False
+        self.bc_calls = 0
+        self._warned_no_bc = False
+
+    def accelerations(self, step: int, nb: Neighbourhood) -> tuple[np.ndarray, np.ndarray]:
+        """Accelerations of every vehicle for the transition step -> step + 1, and the perturbed mask."""
+        dt = self.cfg.ring.step_s
+        noise = idm_noise(self.rng, len(nb.speed), self.cfg.idm, dt)
+        accel, _ = idm(nb, self.cfg.idm)
+        accel = accel + noise
+        perturbed = np.zeros(len(accel), dtype=bool)
+
+        row = self.schedule.at(step) if self.schedule is not None else None
+        if row is not None:
+            perturbed = ~np.isnan(row)
+            if perturbed.any():
+                accel[perturbed] = row[perturbed] + noise[perturbed]
+                close = perturbed & (nb.gap <= self.cfg.perturbation.close_headway_m)
+                if close.any():
+                    self._close_headway(close, nb, accel, noise)
+
+        if len(self.rv_index) and step >= self.cfg.ring.warmup_steps:
+            if not self.rv_active:
+                self.memory = self.spec.init_memory(len(self.rv_index), self.params)
+                self.rv_active = True
+            rv_accel, self.memory = self.spec.accel(nb.subset(self.rv_index), self.params, self.memory, dt)
+            bound = self.cfg.rv.accel_bound_mps2
+            accel[self.rv_index] = np.clip(rv_accel, -bound, bound)
+        return self._failsafe(accel, nb), perturbed
+
+    def _failsafe(self, accel: np.ndarray, nb: Neighbourhood) -> np.ndarray:
+        scope = self.cfg.failsafe.scope
+        if scope == "none":
+            return accel
+        dt = self.cfg.ring.step_s
+        fs = self.cfg.failsafe
+        cap = (safe_speed(nb.gap - fs.min_gap_m, nb.leader_speed, fs.decel_mps2, dt) - nb.speed) / dt
+        if scope == "hv":
+            cap = np.where(self.fleet.is_rv, np.inf, cap)
+        return np.minimum(accel, cap)
+
+    def _close_headway(self, close: np.ndarray, nb: Neighbourhood, accel: np.ndarray, noise: np.ndarray) -> None:
+        if self.bc_model is None:
+            if not self._warned_no_bc:
+                warnings.warn(
+                    "no behavioural-cloning model given: perturbed HVs at close headway use the sampled intensity "
+                    "(run notebook 03 to train the model)",
+                    stacklevel=3,
+                )
+                self._warned_no_bc = True
+            return
+        self.bc_calls += int(close.sum())
+        accel[close] = np.asarray(self.bc_model(nb.gap[close], nb.speed[close], nb.leader_speed[close])) + noise[close]

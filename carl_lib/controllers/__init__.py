@@ -1,0 +1,72 @@
+"""Car-following controllers as pure vectorised functions, and the registry that names them.
+
+Every controller has the signature ``f(nb, params, memory, dt) -> (accel, memory)``: ``nb`` is the
+:class:`~carl_lib.ring.Neighbourhood` of the vehicles it drives, ``memory`` is whatever state it carries from step
+to step (None for memoryless ones). To add an RV type, write one such function and add one entry to
+:data:`CONTROLLERS` (or call :func:`register`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from carl_lib.config import Config
+from carl_lib.controllers.bcm import bcm
+from carl_lib.controllers.follower_stopper import follower_stopper
+from carl_lib.controllers.idm import idm, idm_equilibrium_speed, idm_noise
+from carl_lib.controllers.lacc import lacc, lacc_memory
+from carl_lib.controllers.piws import piws, piws_memory
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A named RV controller: its function, where its parameters live, and its initial memory."""
+
+    accel: Callable[..., tuple[Any, Any]]
+    params: Callable[[Config], Any] = lambda cfg: None
+    """Picks the controller's parameters out of a profile."""
+    init_memory: Callable[[int, Any], Any] = lambda n, params: None
+    """Memory for n controlled vehicles, made when the controller takes over after warm-up."""
+    description: str = ""
+
+
+CONTROLLERS: dict[str, ControllerSpec] = {
+    "idm": ControllerSpec(idm, lambda cfg: cfg.idm, description="IDM, the 100 % HV baseline (IDM*)"),
+    "fs": ControllerSpec(follower_stopper, lambda cfg: cfg.follower_stopper, description="FollowerStopper"),
+    "piws": ControllerSpec(
+        piws, lambda cfg: cfg.piws, lambda n, p: piws_memory(n, p), "PI with saturation"
+    ),
+    "bcm": ControllerSpec(bcm, lambda cfg: cfg.bcm, description="bilateral control module"),
+    "lacc": ControllerSpec(lacc, lambda cfg: cfg.lacc, lambda n, p: lacc_memory(n), "linear adaptive cruise control"),
+}
+
+
+class UnknownControllerError(KeyError):
+    """A method name that is not in the registry."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; say it plainly
+        return str(self.args[0])
+
+
+def get_controller(name: str) -> ControllerSpec:
+    """The registered controller ``name``, or an error listing the registered names."""
+    try:
+        return CONTROLLERS[name]
+    except KeyError:
+        raise UnknownControllerError(
+            f"unknown method {name!r}; registered: {sorted(CONTROLLERS)} (add one with carl_lib.controllers.register)"
+        ) from None
+
+
+def register(name: str, spec: ControllerSpec) -> None:
+    """Add an RV controller under ``name`` (it must not shadow an existing one)."""
+    if name in CONTROLLERS:
+        raise ValueError(f"a controller named {name!r} is already registered")
+    CONTROLLERS[name] = spec
+
+
+__all__ = [
+    "CONTROLLERS", "ControllerSpec", "UnknownControllerError", "bcm", "follower_stopper", "get_controller",
+    "idm", "idm_equilibrium_speed", "idm_noise", "lacc", "piws", "register",
+]

@@ -1,0 +1,124 @@
+"""The rollout grid: methods x penetrations x seeds, in parallel worker processes, resumable.
+
+Each rollout lands in ``<out>/<method>/p<percent>/seed_<k>/`` by one directory rename once it is complete, so a
+grid that was interrupted resumes by skipping the rollouts whose ``metrics.json`` exists.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable
+
+from carl_lib.config import Config
+from carl_lib.controllers import get_controller
+
+
+@dataclass(frozen=True)
+class Task:
+    method: str
+    penetration: float
+    seed: int
+
+    def folder(self, out: Path) -> Path:
+        return Path(out) / self.method / f"p{round(self.penetration * 100):02d}" / f"seed_{self.seed}"
+
+
+def parse_seeds(text: str) -> list[int]:
+    """"0-9" -> 0..9, "3" -> [3], "0,2,5-6" -> [0, 2, 5, 6]; an empty range is an error."""
+    seeds: list[int] = []
+    for part in str(text).split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            if "-" in part:
+                lo, hi = (int(x) for x in part.split("-", 1))
+                if hi < lo:
+                    raise ValueError
+                seeds.extend(range(lo, hi + 1))
+            else:
+                seeds.append(int(part))
+        except ValueError:
+            raise ValueError(f"bad seed range {part!r}: use N, N-M with N <= M, or a comma list of them") from None
+    if not seeds:
+        raise ValueError(f"seed range {text!r} holds no seeds")
+    return seeds
+
+
+def grid_tasks(methods: Iterable[str], penetrations: Iterable[float], seeds: Iterable[int]) -> list[Task]:
+    """All tasks; ``idm`` is the 100 % HV baseline and runs once per seed at penetration 0."""
+    seeds, penetrations = list(seeds), list(penetrations)
+    tasks = []
+    for method in methods:
+        get_controller(method)
+        for p in [0.0] if method == "idm" else penetrations:
+            if not 0.0 <= p <= 1.0:
+                raise ValueError(f"penetration must lie in [0, 1], got {p}")
+            tasks.extend(Task(method, p, s) for s in seeds)
+    return tasks
+
+
+def is_done(task: Task, out: Path) -> bool:
+    return (task.folder(out) / "metrics.json").is_file()
+
+
+def _run_task(cfg_dict: dict, task: Task, out: str) -> tuple[Task, float]:
+    import warnings
+
+    from carl_lib.config import from_dict
+    from carl_lib.rollout import run_rollout
+
+    warnings.filterwarnings("ignore", message="no behavioural-cloning model")
+    start = time.perf_counter()
+    run_rollout(from_dict(cfg_dict), task.method, task.penetration, task.seed, task.folder(Path(out)))
+    return task, time.perf_counter() - start
+
+
+def check_writable(out: Path) -> None:
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise PermissionError(f"cannot write rollouts to {out}: {err}") from None
+
+
+def run_grid(cfg: Config, tasks: list[Task], out: Path, workers: int | None = None, progress: bool = True) -> dict:
+    """Run the tasks that are not done yet, ``workers`` at a time, each rollout in a worker process.
+
+    Returns timing: wall seconds, rollouts run and skipped, simulated steps per second of wall time.
+    """
+    check_writable(out)
+    todo = [t for t in tasks if not is_done(t, out)]
+    workers = max(1, min(workers or cfg.rollout.workers, len(todo) or 1))
+    start = time.perf_counter()
+    durations = []
+    if todo:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(todo), desc="rollouts", disable=not progress)
+        ctx = multiprocessing.get_context("spawn")  # a fresh process per worker: one libsumo each, no forked state
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            futures = [pool.submit(_run_task, cfg.to_dict(), t, str(out)) for t in todo]
+            for fut in as_completed(futures):
+                _, seconds = fut.result()
+                durations.append(seconds)
+                bar.update()
+        bar.close()
+    wall = time.perf_counter() - start
+    steps = len(todo) * (cfg.rollout.total_steps + 1)
+    return {"wall_s": wall, "rollouts_run": len(todo), "rollouts_skipped": len(tasks) - len(todo),
+            "workers": workers, "steps_per_s": steps / wall if todo else float("nan"),
+            "rollout_mean_s": sum(durations) / len(durations) if durations else float("nan")}
+
+
+def load_metrics(tasks: list[Task], out: Path) -> list[dict]:
+    """metrics.json of every task, in task order."""
+    return [json.loads((t.folder(out) / "metrics.json").read_text()) for t in tasks]

@@ -1,0 +1,125 @@
+"""Ring geometry and state as arrays, independent of the simulator backend.
+
+Vehicles are indexed 0..N-1 in ring order: vehicle i starts at i * L / N and its leader is i + 1 (mod N). On a
+single-lane ring nobody overtakes, so the order never changes; an overlap shows up as a negative gap and is
+counted as a collision, never hidden.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from carl_lib.config import RingConfig
+
+
+class RingSetupError(ValueError):
+    """The ring cannot hold the requested vehicles, or a penetration is out of range."""
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """Who is who on the ring: vehicle ids, which are RVs and the RV method."""
+
+    ids: tuple[str, ...]
+    is_rv: np.ndarray
+    method: str
+
+    @property
+    def n_rv(self) -> int:
+        return int(self.is_rv.sum())
+
+
+def rv_count(n_vehicles: int, penetration: float) -> int:
+    """Whole number of RVs for a penetration: 5, 20, 40, 60 % of 22 give 1, 4, 9, 13 (the paper's rounding)."""
+    if not 0.0 <= penetration <= 1.0:
+        raise RingSetupError(f"penetration must lie in [0, 1], got {penetration}")
+    return int(np.floor(n_vehicles * penetration + 0.5))
+
+
+def make_fleet(n_vehicles: int, penetration: float, method: str) -> Fleet:
+    """HVs first, then the RVs as one consecutive platoon at the end (the original's order).
+
+    The platoon's front RV (index N-1) follows HV 0; with one RV it is the only RV.
+    """
+    n_rv = rv_count(n_vehicles, penetration)
+    if method == "idm" and n_rv:
+        raise RingSetupError("method 'idm' is the 100 % HV baseline; use penetration 0 with it")
+    is_rv = np.zeros(n_vehicles, dtype=bool)
+    is_rv[n_vehicles - n_rv :] = True
+    ids = tuple(f"rv_{i}" if rv else f"hv_{i}" for i, rv in enumerate(is_rv))
+    return Fleet(ids=ids, is_rv=is_rv, method=method)
+
+
+def check_ring(ring: RingConfig) -> None:
+    """Refuse rings that cannot hold their vehicles with a positive gap, with the fix in the message."""
+    if ring.n_vehicles < 2:
+        raise RingSetupError(f"a ring needs at least 2 vehicles, got {ring.n_vehicles}")
+    spacing = ring.length_m / ring.n_vehicles
+    if spacing <= ring.vehicle_length_m:
+        need = ring.n_vehicles * ring.vehicle_length_m
+        raise RingSetupError(
+            f"ring of {ring.length_m} m is too short for {ring.n_vehicles} vehicles of {ring.vehicle_length_m} m "
+            f"(spacing {spacing:.2f} m leaves no gap); use length_m > {need} or fewer vehicles"
+        )
+    if ring.step_s <= 0:
+        raise RingSetupError(f"step_s must be positive, got {ring.step_s}")
+
+
+def initial_positions(ring: RingConfig) -> np.ndarray:
+    """Front-bumper positions of the evenly spaced vehicles, in metres along the ring."""
+    check_ring(ring)
+    return np.arange(ring.n_vehicles) * (ring.length_m / ring.n_vehicles)
+
+
+@dataclass
+class RingState:
+    """The ring at one step. ``travelled`` is unwrapped: initial position plus distance driven."""
+
+    step: int
+    travelled: np.ndarray
+    speed: np.ndarray
+    fuel_mg_per_s: np.ndarray
+
+    def ring_pos(self, length_m: float) -> np.ndarray:
+        return np.mod(self.travelled, length_m)
+
+
+@dataclass(frozen=True)
+class Neighbourhood:
+    """What a car-following controller sees, one entry per vehicle (or per controlled vehicle)."""
+
+    speed: np.ndarray
+    gap: np.ndarray
+    """Bumper-to-bumper distance to the leader (m)."""
+    leader_speed: np.ndarray
+    follower_gap: np.ndarray
+    """The follower's gap to this vehicle (m)."""
+    follower_speed: np.ndarray
+
+    def subset(self, index: np.ndarray) -> "Neighbourhood":
+        return Neighbourhood(
+            self.speed[index], self.gap[index], self.leader_speed[index],
+            self.follower_gap[index], self.follower_speed[index],
+        )
+
+
+def neighbourhood(state: RingState, ring: RingConfig) -> Neighbourhood:
+    """Gaps and neighbour speeds by ring order; the last vehicle's leader is vehicle 0, one lap ahead."""
+    ahead = np.roll(state.travelled, -1)
+    ahead[-1] += ring.length_m
+    gap = ahead - state.travelled - ring.vehicle_length_m
+    leader_speed = np.roll(state.speed, -1)
+    return Neighbourhood(
+        speed=state.speed,
+        gap=gap,
+        leader_speed=leader_speed,
+        follower_gap=np.roll(gap, 1),
+        follower_speed=np.roll(state.speed, 1),
+    )
+
+
+def next_speed(speed: np.ndarray, accel: np.ndarray, ring: RingConfig) -> np.ndarray:
+    """Euler speed update as FLOW applies it: v + a dt, floored at 0 and capped at the speed limit."""
+    return np.clip(speed + accel * ring.step_s, 0.0, ring.speed_limit_mps)

@@ -1,0 +1,229 @@
+"""One evaluation rollout: warm-up, RVs switch on, perturbations, metric window (facts §1 "Timing").
+
+:func:`simulate` runs the ring and returns the recorded arrays; :func:`rollout_metrics` turns them into the
+paper's four metrics; :func:`write_rollout` stores ``trajectory.parquet`` and ``metrics.json`` atomically.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from carl_lib import metrics as m
+from carl_lib.artifacts import provenance, publish_dir, write_json
+from carl_lib.config import Config
+from carl_lib.control import FleetController
+from carl_lib.controllers import get_controller
+from carl_lib.perturbations import BCModel, PerturbationSchedule, sample_schedule
+from carl_lib.ring import Fleet, make_fleet, neighbourhood
+from carl_lib.sumo_ring import SumoRing
+
+TRAJECTORY_SCOPES = ("full", "window", "none")
+
+
+class RolloutConfigError(ValueError):
+    """A rollout's steps or windows do not fit together."""
+
+
+@dataclass
+class Recording:
+    """Arrays of shape (recorded steps, vehicles); row r is the state after ``steps[r]`` steps."""
+
+    steps: np.ndarray
+    travelled: np.ndarray
+    speed: np.ndarray
+    gap: np.ndarray
+    leader_speed: np.ndarray
+    fuel_mg_per_s: np.ndarray
+    perturbed: np.ndarray
+    """Whether a perturbation drove the vehicle's acceleration out of this row's state."""
+    fleet: Fleet
+    schedule: PerturbationSchedule | None
+    collisions: int
+    """Steps x vehicles with a negative gap (overlaps)."""
+    bc_calls: int = 0
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def rows(self, start_step: int, end_step: int) -> slice:
+        lo, hi = np.searchsorted(self.steps, [start_step, end_step])
+        if self.steps[lo] != start_step or hi - lo != end_step - start_step:
+            raise RolloutConfigError(f"steps [{start_step}, {end_step}) were not recorded")
+        return slice(lo, hi)
+
+
+def check_rollout(cfg: Config) -> None:
+    r, p = cfg.rollout, cfg.perturbation
+    if not 0 < r.window_start_step < r.window_end_step <= r.total_steps:
+        raise RolloutConfigError(
+            f"metric window [{r.window_start_step}, {r.window_end_step}) must lie inside (0, {r.total_steps}]"
+        )
+    if not 0 <= p.start_step < p.end_step <= r.total_steps:
+        raise RolloutConfigError(f"perturbation window [{p.start_step}, {p.end_step}) must lie inside [0, {r.total_steps}]")
+    if r.trajectory not in TRAJECTORY_SCOPES:
+        raise RolloutConfigError(f"rollout.trajectory must be one of {TRAJECTORY_SCOPES}, got {r.trajectory!r}")
+
+
+def rollout_rngs(cfg: Config, seed: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """Independent generators for the IDM noise and for the perturbation schedule of rollout ``seed``."""
+    noise, schedule = np.random.SeedSequence([cfg.seed, seed]).spawn(2)
+    return np.random.default_rng(noise), np.random.default_rng(schedule)
+
+
+def simulate(
+    cfg: Config,
+    method: str,
+    penetration: float,
+    seed: int,
+    bc_model: BCModel | None = None,
+    perturb: bool = True,
+    record_from: int = 0,
+    backend: str = "libsumo",
+) -> Recording:
+    """Run one rollout of ``cfg.rollout.total_steps`` steps and record every step from ``record_from``."""
+    check_rollout(cfg)
+    get_controller(method)
+    ring = cfg.ring
+    fleet = make_fleet(ring.n_vehicles, penetration, method)
+    noise_rng, schedule_rng = rollout_rngs(cfg, seed)
+    schedule = (
+        sample_schedule(cfg.perturbation, np.flatnonzero(~fleet.is_rv), ring.n_vehicles, ring.step_s, schedule_rng)
+        if perturb else None
+    )
+    controller = FleetController(cfg, fleet, noise_rng, schedule, bc_model)
+    total = cfg.rollout.total_steps
+    n_rows = total + 1 - record_from
+    shape = (n_rows, ring.n_vehicles)
+    rec = {k: np.zeros(shape) for k in ("travelled", "speed", "gap", "leader_speed", "fuel_mg_per_s")}
+    perturbed = np.zeros(shape, dtype=bool)
+    collisions = 0
+    with SumoRing(ring, fleet, backend=backend, max_steps=total + 1) as sim:
+        state = sim.reset()
+        for step in range(total + 1):
+            nb = neighbourhood(state, ring)
+            collisions += int((nb.gap < 0).sum())
+            if step < total:
+                accel, active = controller.accelerations(step, nb)
+            r = step - record_from
+            if r >= 0:
+                rec["travelled"][r] = state.travelled
+                rec["speed"][r] = state.speed
+                rec["gap"][r] = nb.gap
+                rec["leader_speed"][r] = nb.leader_speed
+                rec["fuel_mg_per_s"][r] = state.fuel_mg_per_s
+                if step < total:
+                    perturbed[r] = active
+            if step < total:
+                state = sim.step(accel)
+    return Recording(
+        steps=np.arange(record_from, total + 1), perturbed=perturbed, fleet=fleet, schedule=schedule,
+        collisions=collisions, bc_calls=controller.bc_calls,
+        info={"bc_model": bc_model is not None, "backend": backend}, **rec,
+    )
+
+
+def safety_vehicles(cfg: Config, fleet: Fleet) -> np.ndarray:
+    """RVs; for the 100 % HV baseline every vehicle (paper) or vehicle 0 only (the original)."""
+    if fleet.n_rv:
+        return np.flatnonzero(fleet.is_rv)
+    if cfg.metrics.baseline_safety_scope == "first":
+        return np.array([0])
+    return np.arange(len(fleet.ids))
+
+
+def rollout_metrics(cfg: Config, rec: Recording) -> dict[str, Any]:
+    """The paper's metrics over the metric window: worst-case TTC and DRAC of the safety vehicles, fuel economy
+    and throughput of all vehicles."""
+    w = rec.rows(cfg.rollout.window_start_step, cfg.rollout.window_end_step)
+    ring = cfg.ring
+    who = safety_vehicles(cfg, rec.fleet)
+    gap, speed, lead = rec.gap[w], rec.speed[w], rec.leader_speed[w]
+    ttc = m.time_to_collision(gap[:, who], speed[:, who], lead[:, who])
+    drac = m.drac(gap[:, who], speed[:, who], lead[:, who], cfg.metrics.drac_gap_factor)
+    mpg = m.fuel_economy_mpg(rec.travelled[w], rec.fuel_mg_per_s[w], ring.step_s, cfg.metrics.petrol_density_g_per_l)
+    n_perturbations = 0 if rec.schedule is None else len(rec.schedule)
+    return {
+        "ttc_s": float(ttc.min()),
+        "drac_mps2": float(drac.max()),
+        "fuel_economy_mpg": float(np.nanmean(mpg)),
+        "fuel_economy_vehicle_std_mpg": float(np.nanstd(mpg)),
+        "throughput_vph": m.throughput_vph(rec.travelled[w], ring.length_m, ring.step_s),
+        "mean_speed_mps": m.mean_speed(speed),
+        "window": {"start_step": cfg.rollout.window_start_step, "end_step": cfg.rollout.window_end_step,
+                   "start_s": cfg.rollout.window_start_step * ring.step_s,
+                   "end_s": cfg.rollout.window_end_step * ring.step_s},
+        "safety_vehicles": [rec.fleet.ids[i] for i in who],
+        "collisions": rec.collisions,
+        "n_rv": rec.fleet.n_rv,
+        "n_perturbations": n_perturbations,
+        "bc_model_used": rec.info.get("bc_model", False),
+        "bc_model_calls": rec.bc_calls,
+    }
+
+
+def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
+    """One row per vehicle per step, with the columns of ``trajectory.parquet``."""
+    import pyarrow as pa
+
+    rows = rows or slice(None)
+    steps = rec.steps[rows]
+    n_t, n_v = len(steps), len(rec.fleet.ids)
+    ring = cfg.ring
+    speed = rec.speed[rows]
+    prev_speed = np.vstack([speed[:1], speed[:-1]]) if rows.start in (None, 0) else rec.speed[rows.start - 1: rows.stop - 1]
+    accel = (speed - prev_speed) / ring.step_s
+    ids = np.array(rec.fleet.ids)
+    is_rv = np.broadcast_to(rec.fleet.is_rv, (n_t, n_v))
+    rv_on = (steps[:, None] >= ring.warmup_steps) & is_rv
+    controller = np.where(rv_on, rec.fleet.method, "idm")
+    leader = np.roll(np.arange(n_v), -1)
+    dictionary = lambda values: pa.array(values.ravel()).dictionary_encode()  # noqa: E731 - small repeated strings
+    return pa.table({
+        "step": pa.array(np.repeat(steps, n_v).astype(np.int32)),
+        "time_s": pa.array(np.repeat(steps * ring.step_s, n_v)),
+        "vehicle_id": dictionary(np.tile(ids, n_t)),
+        "kind": dictionary(np.where(is_rv, "rv", "hv")),
+        "controller": dictionary(controller),
+        "ring_pos_m": pa.array(np.mod(rec.travelled[rows], ring.length_m).ravel()),
+        "odometer_m": pa.array((rec.travelled[rows] - rec.travelled[0]).ravel()),
+        "speed_mps": pa.array(speed.ravel()),
+        "accel_mps2": pa.array(accel.ravel()),
+        "gap_m": pa.array(rec.gap[rows].ravel()),
+        "leader_id": dictionary(np.tile(ids[leader], n_t)),
+        "leader_speed_mps": pa.array(rec.leader_speed[rows].ravel()),
+        "fuel_mg_per_s": pa.array(rec.fuel_mg_per_s[rows].ravel()),
+        "perturbed": pa.array(rec.perturbed[rows].ravel()),
+    })
+
+
+def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, seed: int, out_dir: Path) -> dict:
+    """Write ``trajectory.parquet`` and ``metrics.json`` into ``out_dir`` in one atomic directory rename."""
+    import pyarrow.parquet as pq
+
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    result = rollout_metrics(cfg, rec)
+    result.update({"method": method, "penetration": penetration, "seed": seed, "parameters": cfg.to_dict(),
+                   "provenance": provenance()})
+    with tempfile.TemporaryDirectory(dir=out_dir.parent, prefix=f".{out_dir.name}.") as tmp:
+        tmp_dir = Path(tmp) / "rollout"
+        tmp_dir.mkdir()
+        scope = cfg.rollout.trajectory
+        if scope != "none":
+            rows = rec.rows(cfg.rollout.window_start_step, cfg.rollout.window_end_step) if scope == "window" else None
+            pq.write_table(trajectory_table(cfg, rec, rows), tmp_dir / "trajectory.parquet", compression="zstd")
+        write_json(tmp_dir / "metrics.json", result)
+        publish_dir(tmp_dir, out_dir)
+    return result
+
+
+def run_rollout(
+    cfg: Config, method: str, penetration: float, seed: int, out_dir: Path, bc_model: BCModel | None = None
+) -> dict:
+    """Simulate and write one rollout; returns its metrics."""
+    record_from = cfg.rollout.window_start_step if cfg.rollout.trajectory != "full" else 0
+    rec = simulate(cfg, method, penetration, seed, bc_model=bc_model, record_from=record_from - 1 if record_from else 0)
+    return write_rollout(cfg, rec, method, penetration, seed, out_dir)

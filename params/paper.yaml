@@ -1,0 +1,76 @@
+# The paper's scale. Every number names its source: "paper §X" is the paper's text
+# (shared/paper/carl_paper.tex), "facts §X" is what the original code ran (shared/reference/carl_facts.md).
+# Where the two disagree, the paper is the default and the key names the alternative.
+profile: paper
+config:
+  seed: 0                      # base seed; rollout k uses seed + k
+  ring:
+    length_m: 260.0            # paper §Experiments, Table II caption ("Ring L = 260"); facts §1
+    n_vehicles: 22             # paper §Experiments
+    speed_limit_mps: 30.0      # paper Table I
+    step_s: 0.1                # paper Table I
+    vehicle_length_m: 5.0      # facts §1 (SUMO default length, FLOW's VEHICLE_LENGTH)
+    initial_speed_mps: 0.0     # paper Table I
+    warmup_steps: 2500         # paper Table I; RVs drive as IDM until then (facts §2.1)
+  idm:                         # paper §Data processing and IDM; facts §2.1
+    a: 1.0
+    b: 1.5
+    T: 1.0
+    delta: 4.0
+    s0: 2.0
+    v0: 30.0
+    noise_sigma: 0.2           # facts §2 (FLOW noise: a += sqrt(dt) * N(0, sigma))
+  rv:
+    accel_bound_mps2: 3.0      # paper §RL-based RVs ([-3, 3]); the original code clipped to 1.0 (facts §2)
+  failsafe:                    # facts §1: the original drove every vehicle with SUMO speed mode 25 (safe speed
+    scope: all                 # regarded) and vType decel 4.5; here a safe-speed cap in Python stands in for it
+    decel_mps2: 4.5            # (all | hv | none). The paper is silent.
+    min_gap_m: 0.1             # facts §1: minGap 0.1 for HVs and classic RVs at test
+  follower_stopper:            # facts §2.2 (paper §Heuristic-based RVs gives the formula only)
+    dx0_m: [4.5, 5.25, 6.0]
+    d_mps2: [1.5, 1.0, 0.5]
+    desired_speed_mps: 4.55    # facts §2.2: U at L = 260
+    third_branch_uses_ego_speed: false   # paper: v (leader speed); the original used the ego speed
+  piws:                        # facts §2.3
+    history_steps: 379
+    v_catch_mps: 1.0
+    g_lower_m: 7.0
+    g_upper_m: 30.0
+    gamma_m: 2.0
+    max_accel_mps2: 2.6
+  bcm:                         # paper §Model-based RVs (k_d = k_v = k_c = 1); facts §2.4
+    k_d: 1.0
+    k_v: 1.0
+    k_c: 1.0
+    desired_speed_mps: 4.55    # facts §2.4
+  lacc:                        # paper §Model-based RVs; the original ran k1 0.4, k2 0.7, h 1.4 (facts §2.5)
+    k1: 0.3
+    k2: 0.4
+    h_s: 1.0
+    tau_s: 0.1
+    command_delay_steps: 1     # paper: a_t uses a_cmd at t-1; the original used the current command (0)
+  perturbation:                # paper §Perturbations via imitation learning and sampling; facts §3
+    frequency_scope: per_hv    # paper: per HV per 6 min; the original: one shared total ("shared_total")
+    frequency_range: [10, 30]  # paper; the original drew 10-29 in all (facts §3)
+    frequency_period_s: 360.0  # paper ("for every 6 minutes")
+    intensity_range_mps2: [-3.0, 3.0]   # paper; the original used |a| in [1, 3] (classic) or [-3, -1] (RL)
+    intensity_min_abs_mps2: 0.0         # the original: 1.0 (facts §3)
+    close_headway_m: 5.0       # paper: BC model at headway <= 5 m, sampling above
+    tau_min_s: 0.1             # facts §3 (notebook 04 derives them from data)
+    tau_max_s: 2.5             # facts §3
+    duration_mode_trend: negative       # paper: higher intensity, shorter mode; the original: "positive"
+    start_step: 8000           # facts §1 "Timing"
+    end_step: 11600            # paper: six minutes of perturbations; the original stopped at 11000
+  rollout:                     # facts §1 "Timing"
+    total_steps: 17500         # warm-up 2500 + horizon 15000
+    window_start_step: 8000    # metric window, 6 min
+    window_end_step: 11600
+    n_seeds: 10                # paper Table II caption ("10 random rollouts")
+    methods: [idm, fs, piws, bcm, lacc]
+    penetrations: [0.05, 0.2, 0.4, 0.6]   # paper §Experiments
+    workers: 2
+    trajectory: full           # full | window | none: what trajectory.parquet holds
+  metrics:                     # paper §Experiments; facts §4
+    drac_gap_factor: 1.0       # the original: v_rel^2 / gap; the textbook DRAC divides by 2 * gap
+    baseline_safety_scope: all # paper: worst case over all vehicles for IDM*; the original used one vehicle ("first")
+    petrol_density_g_per_l: 737.0       # facts §4

@@ -1,0 +1,16 @@
+# Minutes-long version of the paper profile, for CI and quick checks: the same models with shorter runs and
+# fewer seeds. Keys not given here come from params/paper.yaml, where every number names its source.
+profile: smoke
+config:
+  base: paper
+  ring:
+    warmup_steps: 500          # paper: 2500
+  perturbation:
+    start_step: 1400           # one minute of perturbations (paper: 8000-11600)
+    end_step: 2000
+  rollout:
+    total_steps: 2600          # paper: 17500
+    window_start_step: 1400    # one-minute metric window (paper: 8000-11600)
+    window_end_step: 2000
+    n_seeds: 2                 # paper: 10
+    trajectory: window         # only the metric window is written

@@ -1,0 +1,47 @@
+import pytest
+
+from carl_lib.config import ConfigError, from_dict, load_profile, profile_parameters
+
+
+def test_paper_profile_holds_the_papers_numbers(paper):
+    assert paper.ring.length_m == 260.0 and paper.ring.n_vehicles == 22 and paper.ring.step_s == 0.1
+    assert (paper.idm.a, paper.idm.b, paper.idm.T, paper.idm.delta, paper.idm.s0, paper.idm.v0) == (1, 1.5, 1, 4, 2, 30)
+    assert paper.rv.accel_bound_mps2 == 3.0
+    assert (paper.lacc.k1, paper.lacc.k2, paper.lacc.h_s, paper.lacc.tau_s) == (0.3, 0.4, 1.0, 0.1)
+    assert paper.rollout.penetrations == (0.05, 0.2, 0.4, 0.6)
+
+
+def test_smoke_inherits_everything_it_does_not_change(paper):
+    smoke = load_profile("smoke")
+    assert smoke.rollout.total_steps < paper.rollout.total_steps
+    assert smoke.idm == paper.idm and smoke.follower_stopper == paper.follower_stopper
+
+
+def test_papermill_parameters_are_the_file():
+    params = profile_parameters("smoke")
+    assert params["profile"] == "smoke" and params["config"]["base"] == "paper"
+
+
+def test_unknown_key_names_the_valid_ones():
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['lenght_m'\] in config.ring; valid keys: .*length_m"):
+        from_dict({"ring": {"lenght_m": 100}})
+
+
+def test_unknown_section_and_wrong_types_are_refused():
+    with pytest.raises(ConfigError, match="unknown key"):
+        from_dict({"rings": {}})
+    with pytest.raises(ConfigError, match="must be a number"):
+        from_dict({"ring": {"length_m": "long"}})
+    with pytest.raises(ConfigError, match="whole number"):
+        from_dict({"ring": {"n_vehicles": 21.5}})
+
+
+def test_missing_profile_lists_the_profiles():
+    with pytest.raises(ConfigError, match=r"no profile 'papr'.*'paper'"):
+        load_profile("papr")
+
+
+def test_replace_round_trips(paper):
+    changed = paper.replace(ring={"length_m": 300.0})
+    assert changed.ring.length_m == 300.0 and changed.ring.n_vehicles == 22
+    assert from_dict(paper.to_dict()) == paper
