@@ -46,7 +46,7 @@ def run_notebooks(profile: str, only: list[str] | None = None, progress: bool = 
     runs = []
     for nb in discover(only):
         output = out_dir / nb.name
-        print(f"[carl] {nb.name} (profile {profile}) -> {output.relative_to(REPO_ROOT)}", flush=True)
+        print(f"[carl] {nb.name} (profile {profile}) -> {output}", flush=True)
         try:
             pm.execute_notebook(
                 str(nb), str(output), parameters=parameters, kernel_name="python3", cwd=str(NOTEBOOKS_DIR),

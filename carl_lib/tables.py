@@ -1,0 +1,107 @@
+"""Table II: rollout metrics aggregated per method and penetration, beside the paper's numbers.
+
+Exports CSV, Markdown and LaTeX (booktabs) with byte-stable formatting.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from carl_lib.artifacts import write_text_atomic
+from carl_lib.config import PARAMS_DIR
+from carl_lib.metrics import summarise
+
+METRICS = ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph")
+LABELS = {"ttc_s": "TTC", "drac_mps2": "DRAC", "fuel_economy_mpg": "FE", "throughput_vph": "Throughput"}
+METHOD_NAMES = {"idm": "IDM*", "fs": "FS", "piws": "PIwS", "bcm": "BCM", "lacc": "LACC", "wu": "Wu", "ours": "Ours"}
+
+
+def paper_table() -> dict:
+    """The paper's Table II from ``params/paper_results.yaml``: {method: {penetration: {metric: [mean, std]}}}."""
+    return yaml.safe_load((PARAMS_DIR / "paper_results.yaml").read_text())["table2"]
+
+
+def aggregate(results: list[dict]) -> pd.DataFrame:
+    """One row per (method, penetration): mean and std over rollouts of each metric, and the rollout count."""
+    rows = []
+    frame = pd.DataFrame(results)
+    for (method, pen), group in frame.groupby(["method", "penetration"], sort=False):
+        row = {"method": method, "penetration": float(pen), "n_rollouts": len(group)}
+        for metric in METRICS:
+            mean, std, n = summarise(list(group[metric]))
+            row[f"{metric}_mean"], row[f"{metric}_std"] = mean, std
+            row[f"{metric}_n_finite"] = n
+        row["collisions"] = int(group["collisions"].sum())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def with_paper(table: pd.DataFrame, paper: dict | None = None) -> pd.DataFrame:
+    """Add the paper's mean and the relative difference (ours - paper) / paper of each metric."""
+    paper = paper_table() if paper is None else paper
+    out = table.copy()
+    for metric in METRICS:
+        ref = [paper.get(m, {}).get(p, {}).get(metric, [np.nan])[0] for m, p in zip(out.method, out.penetration)]
+        out[f"{metric}_paper"] = ref
+        out[f"{metric}_rel_diff"] = (out[f"{metric}_mean"] - out[f"{metric}_paper"]) / out[f"{metric}_paper"]
+    return out
+
+
+def _cell(mean: float, std: float, metric: str) -> str:
+    if not np.isfinite(mean):
+        return "n/a"
+    if metric == "throughput_vph":
+        return f"{mean:.0f} ± {std:.2f}"
+    return f"{mean:.2f} ± {std:.2f}"
+
+
+def display_table(table: pd.DataFrame) -> pd.DataFrame:
+    """The paper's layout: RV%, RV type, then "mean ± std (paper X, +d %)" per metric."""
+    rows = []
+    for _, r in table.iterrows():
+        row = {"RV%": "0" if r.method == "idm" else f"{round(r.penetration * 100)}", "RV type": METHOD_NAMES.get(r.method, r.method)}
+        for metric in METRICS:
+            text = _cell(r[f"{metric}_mean"], r[f"{metric}_std"], metric)
+            paper = r.get(f"{metric}_paper", np.nan)
+            if np.isfinite(paper):
+                diff = r[f"{metric}_rel_diff"]
+                text += f" (paper {paper:g}, {diff:+.0%})" if np.isfinite(diff) else f" (paper {paper:g})"
+            row[LABELS[metric]] = text
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def to_markdown(frame: pd.DataFrame) -> str:
+    """A GitHub-flavoured Markdown table of a frame of strings."""
+    header = "| " + " | ".join(frame.columns) + " |"
+    rule = "|" + "|".join("---" for _ in frame.columns) + "|"
+    body = ["| " + " | ".join(str(v) for v in row) + " |" for row in frame.itertuples(index=False)]
+    return "\n".join([header, rule, *body]) + "\n"
+
+
+def to_latex(table: pd.DataFrame) -> str:
+    """booktabs LaTeX of mean ± std in the paper's layout (no paper columns)."""
+    lines = [r"\begin{tabular}{llcccc}", r"\toprule",
+             r"RV\% & RV type & TTC (s) $\uparrow$ & DRAC (m/s$^2$) $\downarrow$ & FE (mpg) $\uparrow$ & "
+             r"Throughput (veh/h) $\uparrow$ \\", r"\midrule"]
+    for _, r in table.iterrows():
+        cells = [_cell(r[f"{m}_mean"], r[f"{m}_std"], m).replace("±", r"$\pm$") for m in METRICS]
+        pct = "0" if r.method == "idm" else f"{round(r.penetration * 100)}"
+        lines.append(f"{pct} & {METHOD_NAMES.get(r.method, r.method)} & " + " & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}", ""]
+    return "\n".join(lines)
+
+
+def export(table: pd.DataFrame, folder: Path, stem: str = "table2") -> list[Path]:
+    """Write ``<stem>.csv`` (all numbers), ``<stem>.md`` (paper layout with paper values) and ``<stem>.tex``."""
+    folder = Path(folder)
+    paths = [
+        write_text_atomic(folder / f"{stem}.csv", table.to_csv(index=False, float_format="%.6g")),
+        write_text_atomic(folder / f"{stem}.md", to_markdown(display_table(table))),
+        write_text_atomic(folder / f"{stem}.tex", to_latex(table)),
+    ]
+    return paths

@@ -1,0 +1,47 @@
+"""Every notebook runs headless through papermill with the smoke profile, and writes its summary."""
+
+import json
+
+import nbformat
+import pytest
+
+from carl_lib.notebooks import discover, run_notebooks
+
+pytestmark = pytest.mark.notebook
+
+
+@pytest.mark.parametrize("notebook", [p.stem for p in discover()])
+def test_notebook_runs_with_smoke_profile(notebook, tmp_path, monkeypatch):
+    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path))
+    (run,) = run_notebooks("smoke", [notebook], progress=False)
+    summary = json.loads((tmp_path / "smoke" / notebook / "summary.json").read_text())
+    meta = json.loads((tmp_path / "smoke" / notebook / "meta.json").read_text())
+    assert summary and meta["parameters"]
+    executed = nbformat.read(run.output, as_version=4)
+    assert all(c.get("execution_count") for c in executed.cells if c.cell_type == "code")
+
+
+def test_notebooks_are_committed_without_outputs_and_with_literal_parameters():
+    for path in discover():
+        nb = nbformat.read(path, as_version=4)
+        code = [c for c in nb.cells if c.cell_type == "code"]
+        assert all(not c.outputs and c.execution_count is None for c in code), path.name
+        params = [c for c in code if "parameters" in c.metadata.get("tags", [])]
+        assert len(params) == 1, path.name
+        for line in params[0].source.splitlines():
+            value = line.split("#")[0].split("=", 1)[1].strip() if "=" in line else ""
+            assert not value or value[0] in "\"'{[0123456789-TFN", f"{path.name}: {line}"
+
+
+def test_a_failing_notebook_names_its_cell(tmp_path, monkeypatch):
+    import carl_lib.notebooks as runner
+
+    bad = nbformat.v4.new_notebook()
+    bad.cells = [nbformat.v4.new_code_cell("profile = 'smoke'\nconfig = {}", metadata={"tags": ["parameters"]}),
+                 nbformat.v4.new_code_cell("raise ValueError('boom')")]
+    bad.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nbformat.write(bad, tmp_path / "99_bad.ipynb")
+    monkeypatch.setattr(runner, "NOTEBOOKS_DIR", tmp_path)
+    monkeypatch.setattr(runner, "RUNS_DIR", tmp_path / "runs")
+    with pytest.raises(runner.NotebookFailed, match=r"99_bad.ipynb failed in cell .*ValueError: boom"):
+        runner.run_notebooks("smoke", progress=False)

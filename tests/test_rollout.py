@@ -1,0 +1,107 @@
+"""Rollouts and the grid: schema, determinism, resumption, bad input."""
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from carl_lib.config import load_profile
+from carl_lib.grid import Task, grid_tasks, parse_seeds, run_grid
+from carl_lib.rollout import run_rollout, simulate
+
+pytestmark = pytest.mark.sumo
+
+COLUMNS = ["step", "time_s", "vehicle_id", "kind", "controller", "ring_pos_m", "odometer_m", "speed_mps",
+           "accel_mps2", "gap_m", "leader_id", "leader_speed_mps", "fuel_mg_per_s", "perturbed"]
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    """A short run: 300 steps warm-up, perturbations and metrics over steps [400, 600)."""
+    return load_profile("smoke").replace(
+        ring={"warmup_steps": 300},
+        perturbation={"start_step": 400, "end_step": 600},
+        rollout={"total_steps": 700, "window_start_step": 400, "window_end_step": 600, "trajectory": "full"},
+    )
+
+
+def test_parquet_schema_and_no_collision_for_idm_baseline(tiny, tmp_path):
+    metrics = run_rollout(tiny, "idm", 0.0, 0, tmp_path / "r")
+    table = pq.read_table(tmp_path / "r" / "trajectory.parquet")
+    assert table.column_names == COLUMNS
+    assert table.num_rows == (tiny.rollout.total_steps + 1) * 22
+    frame = table.to_pandas()
+    assert set(frame.kind) == {"hv"} and frame.perturbed.any()
+    assert (frame.gap_m > 0).all() and metrics["collisions"] == 0
+    assert frame.ring_pos_m.between(0, 260).all()
+    # the leader of hv_3 is hv_4, and its recorded speed is hv_4's
+    s = frame[frame.step == 650].set_index("vehicle_id")
+    assert s.loc["hv_3", "leader_id"] == "hv_4" and s.loc["hv_3", "leader_speed_mps"] == s.loc["hv_4", "speed_mps"]
+    saved = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    for key in ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph", "mean_speed_mps", "window", "seed",
+                "parameters"):
+        assert key in saved
+
+
+def test_rv_controller_switches_on_after_warmup(tiny, tmp_path):
+    run_rollout(tiny, "fs", 0.2, 1, tmp_path / "fs")
+    frame = pq.read_table(tmp_path / "fs" / "trajectory.parquet").to_pandas()
+    rv = frame[frame.kind == "rv"]
+    assert rv.vehicle_id.nunique() == 4
+    assert set(rv[rv.step < 300].controller) == {"idm"} and set(rv[rv.step >= 300].controller) == {"fs"}
+    assert not rv.perturbed.any()
+    # after warm-up the RV accelerations respect the bound
+    assert rv[rv.step > 300].accel_mps2.abs().max() <= tiny.rv.accel_bound_mps2 + 1e-9
+
+
+def test_same_seed_same_metrics_file(tiny, tmp_path):
+    run_rollout(tiny, "piws", 0.05, 3, tmp_path / "a")
+    run_rollout(tiny, "piws", 0.05, 3, tmp_path / "b")
+    a = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    b = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    a.pop("provenance"), b.pop("provenance")
+    assert a == b
+    run_rollout(tiny, "piws", 0.05, 4, tmp_path / "c")
+    assert json.loads((tmp_path / "c" / "metrics.json").read_text())["ttc_s"] != a["ttc_s"]
+
+
+def test_bc_model_is_called_exactly_at_close_headway(tiny):
+    calls = []
+
+    def model(gap, speed, leader_speed):
+        calls.append(gap.copy())
+        return np.full(len(gap), -0.5)
+
+    cfg = tiny.replace(perturbation={"close_headway_m": 6.0})
+    rec = simulate(cfg, "idm", 0.0, 2, bc_model=model)
+    seen = np.concatenate(calls) if calls else np.zeros(0)
+    # every call is at gap <= threshold, and every perturbed step at such a gap was a call
+    assert len(seen) and (seen <= 6.0).all()
+    expected = int((rec.perturbed & (rec.gap <= 6.0)).sum())
+    assert rec.bc_calls == len(seen) == expected
+
+
+def test_interrupted_grid_resumes_without_redoing(tiny, tmp_path):
+    tasks = grid_tasks(["idm", "bcm"], [0.2], [0, 1])
+    assert [t.method for t in tasks] == ["idm", "idm", "bcm", "bcm"]
+    first = run_grid(tiny, tasks[:3], tmp_path, workers=1, progress=False)  # "interrupted" after three
+    stamp = (tasks[0].folder(tmp_path) / "metrics.json").stat().st_mtime_ns
+    (tmp_path / "bcm" / "p20" / ".seed_1.partial").mkdir(parents=True)  # debris of a killed worker
+    second = run_grid(tiny, tasks, tmp_path, workers=1, progress=False)
+    assert (first["rollouts_run"], second["rollouts_run"], second["rollouts_skipped"]) == (3, 1, 3)
+    assert (tasks[0].folder(tmp_path) / "metrics.json").stat().st_mtime_ns == stamp
+
+
+def test_bad_input_gives_clear_errors(tmp_path):
+    with pytest.raises(KeyError, match="unknown method 'warp'"):
+        grid_tasks(["warp"], [0.2], [0])
+    with pytest.raises(ValueError, match="holds no seeds"):
+        parse_seeds("")
+    with pytest.raises(ValueError, match="bad seed range"):
+        parse_seeds("5-2")
+    assert parse_seeds("0-2,7") == [0, 1, 2, 7]
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(PermissionError, match="cannot write rollouts"):
+        run_grid(load_profile("smoke"), [Task("fs", 0.2, 0)], blocker / "out", progress=False)
