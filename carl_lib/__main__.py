@@ -36,7 +36,7 @@ def _rollout(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from carl_lib.bench import main as bench_main
 
-    return bench_main(args.steps, args.profile)
+    return bench_main(args.steps, args.profile, args.grid_seeds)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -61,6 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     be = sub.add_parser("bench", help="speed benchmarks (ratios measured in one run)")
     be.add_argument("--steps", type=int, default=3000)
     be.add_argument("--profile", default="paper")
+    be.add_argument("--grid-seeds", type=int, default=1, help="seeds of the timed classical grid (0: skip it)")
     be.set_defaults(func=_bench)
 
     args = parser.parse_args(argv)

@@ -107,16 +107,15 @@ class Neighbourhood:
 
 def neighbourhood(state: RingState, ring: RingConfig) -> Neighbourhood:
     """Gaps and neighbour speeds by ring order; the last vehicle's leader is vehicle 0, one lap ahead."""
-    ahead = np.roll(state.travelled, -1)
-    ahead[-1] += ring.length_m
-    gap = ahead - state.travelled - ring.vehicle_length_m
-    leader_speed = np.roll(state.speed, -1)
+    x, v = state.travelled, state.speed
+    # slicing instead of np.roll: this runs every step and roll costs more than the rest of it
+    gap = np.concatenate((x[1:], x[:1] + ring.length_m)) - x - ring.vehicle_length_m
     return Neighbourhood(
-        speed=state.speed,
+        speed=v,
         gap=gap,
-        leader_speed=leader_speed,
-        follower_gap=np.roll(gap, 1),
-        follower_speed=np.roll(state.speed, 1),
+        leader_speed=np.concatenate((v[1:], v[:1])),
+        follower_gap=np.concatenate((gap[-1:], gap[:-1])),
+        follower_speed=np.concatenate((v[-1:], v[:-1])),
     )
 
 

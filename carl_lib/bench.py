@@ -1,0 +1,79 @@
+"""Benchmarks, printed as ratios of runs made in the same process (never asserted in tests).
+
+1. The 22-vehicle Python-controlled ring loop through libsumo against the same loop through TraCI.
+2. That libsumo loop's cost per step against SUMO stepping the same ring on its own (no Python control).
+3. The classical Table II grid of the paper profile: wall time and simulated steps per second.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from carl_lib.config import Config, load_profile
+from carl_lib.control import FleetController
+from carl_lib.ring import make_fleet, neighbourhood
+from carl_lib.sumo_ring import SumoRing
+
+
+def controlled_loop_seconds(cfg: Config, steps: int, backend: str) -> float:
+    """Seconds per step of the full loop: read state, IDM fleet control in numpy, set speeds, step SUMO."""
+    fleet = make_fleet(cfg.ring.n_vehicles, 0.0, "idm")
+    ctrl = FleetController(cfg, fleet, np.random.default_rng(0))
+    with SumoRing(cfg.ring, fleet, backend=backend, max_steps=steps + 1) as sim:
+        state = sim.reset()
+        start = time.perf_counter()
+        for step in range(steps):
+            accel, _ = ctrl.accelerations(step, neighbourhood(state, cfg.ring))
+            state = sim.step(accel)
+        return (time.perf_counter() - start) / steps
+
+
+def sumo_only_seconds(cfg: Config, steps: int) -> float:
+    """Seconds per step of SUMO advancing the same ring with its own car-following model, nothing from Python."""
+    fleet = make_fleet(cfg.ring.n_vehicles, 0.0, "idm")
+    with SumoRing(cfg.ring, fleet, max_steps=steps + 1) as sim:
+        sim.reset()
+        for vid in fleet.ids:
+            sim._sim.vehicle.unsubscribe(vid)
+        step = sim._sim.simulationStep
+        start = time.perf_counter()
+        for _ in range(steps):
+            step()
+        return (time.perf_counter() - start) / steps
+
+
+def grid_timing(cfg: Config, n_seeds: int) -> dict:
+    """Wall time of the classical grid (every method and penetration of the profile) with ``n_seeds`` seeds."""
+    from carl_lib.grid import grid_tasks, run_grid
+
+    tasks = grid_tasks(cfg.rollout.methods, cfg.rollout.penetrations, range(n_seeds))
+    with tempfile.TemporaryDirectory(prefix="carl_bench_") as out:
+        timing = run_grid(cfg, tasks, Path(out), progress=False)
+    timing["n_rollouts"] = len(tasks)
+    return timing
+
+
+def main(steps: int = 3000, profile: str = "paper", grid_seeds: int = 1) -> int:
+    warnings.filterwarnings("ignore", message="no behavioural-cloning model")
+    cfg = load_profile(profile)
+    # interleaved repeats, best of three: the machine's noise only ever adds time
+    lib, traci, own = (min(r) for r in zip(*[
+        (controlled_loop_seconds(cfg, steps, "libsumo"), controlled_loop_seconds(cfg, max(steps // 10, 200), "traci"),
+         sumo_only_seconds(cfg, steps)) for _ in range(3)
+    ]))
+    print(f"ring loop, 22 vehicles, Python control: libsumo {lib * 1e6:.0f} us/step, TraCI {traci * 1e6:.0f} us/step")
+    print(f"  libsumo is {traci / lib:.1f}x faster than TraCI (goal: >= 50x)")
+    print(f"  SUMO stepping on its own: {own * 1e6:.0f} us/step; Python-controlled libsumo loop costs "
+          f"{lib / own:.2f}x that (goal: <= 3x)")
+    if grid_seeds:
+        t = grid_timing(cfg, grid_seeds)
+        full = t["wall_s"] * cfg.rollout.n_seeds / grid_seeds
+        print(f"classical grid, {t['n_rollouts']} rollouts of {cfg.rollout.total_steps} steps ({grid_seeds} seed): "
+              f"{t['wall_s']:.0f} s wall on {t['workers']} workers, {t['steps_per_s']:.0f} simulated steps/s; "
+              f"{cfg.rollout.n_seeds} seeds take about {full / 60:.1f} min (goal: <= 15 min)")
+    return 0
