@@ -207,6 +207,51 @@ class MetricsConfig:
 
 
 @dataclass(frozen=True)
+class CongestionConfig:
+    """The congestion-stage classifier: zone layout, labelling rule, data collection and training."""
+
+    zone_m: float = 55.0
+    """Sensing zone ahead of the RV."""
+    max_rows: int = 10
+    """Rows of the zone input: the RV and up to max_rows - 1 vehicles ahead."""
+    speed_scale_mps: float = 10.0
+    """Speeds in the input are divided by this."""
+    leaving_ratio: float = 1.05
+    """Leaving: every spacing times this is below the next one downstream."""
+    forming_ratio: float = 1.1
+    """Forming: some spacing exceeds this times the next one downstream."""
+    reference_spacing_m: float = 6.8
+    """Reference spacing g of the free-flow and congested tests."""
+    free_flow_factor: float = 1.45
+    """Free flow: every spacing >= this times g."""
+    congested_factor: float = 1.2
+    """Congested: every spacing <= this times g."""
+    ring_lengths_m: tuple[float, ...] = (166.0, 180.0, 196.0, 214.0, 235.0, 258.0, 284.0, 314.0)
+    """Rings of the data collection (22 vehicles: 133 down to 70 veh/km)."""
+    runs_per_length: int = 10
+    """Seeded runs per ring length."""
+    steps_per_run: int = 3500
+    """Steps recorded per run, from the start at rest."""
+    brake_windows_steps: tuple = ((2900, 3000), (3400, 3500))
+    """Step ranges in which the observing RV brakes at brake_mps2, for variety (the original's trick)."""
+    brake_mps2: float = -1.0
+    """Acceleration of the observing RV in the brake windows."""
+    offset_steps: int = 10
+    """The target is the label this many steps ahead."""
+    hidden: tuple[int, ...] = (32, 16, 16)
+    """Hidden layer widths of the MLP."""
+    batch_size: int = 32
+    learning_rate: float = 0.01
+    epochs: int = 50
+    val_fraction: float = 0.15
+    """Stratified share of the balanced dataset held out for validation."""
+    workers: int = 2
+    """Parallel processes of the data collection."""
+    tsne_per_class: int = 300
+    """Samples per class in the t-SNE figure (stratified, so that all six classes show)."""
+
+
+@dataclass(frozen=True)
 class Config:
     """A whole profile."""
 
@@ -222,6 +267,7 @@ class Config:
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    congestion: CongestionConfig = field(default_factory=CongestionConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (tuples as lists), the inverse of :func:`from_dict`."""

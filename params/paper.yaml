@@ -74,3 +74,25 @@ config:
     drac_gap_factor: 1.0       # the original: v_rel^2 / gap; the textbook DRAC divides by 2 * gap
     baseline_safety_scope: all # paper: worst case over all vehicles for IDM*; the original used one vehicle ("first")
     petrol_density_g_per_l: 737.0       # facts §4
+  congestion:                  # paper §Congestion Classifier and Table I; facts §5
+    zone_m: 55.0               # paper (the original's training data used 50)
+    max_rows: 10               # facts §5: a 10 x 2 input
+    speed_scale_mps: 10.0      # facts §5
+    leaving_ratio: 1.05        # facts §5, labelling rule
+    forming_ratio: 1.1
+    reference_spacing_m: 6.8
+    free_flow_factor: 1.45
+    congested_factor: 1.2
+    ring_lengths_m: [166.0, 180.0, 196.0, 214.0, 235.0, 258.0, 284.0, 314.0]   # paper: 70-133 veh/km
+    runs_per_length: 10        # the original: 100
+    steps_per_run: 3500        # facts §5
+    brake_windows_steps: [[2900, 3000], [3400, 3500]]   # facts §5 (the RV forced to -1 m/s^2)
+    brake_mps2: -1.0
+    offset_steps: 10           # paper
+    hidden: [32, 16, 16]       # paper Table I (the original ran 32, 16)
+    batch_size: 32             # paper Table I
+    learning_rate: 0.01        # paper Table I
+    epochs: 50                 # paper Table I
+    val_fraction: 0.15         # facts §5
+    workers: 2
+    tsne_per_class: 300        # the original plotted its first 10,000 rows, all one class

@@ -14,3 +14,9 @@ config:
     window_end_step: 2000
     n_seeds: 2                 # paper: 10
     trajectory: window         # only the metric window is written
+  congestion:
+    runs_per_length: 1         # paper: 10
+    steps_per_run: 2500        # paper: 3500
+    brake_windows_steps: [[1900, 2000], [2400, 2500]]
+    epochs: 3                  # paper: 50
+    tsne_per_class: 40

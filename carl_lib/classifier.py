@@ -1,0 +1,145 @@
+"""The congestion-stage classifier: an MLP trained with torch, served in numpy.
+
+Training follows the paper's Table I (hidden 32, 16, 16; batch 32; lr 0.01; 50 epochs) with cross-entropy and
+Adam, keeping the weights of the epoch with the lowest validation loss. The saved artifact (``.npz``) holds the
+weights, the input standardisation fitted on the training split and the zone layout; :class:`StageClassifier`
+evaluates it in numpy, fast enough to call every environment step.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from carl_lib.config import CongestionConfig
+
+
+@dataclass
+class TrainingLog:
+    train_loss: list[float] = field(default_factory=list)
+    val_loss: list[float] = field(default_factory=list)
+    val_accuracy: list[float] = field(default_factory=list)
+    best_epoch: int = 0
+
+
+def stratified_split(y: np.ndarray, fraction: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (train, validation) with the same share of every class in the validation part."""
+    val = []
+    for label in np.unique(y):
+        idx = rng.permutation(np.flatnonzero(y == label))
+        val.append(idx[: int(round(fraction * len(idx)))])
+    val = np.sort(np.concatenate(val))
+    train = np.setdiff1d(np.arange(len(y)), val)
+    return train, val
+
+
+class StageClassifier:
+    """Numpy forward pass of the trained MLP (ReLU hidden layers, logits out)."""
+
+    def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], mean: np.ndarray, std: np.ndarray,
+                 layout: dict) -> None:
+        self.weights, self.biases = weights, biases
+        self.mean, self.std = mean, std
+        self.layout = layout
+
+    def logits(self, X: np.ndarray) -> np.ndarray:
+        h = (np.atleast_2d(X) - self.mean) / self.std
+        for W, b in zip(self.weights[:-1], self.biases[:-1]):
+            h = np.maximum(h @ W + b, 0.0)
+        return h @ self.weights[-1] + self.biases[-1]
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """Stage labels (argmax of the logits) of zone inputs of shape (n, 2 * max_rows) or (2 * max_rows,)."""
+        return self.logits(X).argmax(axis=1)
+
+    def n_parameters(self) -> int:
+        return int(sum(W.size + b.size for W, b in zip(self.weights, self.biases)))
+
+    def save(self, path: Path) -> Path:
+        """Atomic ``.npz`` with weights, standardisation and layout."""
+        import io
+
+        from carl_lib.artifacts import write_bytes_atomic
+
+        buf = io.BytesIO()
+        arrays = {f"W{i}": W for i, W in enumerate(self.weights)} | {f"b{i}": b for i, b in enumerate(self.biases)}
+        np.savez(buf, mean=self.mean, std=self.std, layout=np.array(json.dumps(self.layout, sort_keys=True)), **arrays)
+        return write_bytes_atomic(Path(path), buf.getvalue())
+
+    @classmethod
+    def load(cls, path: Path) -> "StageClassifier":
+        from carl_lib.artifacts import require
+
+        with np.load(require(Path(path), "notebook 05_congestion_classifier")) as data:
+            n = sum(1 for k in data.files if k.startswith("W"))
+            return cls([data[f"W{i}"] for i in range(n)], [data[f"b{i}"] for i in range(n)], data["mean"],
+                       data["std"], json.loads(str(data["layout"])))
+
+
+def layout_of(c: CongestionConfig) -> dict:
+    return {"zone_m": c.zone_m, "max_rows": c.max_rows, "speed_scale_mps": c.speed_scale_mps,
+            "offset_steps": c.offset_steps}
+
+
+def train(
+    X: np.ndarray, y: np.ndarray, c: CongestionConfig, seed: int, n_classes: int = 6, progress: bool = True
+) -> tuple[StageClassifier, TrainingLog, np.ndarray]:
+    """Train on a stratified split; returns the best-validation-loss model, its log and the validation indices."""
+    import torch
+    from tqdm.auto import tqdm
+
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    train_idx, val_idx = stratified_split(y, c.val_fraction, rng)
+    mean = X[train_idx].mean(axis=0)
+    std = X[train_idx].std(axis=0)
+    std = np.where(std > 1e-8, std, 1.0)
+    norm = lambda a: torch.as_tensor((a - mean) / std, dtype=torch.float32)  # noqa: E731
+    Xt, yt = norm(X[train_idx]), torch.as_tensor(y[train_idx])
+    Xv, yv = norm(X[val_idx]), torch.as_tensor(y[val_idx])
+    sizes = [X.shape[1], *c.hidden, n_classes]
+    layers: list = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+        layers.append(torch.nn.Linear(a, b))
+        if i < len(sizes) - 2:
+            layers.append(torch.nn.ReLU())
+    model = torch.nn.Sequential(*layers)
+    opt = torch.optim.Adam(model.parameters(), lr=c.learning_rate)
+    loss_fn = torch.nn.CrossEntropyLoss()
+    gen = torch.Generator().manual_seed(seed)
+    log, best, best_loss = TrainingLog(), None, float("inf")
+    for epoch in tqdm(range(c.epochs), desc="CSC epochs", disable=not progress):
+        model.train()
+        order = torch.randperm(len(yt), generator=gen)
+        total = 0.0
+        for start in range(0, len(order), c.batch_size):
+            batch = order[start : start + c.batch_size]
+            opt.zero_grad()
+            loss = loss_fn(model(Xt[batch]), yt[batch])
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(batch)
+        model.eval()
+        with torch.no_grad():
+            logits = model(Xv)
+            val_loss = float(loss_fn(logits, yv))
+            acc = float((logits.argmax(1) == yv).float().mean())
+        log.train_loss.append(total / len(yt))
+        log.val_loss.append(val_loss)
+        log.val_accuracy.append(acc)
+        if val_loss < best_loss:
+            best_loss, log.best_epoch = val_loss, epoch
+            best = [p.detach().numpy().copy() for p in model.parameters()]
+    weights = [W.T.astype(np.float64) for W in best[0::2]]
+    biases = [b.astype(np.float64) for b in best[1::2]]
+    return StageClassifier(weights, biases, mean, std, layout_of(c)), log, val_idx
+
+
+def confusion_matrix(y_true: np.ndarray, y_pred: np.ndarray, n_classes: int = 6) -> np.ndarray:
+    """Counts with true labels as rows, predictions as columns."""
+    out = np.zeros((n_classes, n_classes), dtype=int)
+    np.add.at(out, (y_true, y_pred), 1)
+    return out

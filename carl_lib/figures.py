@@ -1,0 +1,51 @@
+"""One figure style for every notebook: IEEE column widths, embedded TrueType fonts, byte-stable files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+SINGLE_COLUMN_IN = 3.5
+DOUBLE_COLUMN_IN = 7.16
+
+STYLE = {
+    "pdf.fonttype": 42,  # TrueType, embedded: editable text in the paper's PDF
+    "ps.fonttype": 42,
+    "font.size": 8,
+    "axes.titlesize": 8,
+    "axes.labelsize": 8,
+    "legend.fontsize": 7,
+    "xtick.labelsize": 7,
+    "ytick.labelsize": 7,
+    "figure.dpi": 150,
+    "savefig.dpi": 300,
+    "savefig.bbox": "tight",
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "svg.hashsalt": "carl",
+}
+
+
+def use_style() -> None:
+    """Apply the suite's matplotlib style."""
+    matplotlib.rcParams.update(STYLE)
+
+
+def figure(width: str = "single", height_in: float = 2.4, **kwargs):
+    """A new figure one column (3.5 in) or two columns (7.16 in) wide."""
+    import matplotlib.pyplot as plt
+
+    use_style()
+    w = SINGLE_COLUMN_IN if width == "single" else DOUBLE_COLUMN_IN
+    return plt.subplots(figsize=(w, height_in), **kwargs)
+
+
+def save(fig, folder: Path, stem: str) -> list[Path]:
+    """``<stem>.pdf`` and ``<stem>.png`` without time stamps, so equal inputs give equal bytes."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    pdf, png = folder / f"{stem}.pdf", folder / f"{stem}.png"
+    fig.savefig(pdf, metadata={"CreationDate": None, "ModDate": None, "Producer": None, "Creator": None})
+    fig.savefig(png, metadata={"Software": None})
+    return [pdf, png]
