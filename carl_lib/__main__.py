@@ -33,6 +33,26 @@ def _rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _synth_i24(args: argparse.Namespace) -> int:
+    from carl_lib.i24.synthetic import SyntheticDay, write_day
+
+    info = write_day(Path(args.out), SyntheticDay(minutes=args.minutes), args.seed)
+    print(f"SYNTHETIC stand-in day (not real I-24 MOTION data): {info['documents']} documents, "
+          f"{info['points']} points -> {args.out}")
+    return 0
+
+
+def _filter(args: argparse.Namespace) -> int:
+    from carl_lib.config import load_profile
+    from carl_lib.i24.pipeline import run_filter
+
+    cfg = load_profile(args.profile).i24
+    counts = run_filter(Path(args.file), Path(args.out), cfg, args.mode)
+    for stage, n in counts.items():
+        print(f"{stage:>22}: {n}")
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from carl_lib.bench import main as bench_main
 
@@ -57,6 +77,19 @@ def main(argv: list[str] | None = None) -> int:
     ro.add_argument("--out", required=True, help="output folder (rollouts already there are kept, not redone)")
     ro.add_argument("--workers", type=int, help="parallel processes; default: the profile's")
     ro.set_defaults(func=_rollout)
+
+    sy = sub.add_parser("synth-i24", help="write a SYNTHETIC stand-in I-24 MOTION day file")
+    sy.add_argument("--out", required=True)
+    sy.add_argument("--seed", type=int, default=0)
+    sy.add_argument("--minutes", type=float, default=10.0)
+    sy.set_defaults(func=_synth_i24)
+
+    fi = sub.add_parser("filter", help="car-following filter of a day file into a samples parquet")
+    fi.add_argument("file")
+    fi.add_argument("--out", required=True)
+    fi.add_argument("--mode", choices=["corrected", "carl_compat"], default="corrected")
+    fi.add_argument("--profile", default="paper")
+    fi.set_defaults(func=_filter)
 
     be = sub.add_parser("bench", help="speed benchmarks (ratios measured in one run)")
     be.add_argument("--steps", type=int, default=3000)

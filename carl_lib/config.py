@@ -252,6 +252,43 @@ class CongestionConfig:
 
 
 @dataclass(frozen=True)
+class I24Config:
+    """The I-24 MOTION car-following filter and its synthetic stand-in day."""
+
+    day_file: str = ""
+    """Path of a real day file; empty: generate the synthetic stand-in."""
+    mode: str = "corrected"
+    """"corrected" (physics: leader ahead, speeds along travel) or "carl_compat" (the original notebook)."""
+    speed_limit_mps: float = 31.29
+    """70 mph."""
+    min_speed_fraction: float = 0.1
+    """Keep samples whose speed exceeds this share of the speed limit."""
+    max_headway_m: float = 124.0
+    """Keep samples with a space headway below this (4 s at the speed limit)."""
+    min_follow_s: float = 5.0
+    """Same leader and lane for at least this long."""
+    ego_classes: tuple[int, ...] = (0, 1)
+    """Coarse classes of the following car (sedan, midsize); leaders may be any vehicle."""
+    lane_edges_ft: tuple[float, ...] = (12.0, 24.0, 36.0, 48.0, 60.0)
+    """Lane bands in |y| (feet), leftmost lane first."""
+    smoothing_window_s: float = 1.0
+    """Savitzky-Golay window for speed and acceleration."""
+    smoothing_order: int = 3
+    bucket_s: float = 120.0
+    """The day is matched in time buckets of this length, so memory does not grow with the file."""
+    chunk_documents: int = 2000
+    synthetic_minutes: float = 10.0
+    """Length of the synthetic stand-in day."""
+    synthetic_seed: int = 0
+    idm_densities_veh_per_km: tuple[float, ...] = (70.0, 90.0, 110.0, 130.0, 150.0)
+    """Fig. 1 bottom: IDM rings of 22 vehicles at these densities."""
+    idm_window_steps: tuple[int, int] = (800, 1600)
+    """Steps whose accelerations enter the IDM histogram (80-160 s, as the original)."""
+    idm_seeds: int = 2
+    """Rings per density."""
+
+
+@dataclass(frozen=True)
 class Config:
     """A whole profile."""
 
@@ -268,6 +305,7 @@ class Config:
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     congestion: CongestionConfig = field(default_factory=CongestionConfig)
+    i24: I24Config = field(default_factory=I24Config)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (tuples as lists), the inverse of :func:`from_dict`."""

@@ -55,13 +55,13 @@ class Recording:
         return slice(lo, hi)
 
 
-def check_rollout(cfg: Config) -> None:
+def check_rollout(cfg: Config, perturb: bool = True) -> None:
     r, p = cfg.rollout, cfg.perturbation
     if not 0 < r.window_start_step < r.window_end_step <= r.total_steps:
         raise RolloutConfigError(
             f"metric window [{r.window_start_step}, {r.window_end_step}) must lie inside (0, {r.total_steps}]"
         )
-    if not 0 <= p.start_step < p.end_step <= r.total_steps:
+    if perturb and not 0 <= p.start_step < p.end_step <= r.total_steps:
         raise RolloutConfigError(f"perturbation window [{p.start_step}, {p.end_step}) must lie inside [0, {r.total_steps}]")
     if r.trajectory not in TRAJECTORY_SCOPES:
         raise RolloutConfigError(f"rollout.trajectory must be one of {TRAJECTORY_SCOPES}, got {r.trajectory!r}")
@@ -84,7 +84,7 @@ def simulate(
     backend: str = "libsumo",
 ) -> Recording:
     """Run one rollout of ``cfg.rollout.total_steps`` steps and record every step from ``record_from``."""
-    check_rollout(cfg)
+    check_rollout(cfg, perturb)
     get_controller(method)
     ring = cfg.ring
     fleet = make_fleet(ring.n_vehicles, penetration, method)

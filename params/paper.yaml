@@ -96,3 +96,21 @@ config:
     val_fraction: 0.15         # facts §5
     workers: 2
     tsne_per_class: 300        # the original plotted its first 10,000 rows, all one class
+  i24:                         # paper §Data processing; i24_motion.md; facts §7
+    day_file: ""               # path of a real I-24 MOTION day file; empty: the SYNTHETIC stand-in
+    mode: corrected            # corrected | carl_compat (the original notebook's pipeline)
+    speed_limit_mps: 31.29     # 70 mph (facts §7)
+    min_speed_fraction: 0.1    # paper: speed > 10 % of the speed limit
+    max_headway_m: 124.0       # paper: 4 s rule at the speed limit
+    min_follow_s: 5.0          # paper: same leader and lane >= 5 s
+    ego_classes: [0, 1]        # sedan, midsize (facts §7)
+    lane_edges_ft: [12.0, 24.0, 36.0, 48.0, 60.0]   # i24_motion.md §1.3 (VT_tools bands)
+    smoothing_window_s: 1.0    # Savitzky-Golay fit of position (i24_motion.md §5: differences need smoothing)
+    smoothing_order: 3
+    bucket_s: 120.0
+    chunk_documents: 2000
+    synthetic_minutes: 20.0
+    synthetic_seed: 0
+    idm_densities_veh_per_km: [70.0, 90.0, 110.0, 130.0, 150.0]   # paper Fig. 1: [70, 150] veh/km
+    idm_window_steps: [800, 1600]   # facts §7: IDM accelerations for 80 <= t <= 160 s
+    idm_seeds: 4

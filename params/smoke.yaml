@@ -20,3 +20,6 @@ config:
     brake_windows_steps: [[1900, 2000], [2400, 2500]]
     epochs: 3                  # paper: 50
     tsne_per_class: 40
+  i24:
+    synthetic_minutes: 1.0     # paper profile: 20
+    idm_seeds: 1

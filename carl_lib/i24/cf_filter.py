@@ -1,0 +1,191 @@
+"""The car-following filter (paper §Data processing), corrected mode, streaming over a whole day file.
+
+1. Kinematics per document: along-travel position s = direction * x (m), so that speeds are positive in both
+   directions; frames on the native 25 Hz grid; speed and acceleration from a Savitzky-Golay fit (window
+   ``smoothing_window_s``, order ``smoothing_order``) over each gap-free stretch of the track (stretches shorter
+   than the window are dropped); lane from the |y| bands. Written in chunk files, sorted by frame.
+2. Leaders per time bucket: in each (direction, lane, frame), the leader is the nearest vehicle *ahead* (larger
+   s), of any class; space headway = bumper-to-bumper gap (back-centre positions, minus the leader's length).
+3. The paper's criteria: the ego is a car (classes 0, 1) with a leader, speed > 10 % of the limit and headway
+   < 124 m, and keeps the same leader and lane for >= 5 s; runs crossing a bucket edge are carried over.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.dataset as ds
+import pyarrow.parquet as pq
+
+from carl_lib.config import I24Config
+from carl_lib.i24 import FEET_TO_M, FRAME_S
+from carl_lib.i24.reader import iter_chunks
+
+OUTPUT_COLUMNS = ["vehicle_id", "leader_id", "time_s", "ego_speed_mps", "leader_speed_mps", "space_headway_m",
+                  "accel_mps2", "lane", "direction"]
+
+
+def lane_of(y_ft: np.ndarray, edges_ft: tuple[float, ...]) -> np.ndarray:
+    """Lane 1 (leftmost) .. n from |y| bands; -1 outside every band."""
+    lane = np.searchsorted(np.asarray(edges_ft), np.abs(y_ft), side="right")
+    return np.where((lane >= 1) & (lane < len(edges_ft)), lane, -1).astype(np.int8)
+
+
+def kinematics(doc: dict, cfg: I24Config) -> dict | None:
+    """Per-sample frame, s, speed, acceleration and lane of one document (None if no stretch is long enough)."""
+    from scipy.signal import savgol_filter
+
+    t = np.asarray(doc["timestamp"], dtype=float)
+    frame = np.rint(t / FRAME_S).astype(np.int64)
+    s = doc["direction"] * np.asarray(doc["x_position"], dtype=float) * FEET_TO_M
+    window = int(round(cfg.smoothing_window_s / FRAME_S)) | 1  # odd
+    breaks = np.flatnonzero(np.diff(frame) != 1) + 1
+    keep, v, a = [], [], []
+    for seg in np.split(np.arange(len(t)), breaks):
+        if len(seg) < window:
+            continue
+        keep.append(seg)
+        v.append(savgol_filter(s[seg], window, cfg.smoothing_order, deriv=1, delta=FRAME_S))
+        a.append(savgol_filter(s[seg], window, cfg.smoothing_order, deriv=2, delta=FRAME_S))
+    if not keep:
+        return None
+    idx = np.concatenate(keep)
+    return {"frame": frame[idx], "s_m": s[idx], "speed": np.concatenate(v), "accel": np.concatenate(a),
+            "lane": lane_of(np.asarray(doc["y_position"])[idx], cfg.lane_edges_ft)}
+
+
+def stage_points(path: Path, cfg: I24Config, folder: Path, counts: dict) -> list[Path]:
+    """Stage 1: read the day file chunk by chunk and write kinematics chunks (sorted by frame)."""
+    parts = []
+    for k, docs in enumerate(iter_chunks(path, cfg.chunk_documents)):
+        cols: dict[str, list] = {n: [] for n in ("vehicle_id", "frame", "s_m", "speed", "accel", "lane", "direction",
+                                                 "cls", "length_m")}
+        for doc in docs:
+            counts["documents"] += 1
+            counts["points"] += len(doc["timestamp"])
+            kin = kinematics(doc, cfg)
+            if kin is None:
+                continue
+            n = len(kin["frame"])
+            for key in ("frame", "s_m", "speed", "accel", "lane"):
+                cols[key].append(kin[key])
+            cols["vehicle_id"].append(np.full(n, doc["_id"]["$oid"], dtype=object))
+            cols["direction"].append(np.full(n, doc["direction"], dtype=np.int8))
+            cols["cls"].append(np.full(n, doc["coarse_vehicle_class"], dtype=np.int8))
+            cols["length_m"].append(np.full(n, doc["length"] * FEET_TO_M))
+        if not cols["frame"]:
+            continue
+        table = pa.table({k: np.concatenate(v) for k, v in cols.items()})
+        counts["points_with_kinematics"] += table.num_rows
+        table = table.sort_by("frame")
+        part = folder / f"part-{k:05d}.parquet"
+        pq.write_table(table, part, row_group_size=65536)
+        parts.append(part)
+    return parts
+
+
+def match_leaders(points: pa.Table) -> dict[str, np.ndarray]:
+    """Stage 2 on one bucket: the nearest vehicle ahead in the same direction, lane and frame."""
+    p = {name: points.column(name).to_numpy(zero_copy_only=False) for name in points.column_names}
+    in_lane = p["lane"] >= 0
+    p = {k: v[in_lane] for k, v in p.items()}
+    order = np.lexsort((p["s_m"], p["frame"], p["lane"], p["direction"]))
+    p = {k: v[order] for k, v in p.items()}
+    same = np.zeros(len(order), dtype=bool)
+    if len(order) > 1:
+        same[:-1] = (p["frame"][1:] == p["frame"][:-1]) & (p["lane"][1:] == p["lane"][:-1]) & (
+            p["direction"][1:] == p["direction"][:-1])
+    ego = np.flatnonzero(same)
+    lead = ego + 1
+    out = {k: v[ego] for k, v in p.items()}
+    out["leader_id"] = p["vehicle_id"][lead]
+    out["leader_speed"] = p["speed"][lead]
+    out["headway"] = p["s_m"][lead] - p["s_m"][ego] - p["length_m"][lead]
+    out["n_in_lane"] = np.array([len(order)])
+    return out
+
+
+def _runs(vehicle: np.ndarray, frame: np.ndarray, leader: np.ndarray, lane: np.ndarray) -> np.ndarray:
+    """Run index of each row (rows sorted by vehicle, frame): a new run wherever vehicle, leader or lane change or
+    a frame is skipped."""
+    new = np.ones(len(frame), dtype=bool)
+    new[1:] = (vehicle[1:] != vehicle[:-1]) | (leader[1:] != leader[:-1]) | (lane[1:] != lane[:-1]) | (
+        np.diff(frame) != 1)
+    return np.cumsum(new) - 1
+
+
+def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> dict:
+    """Run reader and filter on a day file and write the car-following samples to ``out`` (parquet).
+
+    Returns the counts at each stage.
+    """
+    from tqdm.auto import tqdm
+
+    counts = dict.fromkeys(("documents", "points", "points_with_kinematics", "in_lane", "with_leader",
+                            "ego_car", "above_min_speed", "below_max_headway", "samples"), 0)
+    min_speed = cfg.min_speed_fraction * cfg.speed_limit_mps
+    min_frames = int(round(cfg.min_follow_s / FRAME_S))
+    bucket = int(round(cfg.bucket_s / FRAME_S))
+    out = Path(out)
+    work = Path(tempfile.mkdtemp(prefix=".cf_", dir=out.parent if out.parent.exists() else None))
+    try:
+        parts = stage_points(Path(path), cfg, work, counts)
+        writer = None
+        tmp_out = work / "samples.parquet"
+        schema = pa.schema([("vehicle_id", pa.string()), ("leader_id", pa.string()), ("time_s", pa.float64()),
+                            ("ego_speed_mps", pa.float64()), ("leader_speed_mps", pa.float64()),
+                            ("space_headway_m", pa.float64()), ("accel_mps2", pa.float64()), ("lane", pa.int8()),
+                            ("direction", pa.int8())])
+        writer = pq.ParquetWriter(tmp_out, schema)
+        if parts:
+            dataset = ds.dataset([str(p) for p in parts], format="parquet")
+            frames = dataset.to_table(columns=["frame"]).column("frame")
+            lo, hi = int(pa.compute.min(frames).as_py()), int(pa.compute.max(frames).as_py()) + 1
+            carry = None
+            starts = range(lo, hi, bucket)
+            for start in tqdm(starts, desc="time buckets", disable=not progress):
+                end = start + bucket
+                table = dataset.to_table(filter=(ds.field("frame") >= start) & (ds.field("frame") < end))
+                m = match_leaders(table)
+                counts["in_lane"] += int(m.pop("n_in_lane")[0])
+                counts["with_leader"] += len(m["frame"])
+                keep = np.isin(m["cls"], cfg.ego_classes)
+                counts["ego_car"] += int(keep.sum())
+                keep &= m["speed"] > min_speed
+                counts["above_min_speed"] += int(keep.sum())
+                keep &= m["headway"] < cfg.max_headway_m
+                counts["below_max_headway"] += int(keep.sum())
+                rows = {k: v[keep] for k, v in m.items()}
+                if carry is not None:
+                    rows = {k: np.concatenate([carry[k], rows[k]]) for k in rows}
+                order = np.lexsort((rows["frame"], rows["vehicle_id"]))
+                rows = {k: v[order] for k, v in rows.items()}
+                run = _runs(rows["vehicle_id"], rows["frame"], rows["leader_id"], rows["lane"])
+                last = end - 1 if end < hi else None
+                n_runs = run[-1] + 1 if len(run) else 0
+                run_len = np.bincount(run, minlength=n_runs)
+                run_last = np.full(n_runs, -1, dtype=np.int64)
+                np.maximum.at(run_last, run, rows["frame"])
+                open_run = (run_last == last) if last is not None else np.zeros(n_runs, dtype=bool)
+                done = (~open_run)[run]
+                good = done & (run_len[run] >= min_frames)
+                carry = {k: v[~done] for k, v in rows.items()}
+                if good.any():
+                    g = {k: v[good] for k, v in rows.items()}
+                    counts["samples"] += int(good.sum())
+                    writer.write_table(pa.table({
+                        "vehicle_id": g["vehicle_id"].astype(str), "leader_id": g["leader_id"].astype(str),
+                        "time_s": g["frame"] * FRAME_S, "ego_speed_mps": g["speed"],
+                        "leader_speed_mps": g["leader_speed"], "space_headway_m": g["headway"],
+                        "accel_mps2": g["accel"], "lane": g["lane"], "direction": g["direction"],
+                    }, schema=schema))
+        writer.close()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(tmp_out), out)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return counts

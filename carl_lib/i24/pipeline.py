@@ -1,0 +1,32 @@
+"""One entry point for both filter modes, writing the same parquet schema."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from carl_lib.config import I24Config
+from carl_lib.i24.carl_compat import compat_filter
+from carl_lib.i24.cf_filter import filter_day
+
+MODES = ("corrected", "carl_compat")
+
+
+def run_filter(day_file: Path, out: Path, cfg: I24Config, mode: str | None = None, progress: bool = False) -> dict:
+    """Filter ``day_file`` into ``out`` with the corrected or the carl_compat pipeline; returns stage counts."""
+    mode = mode or cfg.mode
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if not Path(day_file).is_file():
+        raise FileNotFoundError(f"no day file at {day_file}")
+    if mode == "corrected":
+        return filter_day(day_file, out, cfg, progress=progress)
+    frame, counts = compat_filter(day_file)
+    from carl_lib.artifacts import write_bytes_atomic
+
+    sink = pa.BufferOutputStream()
+    pq.write_table(pa.Table.from_pandas(frame, preserve_index=False), sink)
+    write_bytes_atomic(Path(out), sink.getvalue().to_pybytes())
+    return counts

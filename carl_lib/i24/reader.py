@@ -1,0 +1,120 @@
+"""Streaming reader of I-24 MOTION day files (a JSON array of trajectory documents).
+
+Documents are parsed one at a time with ijson's C backend, validated against the schema, and flattened into
+point chunks (one row per vehicle per sample), so memory stays constant in the file size. A malformed document
+or a truncated file raises :class:`I24FormatError` with the document index and byte offset; chunks written
+before that stay on disk.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+REQUIRED = {
+    "_id": dict, "timestamp": list, "x_position": list, "y_position": list, "direction": int,
+    "coarse_vehicle_class": int, "length": (int, float), "width": (int, float), "height": (int, float),
+    "first_timestamp": (int, float), "last_timestamp": (int, float),
+}
+
+
+class I24FormatError(ValueError):
+    """A document or the file is not valid I-24 MOTION data; says where and why."""
+
+    def __init__(self, reason: str, document: int, offset: int | None) -> None:
+        where = f"document {document}" + (f" (near byte {offset})" if offset is not None else "")
+        super().__init__(f"{where}: {reason}")
+        self.document, self.offset, self.reason = document, offset, reason
+
+
+def validate(doc: Any) -> str | None:
+    """Why ``doc`` is not a valid trajectory document, or None if it is."""
+    if not isinstance(doc, dict):
+        return f"expected a trajectory object, got {type(doc).__name__}"
+    for key, kind in REQUIRED.items():
+        if key not in doc:
+            return f"missing field {key!r}"
+        if not isinstance(doc[key], kind) or isinstance(doc[key], bool):
+            return f"field {key!r} has type {type(doc[key]).__name__}"
+    if not isinstance(doc["_id"].get("$oid"), str):
+        return "field '_id' has no '$oid' string"
+    n = len(doc["timestamp"])
+    if n == 0:
+        return "empty trajectory"
+    if len(doc["x_position"]) != n or len(doc["y_position"]) != n:
+        return f"timestamp, x_position and y_position differ in length ({n}, {len(doc['x_position'])}, {len(doc['y_position'])})"
+    if doc["direction"] not in (-1, 1):
+        return f"direction must be -1 or 1, got {doc['direction']}"
+    t = np.asarray(doc["timestamp"], dtype=float)
+    if not np.all(np.diff(t) > 0):
+        return "timestamps are not strictly increasing"
+    if not (np.isfinite(t).all() and np.isfinite(doc["x_position"]).all() and np.isfinite(doc["y_position"]).all()):
+        return "non-finite sample"
+    return None
+
+
+def iter_documents(path: Path) -> Iterator[dict]:
+    """Validated trajectory documents of ``path``, one at a time."""
+    import ijson
+
+    with open(path, "rb") as f:
+        index = 0
+        try:
+            for doc in ijson.items(f, "item", use_float=True):
+                reason = validate(doc)
+                if reason:
+                    raise I24FormatError(reason, index, f.tell())
+                yield doc
+                index += 1
+        except ijson.common.IncompleteJSONError as err:
+            raise I24FormatError(f"truncated or malformed JSON ({err})", index, f.tell()) from None
+        except ijson.common.JSONError as err:
+            raise I24FormatError(f"malformed JSON ({err})", index, f.tell()) from None
+
+
+@dataclass
+class PointChunk:
+    """Flattened samples of several documents; positions still in feet, as in the file."""
+
+    vehicle_id: np.ndarray
+    timestamp: np.ndarray
+    x_ft: np.ndarray
+    y_ft: np.ndarray
+    direction: np.ndarray
+    vehicle_class: np.ndarray
+    length_ft: np.ndarray
+    n_documents: int
+
+    def __len__(self) -> int:
+        return len(self.timestamp)
+
+
+def flatten(docs: list[dict]) -> PointChunk:
+    """One row per sample of every document."""
+    sizes = [len(d["timestamp"]) for d in docs]
+    rep = lambda values, dtype: np.repeat(np.asarray(values, dtype=dtype), sizes)  # noqa: E731
+    return PointChunk(
+        vehicle_id=rep([d["_id"]["$oid"] for d in docs], object),
+        timestamp=np.concatenate([np.asarray(d["timestamp"], float) for d in docs]),
+        x_ft=np.concatenate([np.asarray(d["x_position"], float) for d in docs]),
+        y_ft=np.concatenate([np.asarray(d["y_position"], float) for d in docs]),
+        direction=rep([d["direction"] for d in docs], np.int8),
+        vehicle_class=rep([d["coarse_vehicle_class"] for d in docs], np.int8),
+        length_ft=rep([d["length"] for d in docs], float),
+        n_documents=len(docs),
+    )
+
+
+def iter_chunks(path: Path, chunk_documents: int = 2000) -> Iterator[list[dict]]:
+    """Lists of up to ``chunk_documents`` validated documents."""
+    batch: list[dict] = []
+    for doc in iter_documents(path):
+        batch.append(doc)
+        if len(batch) == chunk_documents:
+            yield batch
+            batch = []
+    if batch:
+        yield batch
