@@ -19,7 +19,12 @@ def _rollout(args: argparse.Namespace) -> int:
     from carl_lib.config import load_profile
     from carl_lib.grid import Task, grid_tasks, load_metrics, parse_seeds, run_grid
 
-    cfg = load_profile(args.profile)
+    from carl_lib.hybrid import with_hybrid_perturbations
+
+    cfg, note = with_hybrid_perturbations(load_profile(args.profile), args.profile)
+    if note["bc_model"] is None:
+        print("note: no behavioural-cloning model for this profile (notebook 03): perturbed HVs at close headway "
+              "use the sampled intensity")
     seeds = parse_seeds(args.seeds) if args.seeds else list(range(cfg.rollout.n_seeds))
     penetrations = [args.penetration] if args.penetration is not None else list(cfg.rollout.penetrations)
     tasks = grid_tasks(args.method or cfg.rollout.methods, penetrations, seeds)
@@ -56,7 +61,7 @@ def _filter(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from carl_lib.bench import main as bench_main
 
-    return bench_main(args.steps, args.profile, args.grid_seeds)
+    return bench_main(args.steps, args.profile, args.grid_seeds, args.i24_mb)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -95,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     be.add_argument("--steps", type=int, default=3000)
     be.add_argument("--profile", default="paper")
     be.add_argument("--grid-seeds", type=int, default=1, help="seeds of the timed classical grid (0: skip it)")
+    be.add_argument("--i24-mb", type=float, default=1024.0, help="size of the I-24 benchmark file (0: skip it)")
     be.set_defaults(func=_bench)
 
     args = parser.parse_args(argv)

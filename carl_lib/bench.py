@@ -3,6 +3,7 @@
 1. The 22-vehicle Python-controlled ring loop through libsumo against the same loop through TraCI.
 2. That libsumo loop's cost per step against SUMO stepping the same ring on its own (no Python control).
 3. The classical Table II grid of the paper profile: wall time and simulated steps per second.
+4. The I-24 reader and car-following filter on a generated day file of 1 GB: MB/s, documents/s, peak memory.
 """
 
 from __future__ import annotations
@@ -58,7 +59,21 @@ def grid_timing(cfg: Config, n_seeds: int) -> dict:
     return timing
 
 
-def main(steps: int = 3000, profile: str = "paper", grid_seeds: int = 1) -> int:
+def i24_timing(target_mb: float) -> None:
+    """Reader + filter on a generated stand-in day of ``target_mb``: MB/s, documents/s, peak memory."""
+    from carl_lib.i24.bench import measure, tiled_day
+
+    with tempfile.TemporaryDirectory(prefix="carl_i24_bench_") as tmp:
+        day = Path(tmp) / "day.json"
+        info = tiled_day(day, target_mb)
+        r = measure(day, Path(tmp) / "samples.parquet")
+    mb = info["bytes"] / 1e6
+    print(f"I-24 reader + filter on a {mb:.0f} MB stand-in day ({info['documents']} documents, {r['points']} points): "
+          f"{r['seconds']:.0f} s, {mb / r['seconds']:.1f} MB/s (goal >= 30), {info['documents'] / r['seconds']:.0f} "
+          f"documents/s, peak memory {r['peak_rss_mb']:.0f} MB (goal < 2048), {r['samples']} samples")
+
+
+def main(steps: int = 3000, profile: str = "paper", grid_seeds: int = 1, i24_mb: float = 1024.0) -> int:
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
     cfg = load_profile(profile)
     # interleaved repeats, best of three: the machine's noise only ever adds time
@@ -76,4 +91,6 @@ def main(steps: int = 3000, profile: str = "paper", grid_seeds: int = 1) -> int:
         print(f"classical grid, {t['n_rollouts']} rollouts of {cfg.rollout.total_steps} steps ({grid_seeds} seed): "
               f"{t['wall_s']:.0f} s wall on {t['workers']} workers, {t['steps_per_s']:.0f} simulated steps/s; "
               f"{cfg.rollout.n_seeds} seeds take about {full / 60:.1f} min (goal: <= 15 min)")
+    if i24_mb:
+        i24_timing(i24_mb)
     return 0

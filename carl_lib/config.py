@@ -160,6 +160,8 @@ class PerturbationConfig:
     """Intensities with a smaller magnitude are redrawn (original: 1.0)."""
     close_headway_m: float = 5.0
     """At or below this gap a perturbed HV takes the behavioural-cloning model's acceleration."""
+    bc_model_path: str = ""
+    """The behavioural-cloning model (notebook 03); empty: none, the sampled intensity applies at every gap."""
     tau_min_s: float = 0.1
     """Shortest perturbation duration."""
     tau_max_s: float = 2.5
@@ -170,6 +172,34 @@ class PerturbationConfig:
     """First step of the perturbation window."""
     end_step: int = 11600
     """Step after the last one of the perturbation window."""
+
+
+@dataclass(frozen=True)
+class ImitationConfig:
+    """The behavioural-cloning model (notebook 03) and the perturbation statistics (notebook 04)."""
+
+    training_headway_m: float = 10.0
+    """The deployed model trains on samples with space headway up to this (the original: 10 m)."""
+    deployed: str = "close"
+    """Which model the ring uses: "close" (headway <= training_headway_m) or "all" headways."""
+    target_clip_mps2: float = 10.0
+    """Training targets are clipped to +-this (facts §6)."""
+    epochs: int = 400
+    learning_rate: float = 1e-3
+    weight_decay: float = 1e-5
+    batch_size: int = 128
+    dropout: float = 0.1
+    val_fraction: float = 0.15
+    max_training_samples: int = 200000
+    """A seeded random subset of at most this many samples trains each model."""
+    event_threshold_mps2: float = 0.5
+    """Acceleration events: |a| at least this."""
+    event_merge_gap_s: float = 0.2
+    """Same-sign events this close are one event."""
+    event_min_following_s: float = 60.0
+    """Vehicles followed for less than this do not enter the frequency statistics."""
+    quantiles: tuple[float, float] = (0.05, 0.95)
+    """tau_min, tau_max and the frequency range are these quantiles of the observed values."""
 
 
 @dataclass(frozen=True)
@@ -276,7 +306,8 @@ class I24Config:
     smoothing_order: int = 3
     bucket_s: float = 120.0
     """The day is matched in time buckets of this length, so memory does not grow with the file."""
-    chunk_documents: int = 2000
+    chunk_points: int = 2_000_000
+    """Points per scratch chunk of the first stage (memory is about 80 bytes a point)."""
     synthetic_minutes: float = 10.0
     """Length of the synthetic stand-in day."""
     synthetic_seed: int = 0
@@ -306,6 +337,7 @@ class Config:
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     congestion: CongestionConfig = field(default_factory=CongestionConfig)
     i24: I24Config = field(default_factory=I24Config)
+    imitation: ImitationConfig = field(default_factory=ImitationConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (tuples as lists), the inverse of :func:`from_dict`."""

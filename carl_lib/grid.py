@@ -1,7 +1,8 @@
 """The rollout grid: methods x penetrations x seeds, in parallel worker processes, resumable.
 
 Each rollout lands in ``<out>/<method>/p<percent>/seed_<k>/`` by one directory rename once it is complete, so a
-grid that was interrupted resumes by skipping the rollouts whose ``metrics.json`` exists.
+grid that was interrupted resumes by skipping the rollouts whose ``metrics.json`` exists and was made with the
+same parameters (a rollout made with other parameters is redone).
 """
 
 from __future__ import annotations
@@ -63,8 +64,12 @@ def grid_tasks(methods: Iterable[str], penetrations: Iterable[float], seeds: Ite
     return tasks
 
 
-def is_done(task: Task, out: Path) -> bool:
-    return (task.folder(out) / "metrics.json").is_file()
+def is_done(task: Task, out: Path, parameters: dict | None = None) -> bool:
+    """The rollout exists, and was made with ``parameters`` when they are given (else it is redone)."""
+    path = task.folder(out) / "metrics.json"
+    if not path.is_file():
+        return False
+    return parameters is None or json.loads(path.read_text()).get("parameters") == parameters
 
 
 def _run_task(cfg_dict: dict, task: Task, out: str) -> tuple[Task, float]:
@@ -96,7 +101,8 @@ def run_grid(cfg: Config, tasks: list[Task], out: Path, workers: int | None = No
     Returns timing: wall seconds, rollouts run and skipped, simulated steps per second of wall time.
     """
     check_writable(out)
-    todo = [t for t in tasks if not is_done(t, out)]
+    params = json.loads(json.dumps(cfg.to_dict()))  # as metrics.json stores them
+    todo = [t for t in tasks if not is_done(t, out, params)]
     workers = max(1, min(workers or cfg.rollout.workers, len(todo) or 1))
     start = time.perf_counter()
     durations = []

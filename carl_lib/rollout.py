@@ -86,6 +86,10 @@ def simulate(
     """Run one rollout of ``cfg.rollout.total_steps`` steps and record every step from ``record_from``."""
     check_rollout(cfg, perturb)
     get_controller(method)
+    if bc_model is None and perturb and cfg.perturbation.bc_model_path:
+        from carl_lib.imitation import BCModel
+
+        bc_model = BCModel.load(Path(cfg.perturbation.bc_model_path))
     ring = cfg.ring
     fleet = make_fleet(ring.n_vehicles, penetration, method)
     noise_rng, schedule_rng = rollout_rngs(cfg, seed)

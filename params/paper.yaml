@@ -56,6 +56,7 @@ config:
     intensity_range_mps2: [-3.0, 3.0]   # paper; the original used |a| in [1, 3] (classic) or [-3, -1] (RL)
     intensity_min_abs_mps2: 0.0         # the original: 1.0 (facts §3)
     close_headway_m: 5.0       # paper: BC model at headway <= 5 m, sampling above
+    bc_model_path: ""          # set by notebook 07 from notebook 03's artifact when it exists
     tau_min_s: 0.1             # facts §3 (notebook 04 derives them from data)
     tau_max_s: 2.5             # facts §3
     duration_mode_trend: negative       # paper: higher intensity, shorter mode; the original: "positive"
@@ -108,9 +109,24 @@ config:
     smoothing_window_s: 1.0    # Savitzky-Golay fit of position (i24_motion.md §5: differences need smoothing)
     smoothing_order: 3
     bucket_s: 120.0
-    chunk_documents: 2000
+    chunk_points: 2000000
     synthetic_minutes: 20.0
     synthetic_seed: 0
     idm_densities_veh_per_km: [70.0, 90.0, 110.0, 130.0, 150.0]   # paper Fig. 1: [70, 150] veh/km
     idm_window_steps: [800, 1600]   # facts §7: IDM accelerations for 80 <= t <= 160 s
     idm_seeds: 4
+  imitation:                   # paper §Perturbations via imitation learning and sampling; facts §6
+    training_headway_m: 10.0   # facts §6: the original kept headway <= 10 m
+    deployed: close            # close | all
+    target_clip_mps2: 10.0     # facts §6
+    epochs: 400                # facts §6
+    learning_rate: 0.001       # facts §6
+    weight_decay: 0.00001      # facts §6
+    batch_size: 128            # facts §6
+    dropout: 0.1               # facts §6
+    val_fraction: 0.15         # facts §6
+    max_training_samples: 200000
+    event_threshold_mps2: 0.5  # ours: the paper does not define its acceleration events
+    event_merge_gap_s: 0.2
+    event_min_following_s: 60.0
+    quantiles: [0.05, 0.95]    # ours: "minimum and maximum observed", made robust to single outliers

@@ -23,3 +23,7 @@ config:
   i24:
     synthetic_minutes: 1.0     # paper profile: 20
     idm_seeds: 1
+  imitation:
+    epochs: 5                  # paper: 400
+    max_training_samples: 20000
+    event_min_following_s: 10.0  # the smoke day is one minute long (paper: 60)

@@ -10,12 +10,24 @@ from carl_lib.notebooks import discover, run_notebooks
 pytestmark = pytest.mark.notebook
 
 
-@pytest.mark.parametrize("notebook", [p.stem for p in discover()])
-def test_notebook_runs_with_smoke_profile(notebook, tmp_path, monkeypatch):
-    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path))
+NOTEBOOKS = [p.stem for p in discover()]
+
+
+@pytest.fixture(scope="session")
+def artifact_root(tmp_path_factory):
+    return tmp_path_factory.mktemp("artifacts")
+
+
+@pytest.mark.parametrize("notebook", NOTEBOOKS)
+def test_notebook_runs_with_smoke_profile(notebook, artifact_root, monkeypatch):
+    monkeypatch.setenv("CARL_ARTIFACTS", str(artifact_root))
+    # later notebooks read earlier ones' artifacts: run whatever comes before and has not run yet
+    for earlier in NOTEBOOKS[: NOTEBOOKS.index(notebook)]:
+        if not (artifact_root / "smoke" / earlier / "summary.json").exists():
+            run_notebooks("smoke", [earlier], progress=False)
     (run,) = run_notebooks("smoke", [notebook], progress=False)
-    summary = json.loads((tmp_path / "smoke" / notebook / "summary.json").read_text())
-    meta = json.loads((tmp_path / "smoke" / notebook / "meta.json").read_text())
+    summary = json.loads((artifact_root / "smoke" / notebook / "summary.json").read_text())
+    meta = json.loads((artifact_root / "smoke" / notebook / "meta.json").read_text())
     assert summary and meta["parameters"]
     executed = nbformat.read(run.output, as_version=4)
     assert all(c.get("execution_count") for c in executed.cells if c.cell_type == "code")

@@ -73,13 +73,31 @@ def test_bc_model_is_called_exactly_at_close_headway(tiny):
         calls.append(gap.copy())
         return np.full(len(gap), -0.5)
 
-    cfg = tiny.replace(perturbation={"close_headway_m": 6.0})
-    rec = simulate(cfg, "idm", 0.0, 2, bc_model=model)
+    rec = simulate(tiny, "idm", 0.0, 2, bc_model=model)
     seen = np.concatenate(calls) if calls else np.zeros(0)
-    # every call is at gap <= threshold, and every perturbed step at such a gap was a call
-    assert len(seen) and (seen <= 6.0).all()
-    expected = int((rec.perturbed & (rec.gap <= 6.0)).sum())
+    # every call is at gap <= 5 m, and every perturbed step at such a gap was a call
+    assert len(seen) and (seen <= 5.0).all()
+    expected = int((rec.perturbed & (rec.gap <= 5.0)).sum())
     assert rec.bc_calls == len(seen) == expected
+
+
+def test_hybrid_perturbations_come_from_the_notebook_artifacts(tiny, tmp_path, monkeypatch):
+    from carl_lib.artifacts import write_json
+    from carl_lib.hybrid import bc_model_file, perturbation_model_file, with_hybrid_perturbations
+    from carl_lib.imitation import BCModel
+
+    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path))
+    cfg, note = with_hybrid_perturbations(tiny, "smoke")
+    assert cfg == tiny and note == {"bc_model": None, "perturbation_model": None}
+    brake = BCModel([np.zeros((3, 1))], [np.array([-0.7])], np.zeros(3), np.ones(3), {})
+    brake.save(bc_model_file("smoke"))
+    write_json(perturbation_model_file("smoke"), {"tau_min_s": 0.2, "tau_max_s": 1.5, "frequency_min_per_6min": 12.4,
+                                                  "frequency_max_per_6min": 27.6})
+    cfg, note = with_hybrid_perturbations(tiny, "smoke")
+    assert cfg.perturbation.bc_model_path == str(bc_model_file("smoke"))
+    assert (cfg.perturbation.tau_min_s, cfg.perturbation.tau_max_s, cfg.perturbation.frequency_range) == (0.2, 1.5, (12, 28))
+    rec = simulate(cfg, "idm", 0.0, 2)
+    assert rec.info["bc_model"] and rec.bc_calls > 0
 
 
 def test_interrupted_grid_resumes_without_redoing(tiny, tmp_path):
@@ -91,6 +109,8 @@ def test_interrupted_grid_resumes_without_redoing(tiny, tmp_path):
     second = run_grid(tiny, tasks, tmp_path, workers=1, progress=False)
     assert (first["rollouts_run"], second["rollouts_run"], second["rollouts_skipped"]) == (3, 1, 3)
     assert (tasks[0].folder(tmp_path) / "metrics.json").stat().st_mtime_ns == stamp
+    changed = tiny.replace(perturbation={"tau_max_s": 2.0})  # other parameters: nothing may be reused
+    assert run_grid(changed, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 4
 
 
 def test_bad_input_gives_clear_errors(tmp_path):

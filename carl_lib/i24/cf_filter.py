@@ -23,7 +23,7 @@ import pyarrow.parquet as pq
 
 from carl_lib.config import I24Config
 from carl_lib.i24 import FEET_TO_M, FRAME_S
-from carl_lib.i24.reader import iter_chunks
+from carl_lib.i24.reader import I24FormatError, iter_documents
 
 OUTPUT_COLUMNS = ["vehicle_id", "leader_id", "time_s", "ego_speed_mps", "leader_speed_mps", "space_headway_m",
                   "accel_mps2", "lane", "direction"]
@@ -35,22 +35,35 @@ def lane_of(y_ft: np.ndarray, edges_ft: tuple[float, ...]) -> np.ndarray:
     return np.where((lane >= 1) & (lane < len(edges_ft)), lane, -1).astype(np.int8)
 
 
-def kinematics(doc: dict, cfg: I24Config) -> dict | None:
-    """Per-sample frame, s, speed, acceleration and lane of one document (None if no stretch is long enough)."""
-    from scipy.signal import savgol_filter
+def savgol_kernels(cfg: I24Config) -> tuple[np.ndarray, np.ndarray, int]:
+    """Savitzky-Golay convolution kernels for the first and second derivative, and the window length."""
+    from scipy.signal import savgol_coeffs
 
+    window = int(round(cfg.smoothing_window_s / FRAME_S)) | 1  # odd
+    d1 = savgol_coeffs(window, cfg.smoothing_order, deriv=1, delta=FRAME_S, use="conv")
+    d2 = savgol_coeffs(window, cfg.smoothing_order, deriv=2, delta=FRAME_S, use="conv")
+    return d1, d2, window
+
+
+def kinematics(doc: dict, cfg: I24Config, kernels: tuple | None = None) -> dict | None:
+    """Per-sample frame, s, speed, acceleration and lane of one document (None if no stretch is long enough).
+
+    Derivatives come from centred Savitzky-Golay windows only: the half window at each end of a gap-free stretch
+    is dropped rather than extrapolated.
+    """
+    d1, d2, window = kernels or savgol_kernels(cfg)
     t = np.asarray(doc["timestamp"], dtype=float)
     frame = np.rint(t / FRAME_S).astype(np.int64)
     s = doc["direction"] * np.asarray(doc["x_position"], dtype=float) * FEET_TO_M
-    window = int(round(cfg.smoothing_window_s / FRAME_S)) | 1  # odd
+    half = window // 2
     breaks = np.flatnonzero(np.diff(frame) != 1) + 1
     keep, v, a = [], [], []
     for seg in np.split(np.arange(len(t)), breaks):
         if len(seg) < window:
             continue
-        keep.append(seg)
-        v.append(savgol_filter(s[seg], window, cfg.smoothing_order, deriv=1, delta=FRAME_S))
-        a.append(savgol_filter(s[seg], window, cfg.smoothing_order, deriv=2, delta=FRAME_S))
+        keep.append(seg[half:-half])
+        v.append(np.convolve(s[seg], d1, mode="valid"))
+        a.append(np.convolve(s[seg], d2, mode="valid"))
     if not keep:
         return None
     idx = np.concatenate(keep)
@@ -58,39 +71,56 @@ def kinematics(doc: dict, cfg: I24Config) -> dict | None:
             "lane": lane_of(np.asarray(doc["y_position"])[idx], cfg.lane_edges_ft)}
 
 
-def stage_points(path: Path, cfg: I24Config, folder: Path, counts: dict) -> list[Path]:
-    """Stage 1: read the day file chunk by chunk and write kinematics chunks (sorted by frame)."""
-    parts = []
-    for k, docs in enumerate(iter_chunks(path, cfg.chunk_documents)):
-        cols: dict[str, list] = {n: [] for n in ("vehicle_id", "frame", "s_m", "speed", "accel", "lane", "direction",
-                                                 "cls", "length_m")}
-        for doc in docs:
-            counts["documents"] += 1
-            counts["points"] += len(doc["timestamp"])
-            kin = kinematics(doc, cfg)
-            if kin is None:
-                continue
-            n = len(kin["frame"])
-            for key in ("frame", "s_m", "speed", "accel", "lane"):
-                cols[key].append(kin[key])
-            cols["vehicle_id"].append(np.full(n, doc["_id"]["$oid"], dtype=object))
-            cols["direction"].append(np.full(n, doc["direction"], dtype=np.int8))
-            cols["cls"].append(np.full(n, doc["coarse_vehicle_class"], dtype=np.int8))
-            cols["length_m"].append(np.full(n, doc["length"] * FEET_TO_M))
-        if not cols["frame"]:
+def stage_points(path: Path, cfg: I24Config, folder: Path, counts: dict, ids: list[str]) -> list[Path]:
+    """Stage 1: stream the day file and write kinematics chunks of about ``chunk_points`` rows, sorted by frame.
+
+    Each document is reduced to arrays as soon as it is parsed, so memory holds one chunk of arrays, not of
+    parsed documents. Vehicles are numbered in file order (``ids`` receives their ObjectIds), so that matching
+    sorts integers.
+    """
+    kernels = savgol_kernels(cfg)
+    parts: list[Path] = []
+    names = ("vehicle", "frame", "s_m", "speed", "accel", "lane", "direction", "cls", "length_m")
+    cols: dict[str, list] = {n: [] for n in names}
+    pending = 0
+
+    def flush() -> None:
+        nonlocal cols, pending
+        if pending:
+            table = pa.table({k: np.concatenate(v) for k, v in cols.items()}).sort_by("frame")
+            part = folder / f"part-{len(parts):05d}.parquet"
+            pq.write_table(table, part, row_group_size=65536, compression="none")  # scratch: speed over size
+            parts.append(part)
+            counts["frame_min"] = min(counts.get("frame_min", np.inf), int(table.column("frame")[0].as_py()))
+            counts["frame_max"] = max(counts.get("frame_max", -np.inf), int(table.column("frame")[-1].as_py()))
+        cols, pending = {n: [] for n in names}, 0
+
+    for doc in iter_documents(path):
+        number = len(ids)
+        ids.append(doc["_id"]["$oid"])
+        counts["documents"] += 1
+        counts["points"] += len(doc["timestamp"])
+        kin = kinematics(doc, cfg, kernels)
+        if kin is None:
             continue
-        table = pa.table({k: np.concatenate(v) for k, v in cols.items()})
-        counts["points_with_kinematics"] += table.num_rows
-        table = table.sort_by("frame")
-        part = folder / f"part-{k:05d}.parquet"
-        pq.write_table(table, part, row_group_size=65536)
-        parts.append(part)
+        n = len(kin["frame"])
+        for key in ("frame", "s_m", "speed", "accel", "lane"):
+            cols[key].append(kin[key])
+        cols["vehicle"].append(np.full(n, number, dtype=np.int32))
+        cols["direction"].append(np.full(n, doc["direction"], dtype=np.int8))
+        cols["cls"].append(np.full(n, doc["coarse_vehicle_class"], dtype=np.int8))
+        cols["length_m"].append(np.full(n, doc["length"] * FEET_TO_M))
+        counts["points_with_kinematics"] += n
+        pending += n
+        if pending >= cfg.chunk_points:
+            flush()
+    flush()
     return parts
 
 
 def match_leaders(points: pa.Table) -> dict[str, np.ndarray]:
     """Stage 2 on one bucket: the nearest vehicle ahead in the same direction, lane and frame."""
-    p = {name: points.column(name).to_numpy(zero_copy_only=False) for name in points.column_names}
+    p = {name: points.column(name).to_numpy() for name in points.column_names}
     in_lane = p["lane"] >= 0
     p = {k: v[in_lane] for k, v in p.items()}
     order = np.lexsort((p["s_m"], p["frame"], p["lane"], p["direction"]))
@@ -102,7 +132,7 @@ def match_leaders(points: pa.Table) -> dict[str, np.ndarray]:
     ego = np.flatnonzero(same)
     lead = ego + 1
     out = {k: v[ego] for k, v in p.items()}
-    out["leader_id"] = p["vehicle_id"][lead]
+    out["leader"] = p["vehicle"][lead]
     out["leader_speed"] = p["speed"][lead]
     out["headway"] = p["s_m"][lead] - p["s_m"][ego] - p["length_m"][lead]
     out["n_in_lane"] = np.array([len(order)])
@@ -133,7 +163,16 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
     out = Path(out)
     work = Path(tempfile.mkdtemp(prefix=".cf_", dir=out.parent if out.parent.exists() else None))
     try:
-        parts = stage_points(Path(path), cfg, work, counts)
+        ids: list[str] = []
+        try:
+            parts = stage_points(Path(path), cfg, work, counts, ids)
+        except I24FormatError as err:
+            kept = out.with_name(out.name + ".partial")
+            shutil.rmtree(kept, ignore_errors=True)
+            shutil.move(str(work), kept)
+            raise I24FormatError(f"{err.reason}; the chunks read before it are kept in {kept}", err.document,
+                                 err.offset) from None
+        id_array = np.array(ids, dtype=object)
         writer = None
         tmp_out = work / "samples.parquet"
         schema = pa.schema([("vehicle_id", pa.string()), ("leader_id", pa.string()), ("time_s", pa.float64()),
@@ -143,8 +182,7 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
         writer = pq.ParquetWriter(tmp_out, schema)
         if parts:
             dataset = ds.dataset([str(p) for p in parts], format="parquet")
-            frames = dataset.to_table(columns=["frame"]).column("frame")
-            lo, hi = int(pa.compute.min(frames).as_py()), int(pa.compute.max(frames).as_py()) + 1
+            lo, hi = counts.pop("frame_min"), counts.pop("frame_max") + 1
             carry = None
             starts = range(lo, hi, bucket)
             for start in tqdm(starts, desc="time buckets", disable=not progress):
@@ -162,9 +200,9 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
                 rows = {k: v[keep] for k, v in m.items()}
                 if carry is not None:
                     rows = {k: np.concatenate([carry[k], rows[k]]) for k in rows}
-                order = np.lexsort((rows["frame"], rows["vehicle_id"]))
+                order = np.lexsort((rows["frame"], rows["vehicle"]))
                 rows = {k: v[order] for k, v in rows.items()}
-                run = _runs(rows["vehicle_id"], rows["frame"], rows["leader_id"], rows["lane"])
+                run = _runs(rows["vehicle"], rows["frame"], rows["leader"], rows["lane"])
                 last = end - 1 if end < hi else None
                 n_runs = run[-1] + 1 if len(run) else 0
                 run_len = np.bincount(run, minlength=n_runs)
@@ -178,7 +216,7 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
                     g = {k: v[good] for k, v in rows.items()}
                     counts["samples"] += int(good.sum())
                     writer.write_table(pa.table({
-                        "vehicle_id": g["vehicle_id"].astype(str), "leader_id": g["leader_id"].astype(str),
+                        "vehicle_id": id_array[g["vehicle"]], "leader_id": id_array[g["leader"]],
                         "time_s": g["frame"] * FRAME_S, "ego_speed_mps": g["speed"],
                         "leader_speed_mps": g["leader_speed"], "space_headway_m": g["headway"],
                         "accel_mps2": g["accel"], "lane": g["lane"], "direction": g["direction"],

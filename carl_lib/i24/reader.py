@@ -31,7 +31,7 @@ class I24FormatError(ValueError):
 
 
 def validate(doc: Any) -> str | None:
-    """Why ``doc`` is not a valid trajectory document, or None if it is."""
+    """Why ``doc`` is not a valid trajectory document, or None if it is (its samples then become float arrays)."""
     if not isinstance(doc, dict):
         return f"expected a trajectory object, got {type(doc).__name__}"
     for key, kind in REQUIRED.items():
@@ -48,10 +48,15 @@ def validate(doc: Any) -> str | None:
         return f"timestamp, x_position and y_position differ in length ({n}, {len(doc['x_position'])}, {len(doc['y_position'])})"
     if doc["direction"] not in (-1, 1):
         return f"direction must be -1 or 1, got {doc['direction']}"
-    t = np.asarray(doc["timestamp"], dtype=float)
-    if not np.all(np.diff(t) > 0):
+    try:
+        for key in ("timestamp", "x_position", "y_position"):  # converted once here, used as arrays downstream
+            doc[key] = np.asarray(doc[key], dtype=float)
+    except (TypeError, ValueError):
+        return f"field {key!r} holds something other than numbers"
+    if not np.all(np.diff(doc["timestamp"]) > 0):
         return "timestamps are not strictly increasing"
-    if not (np.isfinite(t).all() and np.isfinite(doc["x_position"]).all() and np.isfinite(doc["y_position"]).all()):
+    if not (np.isfinite(doc["timestamp"]).all() and np.isfinite(doc["x_position"]).all()
+            and np.isfinite(doc["y_position"]).all()):
         return "non-finite sample"
     return None
 
@@ -70,9 +75,13 @@ def iter_documents(path: Path) -> Iterator[dict]:
                 yield doc
                 index += 1
         except ijson.common.IncompleteJSONError as err:
-            raise I24FormatError(f"truncated or malformed JSON ({err})", index, f.tell()) from None
+            raise I24FormatError(f"truncated or malformed JSON ({_one_line(err)})", index, f.tell()) from None
         except ijson.common.JSONError as err:
-            raise I24FormatError(f"malformed JSON ({err})", index, f.tell()) from None
+            raise I24FormatError(f"malformed JSON ({_one_line(err)})", index, f.tell()) from None
+
+
+def _one_line(err: Exception) -> str:
+    return " ".join(str(err).split())
 
 
 @dataclass

@@ -1,0 +1,64 @@
+"""Reader + filter throughput and peak memory on a generated day file of a given size."""
+
+from __future__ import annotations
+
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from carl_lib.i24.reader import iter_documents
+from carl_lib.i24.synthetic import SyntheticDay, write_day
+
+
+def tiled_day(path: Path, target_mb: float, base_minutes: float = 10.0, seed: int = 0) -> dict:
+    """A stand-in day of at least ``target_mb``: one simulated stretch repeated later in time with new ids."""
+    base = path.with_name(path.stem + "_base.json")
+    write_day(base, SyntheticDay(minutes=base_minutes), seed)
+    docs = list(iter_documents(base))
+    period = base_minutes * 60.0 + 60.0
+    written, copies, n_docs = 0, 0, 0
+    with open(path, "w") as f:
+        f.write("[")
+        while written < target_mb * 1e6:
+            for doc in docs:
+                out = dict(doc)
+                shift = copies * period
+                out["_id"] = {"$oid": f"{copies:04x}" + doc["_id"]["$oid"][4:]}
+                out["timestamp"] = [round(t + shift, 7) for t in doc["timestamp"].tolist()]
+                out["x_position"] = doc["x_position"].tolist()
+                out["y_position"] = doc["y_position"].tolist()
+                out["first_timestamp"] = doc["first_timestamp"] + shift
+                out["last_timestamp"] = doc["last_timestamp"] + shift
+                text = ("" if n_docs == 0 else ",\n") + json.dumps(out)
+                f.write(text)
+                written += len(text)
+                n_docs += 1
+            copies += 1
+        f.write("]\n")
+    base.unlink()
+    return {"documents": n_docs, "bytes": path.stat().st_size, "copies": copies}
+
+
+_CHILD = """
+import json, sys, time
+from carl_lib.config import load_profile
+from carl_lib.i24.cf_filter import filter_day
+start = time.perf_counter()
+counts = filter_day(sys.argv[1], sys.argv[2], load_profile("paper").i24, progress=False)
+print(json.dumps({"seconds": time.perf_counter() - start, **counts}))
+"""
+
+
+def measure(day: Path, out: Path) -> dict:
+    """Filter ``day`` in a child process; seconds, counts and the child's peak resident memory (MB)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    start = time.perf_counter()
+    res = subprocess.run([sys.executable, "-c", _CHILD, str(day), str(out)], check=True, capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    result = json.loads(res.stdout.strip().splitlines()[-1])
+    result.update(wall_s=wall, peak_rss_mb=max(peak_kb, before) / 1024)
+    return result

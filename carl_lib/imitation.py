@@ -1,0 +1,134 @@
+"""The behavioural-cloning model of close car-following (paper §Perturbations via imitation learning).
+
+An MLP with exactly 801 parameters, 3 -> 32 -> 16 -> 8 -> 1 with tanh and dropout 0.1 after the first two
+hidden layers (facts §6), mapping (space headway, ego speed, leader speed) to acceleration. The inputs are
+standardised with the training split's mean and std, which are stored with the weights and applied identically
+at inference (the original trained and deployed with different scales; facts §3, §6). Served in numpy as a
+callable with the perturbation hook's signature ``model(gap, speed, leader_speed) -> accel``.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from carl_lib.artifacts import require, write_bytes_atomic
+
+HIDDEN = (32, 16, 8)
+INPUTS = ("space_headway_m", "ego_speed_mps", "leader_speed_mps")
+
+
+@dataclass
+class BCLog:
+    train_loss: list[float] = field(default_factory=list)
+    val_loss: list[float] = field(default_factory=list)
+    best_epoch: int = 0
+    target_variance: float = float("nan")
+    """Variance of the validation targets: the MSE of always predicting their mean."""
+
+
+class BCModel:
+    """Numpy forward pass of the trained network (dropout off), with its stored input standardisation."""
+
+    def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], mean: np.ndarray, std: np.ndarray,
+                 info: dict) -> None:
+        self.weights, self.biases, self.mean, self.std, self.info = weights, biases, mean, std, info
+
+    def normalise(self, X: np.ndarray) -> np.ndarray:
+        return (np.asarray(X, dtype=float) - self.mean) / self.std
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """Accelerations for rows of (space headway, ego speed, leader speed)."""
+        h = self.normalise(np.atleast_2d(X))
+        for W, b in zip(self.weights[:-1], self.biases[:-1]):
+            h = np.tanh(h @ W + b)
+        return (h @ self.weights[-1] + self.biases[-1])[:, 0]
+
+    def __call__(self, gap: np.ndarray, speed: np.ndarray, leader_speed: np.ndarray) -> np.ndarray:
+        return self.predict(np.column_stack([gap, speed, leader_speed]))
+
+    def n_parameters(self) -> int:
+        return int(sum(W.size + b.size for W, b in zip(self.weights, self.biases)))
+
+    def save(self, path: Path) -> Path:
+        buf = io.BytesIO()
+        arrays = {f"W{i}": W for i, W in enumerate(self.weights)} | {f"b{i}": b for i, b in enumerate(self.biases)}
+        np.savez(buf, mean=self.mean, std=self.std, info=np.array(json.dumps(self.info, sort_keys=True)), **arrays)
+        return write_bytes_atomic(Path(path), buf.getvalue())
+
+    @classmethod
+    def load(cls, path: Path) -> "BCModel":
+        with np.load(require(Path(path), "notebook 03_imitation_model")) as data:
+            n = sum(1 for k in data.files if k.startswith("W"))
+            return cls([data[f"W{i}"] for i in range(n)], [data[f"b{i}"] for i in range(n)], data["mean"],
+                       data["std"], json.loads(str(data["info"])))
+
+
+def network(dropout: float = 0.1):
+    """The torch module: 801 parameters."""
+    import torch
+
+    a, b, c = HIDDEN
+    return torch.nn.Sequential(
+        torch.nn.Linear(3, a), torch.nn.Tanh(), torch.nn.Dropout(dropout),
+        torch.nn.Linear(a, b), torch.nn.Tanh(), torch.nn.Dropout(dropout),
+        torch.nn.Linear(b, c), torch.nn.Tanh(),
+        torch.nn.Linear(c, 1),
+    )
+
+
+def split(n: int, val_fraction: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded random train / validation indices."""
+    order = rng.permutation(n)
+    n_val = int(round(val_fraction * n))
+    return np.sort(order[n_val:]), np.sort(order[:n_val])
+
+
+def train_bc(
+    X: np.ndarray, y: np.ndarray, *, epochs: int, seed: int, lr: float = 1e-3, weight_decay: float = 1e-5,
+    batch_size: int = 128, val_fraction: float = 0.15, dropout: float = 0.1, progress: bool = True,
+) -> tuple[BCModel, BCLog]:
+    """MSE training with Adam; keeps the weights of the epoch with the lowest validation loss."""
+    import torch
+    from tqdm.auto import tqdm
+
+    torch.manual_seed(seed)
+    train_idx, val_idx = split(len(y), val_fraction, np.random.default_rng(seed))
+    mean, std = X[train_idx].mean(axis=0), X[train_idx].std(axis=0)
+    std = np.where(std > 1e-9, std, 1.0)
+    to_t = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
+    Xt, yt = to_t((X[train_idx] - mean) / std), to_t(y[train_idx])[:, None]
+    Xv, yv = to_t((X[val_idx] - mean) / std), to_t(y[val_idx])[:, None]
+    model = network(dropout)
+    opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=weight_decay)
+    loss_fn = torch.nn.MSELoss()
+    gen = torch.Generator().manual_seed(seed)
+    log = BCLog(target_variance=float(y[val_idx].var()))
+    best, best_loss = None, float("inf")
+    for epoch in tqdm(range(epochs), desc="BC epochs", disable=not progress):
+        model.train()
+        order = torch.randperm(len(yt), generator=gen)
+        total = 0.0
+        for start in range(0, len(order), batch_size):
+            batch = order[start : start + batch_size]
+            opt.zero_grad()
+            loss = loss_fn(model(Xt[batch]), yt[batch])
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(batch)
+        model.eval()
+        with torch.no_grad():
+            val_loss = float(loss_fn(model(Xv), yv))
+        log.train_loss.append(total / len(yt))
+        log.val_loss.append(val_loss)
+        if val_loss < best_loss:
+            best_loss, log.best_epoch = val_loss, epoch
+            best = [p.detach().numpy().astype(np.float64).copy() for p in model.parameters()]
+    weights = [W.T for W in best[0::2]]
+    info = {"inputs": list(INPUTS), "hidden": list(HIDDEN), "val_mse": best_loss, "best_epoch": log.best_epoch + 1,
+            "target_variance": log.target_variance, "n_train": int(len(train_idx)), "n_val": int(len(val_idx))}
+    return BCModel(weights, list(best[1::2]), mean, std, info), log

@@ -1,0 +1,144 @@
+"""I-24 MOTION: reader on the real fixtures, bad files, the filter on a hand-made scene, the stand-in day."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from carl_lib.config import I24Config
+from carl_lib.i24 import FEET_TO_M
+from carl_lib.i24.cf_filter import filter_day, kinematics
+from carl_lib.i24.pipeline import run_filter
+from carl_lib.i24.reader import I24FormatError, iter_documents, validate
+from carl_lib.i24.synthetic import SyntheticDay, write_day
+
+FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "data" / "i24"
+CFG = I24Config()
+
+
+def fixture(name):
+    path = FIXTURES / name
+    if not path.exists():
+        pytest.skip(f"fixture {path} not present")
+    return path
+
+
+@pytest.mark.parametrize("name, n, speed_range", [
+    ("i24motion_inception_2022-11-22_traj_638bb843.json", 278, (13.0, 17.7)),
+    ("i24motion_2022-11-15_traj_648f27a5.json", 665, (21.1, 29.8)),
+])
+def test_reader_on_the_real_fixtures(name, n, speed_range):
+    (doc,) = list(iter_documents(fixture(name)))
+    assert len(doc["timestamp"]) == n and doc["direction"] == -1
+    assert np.median(np.diff(doc["timestamp"])) == pytest.approx(0.04, abs=1e-4)  # 25 Hz
+    assert doc["x_position"][-1] < doc["x_position"][0]  # westbound moves toward decreasing x
+    kin = kinematics(doc, CFG)
+    lo, hi = speed_range
+    assert kin["speed"].min() > lo - 1.5 and kin["speed"].max() < hi + 1.5  # feet -> m, positive along travel
+    assert np.abs(kin["accel"]).max() < 3.0
+
+
+def docs_file(tmp_path, docs, text=None):
+    path = tmp_path / "day.json"
+    path.write_text(text if text is not None else json.dumps(docs))
+    return path
+
+
+def make_doc(oid, direction, x0_ft, speed_mps, y_ft, seconds=20.0, cls=0, length_ft=15.0, t0=1669118400.0,
+             lane_change=None, lost=None):
+    t = t0 + np.arange(int(seconds / 0.04)) * 0.04
+    x = x0_ft + direction * speed_mps * (t - t0) / FEET_TO_M
+    y = np.full(len(t), y_ft)
+    if lane_change:
+        y[t - t0 >= lane_change[0]] = lane_change[1]
+    keep = np.ones(len(t), dtype=bool)
+    if lost:
+        keep &= ~((t - t0 >= lost[0]) & (t - t0 < lost[1]))
+    t, x, y = t[keep], x[keep], y[keep]
+    return {"_id": {"$oid": oid}, "timestamp": t.tolist(), "x_position": x.tolist(), "y_position": y.tolist(),
+            "direction": direction, "coarse_vehicle_class": cls, "length": length_ft, "width": 6.0, "height": 5.0,
+            "first_timestamp": float(t[0]), "last_timestamp": float(t[-1])}
+
+
+def test_bad_documents_and_truncated_files_say_where_and_why(tmp_path):
+    good = make_doc("a" * 24, -1, 1000.0, 20.0, 30.0, seconds=2)
+    bad = dict(good)
+    bad.pop("direction")
+    with pytest.raises(I24FormatError, match=r"document 1 .*missing field 'direction'"):
+        list(iter_documents(docs_file(tmp_path, [good, bad])))
+    text = json.dumps([good, good, good])
+    with pytest.raises(I24FormatError, match=r"document 2 .*truncated"):
+        list(iter_documents(docs_file(tmp_path, None, text[: len(text) - 200])))
+    assert validate(dict(good, direction=0)) == "direction must be -1 or 1, got 0"
+    assert "differ in length" in validate(dict(good, x_position=[1.0]))
+
+
+def test_chunks_read_before_an_error_are_kept(tmp_path):
+    docs = [make_doc(f"{k:024x}", -1, 1000.0 + 200 * k, 20.0, 30.0, seconds=3) for k in range(4)]
+    text = json.dumps(docs)
+    path = docs_file(tmp_path, None, text[: len(text) - 300])
+    out = tmp_path / "samples.parquet"
+    with pytest.raises(I24FormatError, match=r"document 3 .*kept in .*samples.parquet.partial"):
+        filter_day(path, out, I24Config(chunk_points=1), progress=False)
+    assert len(list((tmp_path / "samples.parquet.partial").glob("part-*.parquet"))) == 3
+    assert not out.exists()
+
+
+def test_filter_finds_the_leader_ahead_in_both_directions(tmp_path):
+    # westbound: B 30 m ahead of A (lower x), C 25 m behind A; A leaves for lane 3 at 10 s; C loses 0.5 s at 8 s
+    A = make_doc("a" * 24, -1, 10000.0, 20.0, 30.0, lane_change=(10.0, 42.0))
+    B = make_doc("b" * 24, -1, 10000.0 - 30 / FEET_TO_M, 20.0, 30.0, length_ft=16.0)
+    C = make_doc("c" * 24, -1, 10000.0 + 25 / FEET_TO_M, 20.0, 30.0, lost=(8.0, 8.5))
+    # eastbound: E 20 m ahead of D (higher x)
+    D = make_doc("d" * 24, 1, 20000.0, 15.0, -30.0)
+    E = make_doc("e" * 24, 1, 20000.0 + 20 / FEET_TO_M, 15.0, -30.0, cls=4, length_ft=60.0)
+    out = tmp_path / "cf.parquet"
+    counts = filter_day(docs_file(tmp_path, [A, B, C, D, E]), out, CFG, progress=False)
+    df = pq.read_table(out).to_pandas()
+    name = {d["_id"]["$oid"]: k for k, d in zip("ABCDE", [A, B, C, D, E])}
+    pairs = {(name[v], name[l]) for v, l in zip(df.vehicle_id, df.leader_id)}
+    assert pairs == {("A", "B"), ("C", "A"), ("C", "B"), ("D", "E")}  # never the vehicle behind
+    assert counts["samples"] == len(df)
+    a = df[df.vehicle_id == A["_id"]["$oid"]]
+    assert a.time_s.max() - A["timestamp"][0] < 10.0  # A has no leader after its lane change
+    np.testing.assert_allclose(a.space_headway_m, 30 - 16 * FEET_TO_M, atol=1e-6)
+    d = df[df.vehicle_id == D["_id"]["$oid"]]
+    np.testing.assert_allclose(d.space_headway_m, 20 - 60 * FEET_TO_M, atol=1e-6)
+    np.testing.assert_allclose(df[df.direction == -1].ego_speed_mps, 20.0, atol=1e-4)  # float time stamps ~1.7e9 s
+    np.testing.assert_allclose(df[df.direction == 1].ego_speed_mps, 15.0, atol=1e-4)
+    np.testing.assert_allclose(df.accel_mps2, 0.0, atol=1e-3)
+    # C behind A: the 0.5 s gap splits its run; the stretch after the gap but before A leaves is < 5 s and dropped
+    c = df[(df.vehicle_id == C["_id"]["$oid"]) & (df.leader_id == A["_id"]["$oid"])]
+    assert (c.time_s - C["timestamp"][0]).max() < 8.0
+
+
+def test_carl_compat_reproduces_the_originals_wrong_side_leader(tmp_path):
+    A = make_doc("a" * 24, -1, 10000.0, 20.0, 30.0)
+    B = make_doc("b" * 24, -1, 10000.0 - 30 / FEET_TO_M, 20.0, 30.0)
+    out = tmp_path / "compat.parquet"
+    run_filter(docs_file(tmp_path, [A, B]), out, CFG, "carl_compat")
+    df = pq.read_table(out).to_pandas()
+    # westbound: the original's "leader" of B is A, which is behind it; speeds come out negative
+    assert set(zip(df.vehicle_id, df.leader_id)) == {(B["_id"]["$oid"], A["_id"]["$oid"])}
+    assert (df.ego_speed_mps < 0).all()
+    steps = np.round(np.diff(np.sort(df.time_s.to_numpy())), 2)
+    assert set(steps) <= {0.08, 0.12}
+
+
+@pytest.mark.sumo
+def test_stand_in_day_is_seeded_and_in_the_schema(tmp_path):
+    day = SyntheticDay(minutes=0.2, warmup_s=30.0, road_length_m=600.0, bottleneck_length_m=100.0, demand_vph=3000)
+    write_day(tmp_path / "a.json", day, 1)
+    write_day(tmp_path / "b.json", day, 1)
+    write_day(tmp_path / "c.json", day, 2)
+    assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
+    assert (tmp_path / "a.json").read_bytes() != (tmp_path / "c.json").read_bytes()
+    docs = list(iter_documents(tmp_path / "a.json"))
+    assert len(docs) > 10 and all(d["synthetic"] for d in docs)
+    assert {d["direction"] for d in docs} == {-1, 1}
+    for d in docs:
+        assert np.allclose(np.diff(d["timestamp"]), 0.04, atol=1e-5)
+        assert np.sign(d["y_position"]).mean() == -d["direction"]  # westbound y > 0
+        assert np.sign(np.diff(d["x_position"])).mean() * d["direction"] > 0.5  # moves in its direction
