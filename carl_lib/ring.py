@@ -105,17 +105,21 @@ class Neighbourhood:
         )
 
 
-def neighbourhood(state: RingState, ring: RingConfig) -> Neighbourhood:
-    """Gaps and neighbour speeds by ring order; the last vehicle's leader is vehicle 0, one lap ahead."""
-    x, v = state.travelled, state.speed
+def neighbourhood(state: RingState, ring: RingConfig, n_rings: int = 1) -> Neighbourhood:
+    """Gaps and neighbour speeds by ring order; the last vehicle's leader is vehicle 0, one lap ahead.
+
+    With ``n_rings`` > 1 the state holds that many rings side by side (ring b: vehicles b N .. b N + N - 1).
+    """
+    x = state.travelled.reshape(n_rings, -1)
+    v = state.speed.reshape(n_rings, -1)
     # slicing instead of np.roll: this runs every step and roll costs more than the rest of it
-    gap = np.concatenate((x[1:], x[:1] + ring.length_m)) - x - ring.vehicle_length_m
+    gap = np.concatenate((x[:, 1:], x[:, :1] + ring.length_m), axis=1) - x - ring.vehicle_length_m
     return Neighbourhood(
-        speed=v,
-        gap=gap,
-        leader_speed=np.concatenate((v[1:], v[:1])),
-        follower_gap=np.concatenate((gap[-1:], gap[:-1])),
-        follower_speed=np.concatenate((v[-1:], v[:-1])),
+        speed=state.speed,
+        gap=gap.ravel(),
+        leader_speed=np.concatenate((v[:, 1:], v[:, :1]), axis=1).ravel(),
+        follower_gap=np.concatenate((gap[:, -1:], gap[:, :-1]), axis=1).ravel(),
+        follower_speed=np.concatenate((v[:, -1:], v[:, :-1]), axis=1).ravel(),
     )
 
 

@@ -104,7 +104,7 @@ def simulate(
     rec = {k: np.zeros(shape) for k in ("travelled", "speed", "gap", "leader_speed", "fuel_mg_per_s")}
     perturbed = np.zeros(shape, dtype=bool)
     collisions = 0
-    with SumoRing(ring, fleet, backend=backend, max_steps=total + 1) as sim:
+    with make_backend(ring, fleet, backend, total + 1) as sim:
         state = sim.reset()
         for step in range(total + 1):
             nb = neighbourhood(state, ring)
@@ -127,6 +127,15 @@ def simulate(
         collisions=collisions, bc_calls=controller.bc_calls,
         info={"bc_model": bc_model is not None, "backend": backend}, **rec,
     )
+
+
+def make_backend(ring, fleet: Fleet, backend: str, max_steps: int):
+    """SUMO through libsumo or TraCI, or the NumPy twin (one ring)."""
+    if backend == "twin":
+        from carl_lib.twin_ring import TwinRing
+
+        return TwinRing(ring)
+    return SumoRing(ring, fleet, backend=backend, max_steps=max_steps)
 
 
 def safety_vehicles(cfg: Config, fleet: Fleet) -> np.ndarray:

@@ -1,0 +1,65 @@
+"""A NumPy twin of the SUMO ring: B independent rings stepped together, for fast training.
+
+It integrates exactly as SUMO does with the suite's settings (Euler: v' = clip(v + a dt, 0, v_max), then
+x' = x + v' dt; exact lap length; leaders by ring order; the same collision rule, a negative gap) and is driven
+by the same :class:`~carl_lib.control.FleetController` and controller functions. With B = 1 and the same seed it
+reproduces a SUMO run to round-off; it has no emission model, so fuel is NaN. All reported evaluation runs in
+SUMO.
+
+The B rings are laid side by side as one fleet of B x N vehicles: ring b holds vehicles b N .. b N + N - 1, so
+the flat arrays go straight into the vectorised controllers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from carl_lib.config import RingConfig
+from carl_lib.ring import Fleet, Neighbourhood, RingState, initial_positions, neighbourhood, next_speed
+
+
+def stack_fleets(fleet: Fleet, n_rings: int) -> Fleet:
+    """B copies of one ring's fleet as a single flat fleet (ids get a ring prefix)."""
+    ids = tuple(f"r{b}_{vid}" for b in range(n_rings) for vid in fleet.ids)
+    return Fleet(ids=ids, is_rv=np.tile(fleet.is_rv, n_rings), method=fleet.method)
+
+
+class TwinRing:
+    """B rings of ``ring.n_vehicles`` each, with the same interface as :class:`~carl_lib.sumo_ring.SumoRing`.
+
+    States are flat arrays of B x N entries; :meth:`neighbourhood` computes gaps within each ring.
+    """
+
+    def __init__(self, ring: RingConfig, n_rings: int = 1) -> None:
+        self.x0 = initial_positions(ring)  # validates the ring
+        self.ring = ring
+        self.n_rings = n_rings
+        self.state: RingState | None = None
+
+    def __enter__(self) -> "TwinRing":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.state = None
+
+    def reset(self) -> RingState:
+        n = self.n_rings * self.ring.n_vehicles
+        self.state = RingState(
+            step=0, travelled=np.tile(self.x0, self.n_rings), speed=np.full(n, self.ring.initial_speed_mps),
+            fuel_mg_per_s=np.full(n, np.nan),
+        )
+        return self.state
+
+    def step(self, accel: np.ndarray) -> RingState:
+        if self.state is None:
+            raise RuntimeError("call reset() before step()")
+        v_next = next_speed(self.state.speed, accel, self.ring)
+        self.state = RingState(step=self.state.step + 1, travelled=self.state.travelled + v_next * self.ring.step_s,
+                               speed=v_next, fuel_mg_per_s=self.state.fuel_mg_per_s)
+        return self.state
+
+    def neighbourhood(self, state: RingState) -> Neighbourhood:
+        return neighbourhood(state, self.ring, self.n_rings)

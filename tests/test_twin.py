@@ -1,0 +1,67 @@
+"""The NumPy twin reproduces the SUMO ring: same seed, same initial state, same noise draws."""
+
+import numpy as np
+import pytest
+
+from carl_lib.config import load_profile
+from carl_lib.controllers import CONTROLLERS, ControllerSpec
+from carl_lib.rollout import simulate
+
+pytestmark = pytest.mark.sumo
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_profile("smoke").replace(
+        ring={"warmup_steps": 1000},
+        perturbation={"start_step": 1500, "end_step": 2500},
+        rollout={"total_steps": 3000, "window_start_step": 1500, "window_end_step": 2500},
+    )
+
+
+def first_divergence(a, b, tol):
+    bad = np.argwhere(np.abs(a - b) > tol)
+    return None if not len(bad) else f"step {bad[0][0]}, vehicle {bad[0][1]}: {a[tuple(bad[0])]} vs {b[tuple(bad[0])]}"
+
+
+def assert_equivalent(cfg, method, penetration, perturb):
+    sumo = simulate(cfg, method, penetration, 7, perturb=perturb, backend="libsumo")
+    twin = simulate(cfg, method, penetration, 7, perturb=perturb, backend="twin")
+    speed = first_divergence(sumo.speed, twin.speed, 1e-4)
+    pos = first_divergence(sumo.travelled, twin.travelled, 1e-3)
+    assert speed is None, f"{method}: speeds diverge first at {speed}"
+    assert pos is None, f"{method}: positions diverge first at {pos}"
+    assert sumo.speed.std() > 0.1  # the runs are not trivially still
+
+
+def test_idm_only_with_perturbations(cfg):
+    assert_equivalent(cfg, "idm", 0.0, perturb=True)
+
+
+@pytest.mark.parametrize("method, penetration", [("fs", 0.05), ("piws", 0.2), ("bcm", 0.4), ("lacc", 0.6)])
+def test_each_classical_controller(cfg, method, penetration):
+    assert_equivalent(cfg, method, penetration, perturb=False)
+
+
+def test_random_action_rv_with_perturbations(cfg):
+    rng = np.random.default_rng(11)
+    actions = rng.uniform(-3, 3, size=(cfg.rollout.total_steps, 4))
+    state = {"k": 0}
+
+    def random_action(nb, params, memory, dt):
+        a = actions[memory % len(actions), : len(nb.speed)]
+        return a, memory + 1
+
+    CONTROLLERS["random_test"] = ControllerSpec(random_action, init_memory=lambda n, p: 0)
+    try:
+        assert_equivalent(cfg, "random_test", 0.2, perturb=True)
+    finally:
+        CONTROLLERS.pop("random_test")
+    assert state["k"] == 0
+
+
+def test_divergence_is_named():
+    a = np.zeros((5, 3))
+    b = a.copy()
+    b[3, 2] = 1.0
+    assert first_divergence(a, b, 1e-4) == "step 3, vehicle 2: 0.0 vs 1.0"
