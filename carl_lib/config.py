@@ -203,6 +203,44 @@ class ImitationConfig:
 
 
 @dataclass(frozen=True)
+class RLConfig:
+    """RL robot vehicles: observations, rewards (paper weights; the original's selectable), training."""
+
+    horizon_steps: int = 4500
+    """RL steps per training episode, after the ring's warm-up."""
+    speed_norm_mps: float = 15.0
+    """Observed speeds and relative speeds are divided by this."""
+    position_norm_m: float = 260.0
+    """Observed relative positions (centre to centre) are divided by this."""
+    follower_speed_norm_mps: float = 10.0
+    """Followers' relative speeds are divided by this."""
+    efficiency_speed: str = "own"
+    """Speed term of the efficiency reward: "own" RV speed (paper) or "mean" of all vehicles (original)."""
+    efficiency_speed_weight: float = 0.75
+    efficiency_accel_weight: float = 2.0
+    lambda1: float = -10.0
+    """Efficiency: accelerating while Congested costs min(-1, lambda1 |a|)."""
+    lambda2: float = -10.0
+    """Efficiency: braking while Leaving costs lambda2 |a|."""
+    safety_speed_weight: float = 0.15
+    safety_accel_weight: float = 4.0
+    lambda3: float = -5.0
+    """Safety: Forming costs min(-1, lambda3 |a|)."""
+    safety_forming_needs_nonneg_accel: bool = False
+    """The original charged the Forming term only when a >= 0."""
+    lambda4: float = -2.0
+    lambda5: float = 4.0
+    lambda6: float = -4.0
+    lambda7: float = 10.0
+    follower_abs_relative_speed: bool = False
+    """The original used -4 |dv| where the paper writes lambda5 dv."""
+    wu_speed_weight: float = 0.2
+    wu_accel_weight: float = 4.0
+    n_rings: int = 8
+    """Rings of the twin VecEnv stepped together."""
+
+
+@dataclass(frozen=True)
 class RolloutConfig:
     """The evaluation protocol and the rollout grid."""
 
@@ -338,6 +376,7 @@ class Config:
     congestion: CongestionConfig = field(default_factory=CongestionConfig)
     i24: I24Config = field(default_factory=I24Config)
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
+    rl: RLConfig = field(default_factory=RLConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (tuples as lists), the inverse of :func:`from_dict`."""

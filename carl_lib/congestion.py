@@ -43,40 +43,34 @@ def label_spacings(spacings: np.ndarray, rule: CongestionConfig) -> int:
     return UNDEFINED
 
 
-def zone_features(
-    ahead_m: np.ndarray, speeds: np.ndarray, rv_speed: np.ndarray, rule: CongestionConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """Zone inputs and labels for T snapshots.
+def zone_inputs(ahead_m: np.ndarray, speeds: np.ndarray, rv_speed: np.ndarray, rule: CongestionConfig) -> np.ndarray:
+    """Zone inputs of T snapshots, shape (T, 2 * max_rows); see the module docstring for the layout.
 
-    Parameters
-    ----------
-    ahead_m : array (T, K)
-        Distances from the RV's front bumper to the front bumpers of the K vehicles ahead, nearest first.
-    speeds : array (T, K)
-        Their speeds.
-    rv_speed : array (T,)
-        The RV's speed.
-
-    Returns
-    -------
-    X : array (T, 2 * max_rows), y : array (T,) of labels
+    ``ahead_m`` (T, K): distances from the RV's front bumper to the front bumpers of the K vehicles ahead,
+    nearest first; ``speeds`` (T, K) their speeds; ``rv_speed`` (T,).
     """
     T = ahead_m.shape[0]
     rows = rule.max_rows - 1
-    inside = (ahead_m > 0) & (ahead_m <= rule.zone_m)
-    inside[:, rows:] = False  # at most max_rows - 1 vehicles fit the layout
+    k = min(rows, ahead_m.shape[1])
+    inside = (ahead_m[:, :k] > 0) & (ahead_m[:, :k] <= rule.zone_m)
     X = np.full((T, rule.max_rows, 2), -1.0)
     X[:, 0, 0] = 0.0
     X[:, 0, 1] = rv_speed / rule.speed_scale_mps
-    k = min(rows, ahead_m.shape[1])
-    pos = ahead_m[:, :k] / rule.zone_m
-    vel = (speeds[:, :k] - rv_speed[:, None]) / rule.speed_scale_mps
-    X[:, 1 : k + 1, 0] = np.where(inside[:, :k], pos, -1.0)
-    X[:, 1 : k + 1, 1] = np.where(inside[:, :k], vel, -1.0)
+    X[:, 1 : k + 1, 0] = np.where(inside, ahead_m[:, :k] / rule.zone_m, -1.0)
+    X[:, 1 : k + 1, 1] = np.where(inside, (speeds[:, :k] - rv_speed[:, None]) / rule.speed_scale_mps, -1.0)
+    return X.reshape(T, -1)
+
+
+def zone_features(
+    ahead_m: np.ndarray, speeds: np.ndarray, rv_speed: np.ndarray, rule: CongestionConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Zone inputs (as :func:`zone_inputs`) and the rule's labels of T snapshots."""
+    X = zone_inputs(ahead_m, speeds, rv_speed, rule)
+    inside = (ahead_m > 0) & (ahead_m <= rule.zone_m)
+    inside[:, rule.max_rows - 1 :] = False  # at most max_rows - 1 vehicles fit the layout
     n_inside = inside.sum(axis=1)
-    y = np.empty(T, dtype=np.int64)
-    for t in range(T):  # the rule is sequential per snapshot; a few microseconds each
-        n = n_inside[t]
-        points = np.concatenate(([0.0], ahead_m[t, :n]))
+    y = np.empty(len(X), dtype=np.int64)
+    for t in range(len(X)):  # the rule is sequential per snapshot; a few microseconds each
+        points = np.concatenate(([0.0], ahead_m[t, : n_inside[t]]))
         y[t] = label_spacings(np.diff(points), rule)
-    return X.reshape(T, -1), y
+    return X, y

@@ -70,8 +70,13 @@ class FleetController:
         self.bc_calls = 0
         self._warned_no_bc = False
 
-    def accelerations(self, step: int, nb: Neighbourhood) -> tuple[np.ndarray, np.ndarray]:
-        """Accelerations of every vehicle for the transition step -> step + 1, and the perturbed mask."""
+    def accelerations(
+        self, step: int, nb: Neighbourhood, rv_accel: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Accelerations of every vehicle for the transition step -> step + 1, and the perturbed mask.
+
+        ``rv_accel`` (one per RV, e.g. a policy's actions) replaces the RV controller after warm-up.
+        """
         dt = self.cfg.ring.step_s
         noise = idm_noise(self.rng, len(nb.speed), self.cfg.idm, dt)
         accel, _ = idm(nb, self.cfg.idm)
@@ -88,10 +93,11 @@ class FleetController:
                     self._close_headway(close, nb, accel, noise)
 
         if len(self.rv_index) and step >= self.cfg.ring.warmup_steps:
-            if not self.rv_active:
-                self.memory = self.spec.init_memory(len(self.rv_index), self.params)
-                self.rv_active = True
-            rv_accel, self.memory = self.spec.accel(nb.subset(self.rv_index), self.params, self.memory, dt)
+            if rv_accel is None:
+                if not self.rv_active:
+                    self.memory = self.spec.init_memory(len(self.rv_index), self.params)
+                    self.rv_active = True
+                rv_accel, self.memory = self.spec.accel(nb.subset(self.rv_index), self.params, self.memory, dt)
             bound = self.cfg.rv.accel_bound_mps2
             accel[self.rv_index] = np.clip(rv_accel, -bound, bound)
         return self._failsafe(accel, nb), perturbed

@@ -130,3 +130,25 @@ config:
     event_merge_gap_s: 0.2
     event_min_following_s: 60.0
     quantiles: [0.05, 0.95]    # ours: "minimum and maximum observed", made robust to single outliers
+  rl:                          # paper §RL-based Robot Vehicles, Table I; facts §2.6-2.8
+    horizon_steps: 4500        # paper Table I
+    speed_norm_mps: 15.0       # facts §2.7
+    position_norm_m: 260.0     # facts §2.7
+    follower_speed_norm_mps: 10.0   # facts §2.8
+    efficiency_speed: own      # paper: 0.75 v_t of the RV; the original: mean speed of all vehicles ("mean")
+    efficiency_speed_weight: 0.75   # paper (original 1.0)
+    efficiency_accel_weight: 2.0    # paper
+    lambda1: -10.0             # paper
+    lambda2: -10.0             # paper
+    safety_speed_weight: 0.15  # paper (original 0.2)
+    safety_accel_weight: 4.0   # paper
+    lambda3: -5.0              # paper
+    safety_forming_needs_nonneg_accel: false   # the original: true
+    lambda4: -2.0              # paper
+    lambda5: 4.0               # paper (the original: -4 |dv|)
+    lambda6: -4.0              # paper
+    lambda7: 10.0              # paper
+    follower_abs_relative_speed: false
+    wu_speed_weight: 0.2       # facts §2.6
+    wu_accel_weight: 4.0       # facts §2.6
+    n_rings: 8

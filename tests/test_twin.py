@@ -46,7 +46,6 @@ def test_each_classical_controller(cfg, method, penetration):
 def test_random_action_rv_with_perturbations(cfg):
     rng = np.random.default_rng(11)
     actions = rng.uniform(-3, 3, size=(cfg.rollout.total_steps, 4))
-    state = {"k": 0}
 
     def random_action(nb, params, memory, dt):
         a = actions[memory % len(actions), : len(nb.speed)]
@@ -57,7 +56,6 @@ def test_random_action_rv_with_perturbations(cfg):
         assert_equivalent(cfg, "random_test", 0.2, perturb=True)
     finally:
         CONTROLLERS.pop("random_test")
-    assert state["k"] == 0
 
 
 def test_divergence_is_named():

@@ -31,6 +31,11 @@ class ControllerSpec:
     description: str = ""
 
 
+def external(nb, params, memory, dt):
+    """RL RVs: their accelerations come from a policy (FleetController's ``rv_accel``), never from here."""
+    raise RuntimeError("method 'rl' takes its RV accelerations from a policy: pass rv_accel to the FleetController")
+
+
 CONTROLLERS: dict[str, ControllerSpec] = {
     "idm": ControllerSpec(idm, lambda cfg: cfg.idm, description="IDM, the 100 % HV baseline (IDM*)"),
     "fs": ControllerSpec(follower_stopper, lambda cfg: cfg.follower_stopper, description="FollowerStopper"),
@@ -39,6 +44,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
     ),
     "bcm": ControllerSpec(bcm, lambda cfg: cfg.bcm, description="bilateral control module"),
     "lacc": ControllerSpec(lacc, lambda cfg: cfg.lacc, lambda n, p: lacc_memory(n), "linear adaptive cruise control"),
+    "rl": ControllerSpec(external, description="RL policy (accelerations passed in by the environment)"),
 }
 
 

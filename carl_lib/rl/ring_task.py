@@ -1,0 +1,147 @@
+"""B rings of one RL setting, on SUMO (B = 1) or the NumPy twin, with the agents' actions applied each step.
+
+An episode runs the ring's warm-up inside :meth:`RingTask.reset` (RVs drive IDM, as in the original), then
+``rl.horizon_steps`` agent steps; training runs without perturbations (as the original). Observations and
+rewards come from :mod:`carl_lib.rl.settings`; vehicle dynamics from the same
+:class:`~carl_lib.control.FleetController` every other ring run uses.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from carl_lib.config import Config
+from carl_lib.control import FleetController
+from carl_lib.rl import settings as S
+from carl_lib.ring import make_fleet, neighbourhood, rv_count
+from carl_lib.twin_ring import TwinRing, stack_fleets
+
+Policy = Callable[[np.ndarray], np.ndarray]
+"""Observations (n, obs_dim) -> accelerations (n,): a frozen policy, e.g. the leader in front of followers."""
+
+
+class RingTask:
+    """The agents of ``n_rings`` rings of one setting.
+
+    Parameters
+    ----------
+    cfg : Config
+    setting : {"safety", "efficiency", "follower", "wu"}
+    penetration : float
+        RV share (safety and efficiency: 5 %, one RV).
+    n_rings : int
+        Rings stepped together (the twin); SUMO holds one.
+    backend : {"twin", "libsumo"}
+    seed : int
+    classifier : object with ``predict(X) -> stages``, optional
+        The congestion-stage classifier (notebook 05); required by the safety and efficiency settings.
+    leader_policy : Policy, optional
+        Drives the platoon's front RV in the follower setting (frozen); required there.
+    """
+
+    def __init__(self, cfg: Config, setting: str, penetration: float, n_rings: int = 1, backend: str = "twin",
+                 seed: int = 0, classifier=None, leader_policy: Policy | None = None) -> None:
+        n = cfg.ring.n_vehicles
+        self.n_rv = rv_count(n, penetration)
+        self.columns = S.agent_columns(setting, n, self.n_rv)
+        if setting in ("safety", "efficiency") and classifier is None:
+            raise ValueError(f"the {setting} setting needs the congestion classifier (run notebook 05)")
+        if setting == "follower" and leader_policy is None:
+            raise ValueError("the follower setting needs the frozen leader's policy")
+        if backend != "twin" and n_rings != 1:
+            raise ValueError("SUMO runs one ring per process; use the twin for several")
+        self.cfg, self.setting, self.n_rings, self.backend = cfg, setting, n_rings, backend
+        self.classifier, self.leader_policy = classifier, leader_policy
+        self.n_agents = n_rings * len(self.columns)
+        self.obs_dim = S.obs_size(setting, self.n_rv)
+        self.seed = seed
+        self.episode = 0
+        self.sim = None
+
+    # -- ring access ----------------------------------------------------------------------------------------------
+    def _arrays(self):
+        n = self.cfg.ring.n_vehicles
+        return self.state.travelled.reshape(self.n_rings, n), self.state.speed.reshape(self.n_rings, n)
+
+    def _new_sim(self):
+        fleet = make_fleet(self.cfg.ring.n_vehicles, self.n_rv / self.cfg.ring.n_vehicles, "rl")
+        if self.backend == "twin":
+            return TwinRing(self.cfg.ring, self.n_rings), stack_fleets(fleet, self.n_rings)
+        from carl_lib.sumo_ring import SumoRing
+
+        total = self.cfg.ring.warmup_steps + self.cfg.rl.horizon_steps + 1
+        return SumoRing(self.cfg.ring, fleet, backend=self.backend, max_steps=total), fleet
+
+    def close(self) -> None:
+        if self.sim is not None:
+            self.sim.close()
+            self.sim = None
+
+    # -- episode --------------------------------------------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        """Start an episode: place the fleet, run the warm-up, return the agents' observations."""
+        self.close()
+        self.sim, fleet = self._new_sim()
+        rng = np.random.default_rng([self.cfg.seed, self.seed, self.episode])
+        self.episode += 1
+        self.controller = FleetController(self.cfg, fleet, rng)
+        self.state = self.sim.reset()
+        for step in range(self.cfg.ring.warmup_steps):
+            accel, _ = self.controller.accelerations(step, neighbourhood(self.state, self.cfg.ring, self.n_rings))
+            self.state = self.sim.step(accel)
+        self.t = 0
+        self.stage = self._stage()
+        return self.observe()
+
+    def _stage(self) -> np.ndarray | None:
+        if self.setting not in ("safety", "efficiency"):
+            return None
+        x, v = self._arrays()
+        return np.asarray(self.classifier.predict(S.stage_inputs(x, v, self.cfg.ring.n_vehicles - 1, self.cfg)))
+
+    def observe(self) -> np.ndarray:
+        """Observations of every agent, (n_agents, obs_dim), ring by ring."""
+        x, v = self._arrays()
+        if self.setting in ("safety", "efficiency"):
+            return S.leader_observation(x, v, self.stage, self.cfg)
+        if self.setting == "follower":
+            return S.follower_observation(x, v, self.n_rv, self.cfg).reshape(-1, self.obs_dim)
+        return S.wu_observation(x, v, self.columns, self.cfg).reshape(-1, self.obs_dim)
+
+    def _leader_observation(self, x, v) -> np.ndarray:
+        stage = None
+        if self.classifier is not None:
+            stage = np.asarray(self.classifier.predict(S.stage_inputs(x, v, self.cfg.ring.n_vehicles - 1, self.cfg)))
+        else:
+            stage = np.full(len(x), 4)  # Undefined when no classifier is given
+        return S.leader_observation(x, v, stage, self.cfg)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Apply one acceleration per agent; returns observations, rewards and whether the episode ended."""
+        n, bound = self.cfg.ring.n_vehicles, self.cfg.rv.accel_bound_mps2
+        x, v = self._arrays()
+        rv_accel = np.zeros((self.n_rings, self.n_rv))
+        cols = self.columns - (n - self.n_rv)
+        rv_accel[:, cols] = np.asarray(actions, dtype=float).reshape(self.n_rings, len(self.columns))
+        if self.setting == "follower":
+            rv_accel[:, -1] = np.asarray(self.leader_policy(self._leader_observation(x, v))).reshape(-1)
+        rv_accel = np.clip(rv_accel, -bound, bound)
+        step = self.cfg.ring.warmup_steps + self.t
+        accel, _ = self.controller.accelerations(step, neighbourhood(self.state, self.cfg.ring, self.n_rings),
+                                                 rv_accel=rv_accel.ravel())
+        self.state = self.sim.step(accel)
+        self.t += 1
+        self.stage = self._stage()
+        applied = accel.reshape(self.n_rings, n)
+        x, v = self._arrays()
+        if self.setting == "efficiency":
+            reward = S.efficiency_reward(v[:, -1], v.mean(axis=1), applied[:, -1], self.stage, self.cfg)
+        elif self.setting == "safety":
+            reward = S.safety_reward(v.mean(axis=1), applied[:, -1], self.stage, self.cfg)
+        elif self.setting == "follower":
+            reward = S.follower_reward(x, v, applied[:, self.columns], self.n_rv, self.cfg).ravel()
+        else:
+            reward = np.repeat(S.wu_reward(v, applied[:, self.columns], self.cfg), len(self.columns))
+        return self.observe(), reward.astype(np.float32), self.t >= self.cfg.rl.horizon_steps

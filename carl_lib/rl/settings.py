@@ -1,0 +1,138 @@
+"""The RL settings of the paper as pure functions of ring arrays: who the agents are, what they observe, what
+they earn. SUMO environments and the twin VecEnv both call these, so no observation or reward exists twice.
+
+Arrays are per ring, shape (B, N) (B rings side by side); the fleet is the paper's: HVs first, then the RVs as
+one platoon at the end, the front RV (index N - 1) following HV 0.
+
+Settings
+--------
+``safety`` / ``efficiency``: the leader RV at 5 % (one RV). Observation [v, dp, dv] / norms ⊕ one-hot congestion
+stage (paper order; dp centre to centre). Rewards of the paper's algorithm box.
+``follower``: above 5 %, each follower RV of the platoon is an agent behind a frozen leader; it observes the
+platoon (relative positions / L and relative speeds / 10 of the leader and every follower) and earns
+lambda4 dp + lambda5 dv + lambda6 |a| + lambda7 with respect to its immediate leader.
+``wu``: Wu et al.'s RVs, each an agent with local observation [v, dv, gap]; all share 0.2 mean speed - 4 mean |a|.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from carl_lib.config import Config
+from carl_lib.congestion import CONGESTED, FORMING, LEAVING, zone_inputs
+
+SETTINGS = ("safety", "efficiency", "follower", "wu")
+
+
+class SettingError(ValueError):
+    """A setting name or penetration that does not fit."""
+
+
+def agent_columns(setting: str, n_vehicles: int, n_rv: int) -> np.ndarray:
+    """Ring-local indices of the vehicles a policy drives."""
+    if setting not in SETTINGS:
+        raise SettingError(f"unknown RL setting {setting!r}; settings: {list(SETTINGS)}")
+    if n_rv < 1:
+        raise SettingError("an RL setting needs at least one RV")
+    if setting in ("safety", "efficiency"):
+        if n_rv != 1:
+            raise SettingError(f"the {setting} leader is trained alone (5 %, one RV); got {n_rv} RVs")
+        return np.array([n_vehicles - 1])
+    if setting == "follower":
+        if n_rv < 2:
+            raise SettingError("the follower setting needs a platoon of at least two RVs")
+        return np.arange(n_vehicles - n_rv, n_vehicles - 1)
+    return np.arange(n_vehicles - n_rv, n_vehicles)
+
+
+def obs_size(setting: str, n_rv: int) -> int:
+    return {"safety": 9, "efficiency": 9, "wu": 3}.get(setting, 2 * n_rv)
+
+
+def centre_distance(x: np.ndarray, i: np.ndarray | int, j: np.ndarray | int, length: float) -> np.ndarray:
+    """Distance from vehicle i forward to vehicle j along the ring, (B, ...) for unwrapped positions x (B, N).
+
+    A single i with several j gives (B, len(j)); i and j of the same shape pair up elementwise.
+    """
+    xi = x[:, i]
+    if np.ndim(i) == 0 and np.ndim(j) > 0:
+        xi = xi[:, None]
+    return np.mod(x[:, j] - xi, length)
+
+
+def stage_inputs(x: np.ndarray, v: np.ndarray, rv: int, cfg: Config) -> np.ndarray:
+    """Congestion-classifier inputs of RV column ``rv`` in every ring, (B, 2 * max_rows)."""
+    n = x.shape[1]
+    ahead_cols = (rv + 1 + np.arange(min(cfg.congestion.max_rows - 1, n - 1))) % n
+    ahead = centre_distance(x, rv, ahead_cols, cfg.ring.length_m)
+    return zone_inputs(ahead, v[:, ahead_cols], v[:, rv], cfg.congestion)
+
+
+def leader_observation(x: np.ndarray, v: np.ndarray, stage: np.ndarray, cfg: Config) -> np.ndarray:
+    """[v / 15, dp / 260, dv / 15] ⊕ one-hot(stage) of the RV in column N - 1 of every ring, (B, 9)."""
+    rl, n = cfg.rl, x.shape[1]
+    rv = n - 1
+    dp = centre_distance(x, rv, 0, cfg.ring.length_m)
+    obs = np.zeros((len(x), 9))
+    obs[:, 0] = v[:, rv] / rl.speed_norm_mps
+    obs[:, 1] = dp / rl.position_norm_m
+    obs[:, 2] = (v[:, 0] - v[:, rv]) / rl.speed_norm_mps
+    obs[np.arange(len(x)), 3 + stage] = 1.0
+    return obs
+
+
+def efficiency_reward(own_speed, mean_speed, accel, stage, cfg: Config) -> np.ndarray:
+    """Paper: 0.75 v - 2 |a|; + min(-1, lambda1 |a|) if Congested and a > 0; + lambda2 |a| if Leaving and a < 0."""
+    rl = cfg.rl
+    speed = own_speed if rl.efficiency_speed == "own" else mean_speed
+    r = rl.efficiency_speed_weight * speed - rl.efficiency_accel_weight * np.abs(accel)
+    r = r + np.where((stage == CONGESTED) & (accel > 0), np.minimum(-1.0, rl.lambda1 * np.abs(accel)), 0.0)
+    return r + np.where((stage == LEAVING) & (accel < 0), rl.lambda2 * np.abs(accel), 0.0)
+
+
+def safety_reward(mean_speed, accel, stage, cfg: Config) -> np.ndarray:
+    """Paper: 0.15 mean speed - 4 |a|; + min(-1, lambda3 |a|) while Forming (the original: only if a >= 0)."""
+    rl = cfg.rl
+    r = rl.safety_speed_weight * mean_speed - rl.safety_accel_weight * np.abs(accel)
+    forming = stage == FORMING
+    if rl.safety_forming_needs_nonneg_accel:
+        forming = forming & (accel >= 0)
+    return r + np.where(forming, np.minimum(-1.0, rl.lambda3 * np.abs(accel)), 0.0)
+
+
+def follower_observation(x: np.ndarray, v: np.ndarray, n_rv: int, cfg: Config) -> np.ndarray:
+    """Each follower's view of the platoon, (B, n_followers, 2 n_rv): for the leader, then every follower in
+    platoon order, ((x_j - x_self) mod L) / L and (v_j - v_self) / 10."""
+    n = x.shape[1]
+    platoon = np.r_[n - 1, np.arange(n - n_rv, n - 1)]
+    followers = np.arange(n - n_rv, n - 1)
+    rel_x = np.mod(x[:, None, platoon] - x[:, followers, None], cfg.ring.length_m) / cfg.ring.length_m
+    rel_v = (v[:, None, platoon] - v[:, followers, None]) / cfg.rl.follower_speed_norm_mps
+    out = np.empty((len(x), len(followers), 2 * len(platoon)))
+    out[..., 0::2], out[..., 1::2] = rel_x, rel_v
+    return out
+
+
+def follower_reward(x: np.ndarray, v: np.ndarray, accel: np.ndarray, n_rv: int, cfg: Config) -> np.ndarray:
+    """lambda4 dp + lambda5 dv + lambda6 |a| + lambda7 per follower, (B, n_followers), with dp the centre-to-centre
+    distance (m) and dv = v_leader - v_self to the immediate leader (the original: -4 |dv|)."""
+    rl, n = cfg.rl, x.shape[1]
+    followers = np.arange(n - n_rv, n - 1)
+    dp = centre_distance(x, followers, followers + 1, cfg.ring.length_m)
+    dv = v[:, followers + 1] - v[:, followers]
+    speed_term = -abs(rl.lambda5) * np.abs(dv) if rl.follower_abs_relative_speed else rl.lambda5 * dv
+    return rl.lambda4 * dp + speed_term + rl.lambda6 * np.abs(accel) + rl.lambda7
+
+
+def wu_observation(x: np.ndarray, v: np.ndarray, columns: np.ndarray, cfg: Config) -> np.ndarray:
+    """[v / 15, dv / 15, gap / L] of each Wu RV, (B, n_rv, 3)."""
+    L = cfg.ring.length_m
+    lead = (columns + 1) % x.shape[1]
+    gap = centre_distance(x, columns, lead, L) - cfg.ring.vehicle_length_m
+    return np.stack([v[:, columns] / cfg.rl.speed_norm_mps, (v[:, lead] - v[:, columns]) / cfg.rl.speed_norm_mps,
+                     gap / L], axis=-1)
+
+
+def wu_reward(v: np.ndarray, accel: np.ndarray, cfg: Config) -> np.ndarray:
+    """0.2 mean speed of all vehicles - 4 mean |a| of the RVs, shared by a ring's RVs, (B,)."""
+    return cfg.rl.wu_speed_weight * v.mean(axis=1) - cfg.rl.wu_accel_weight * np.abs(accel).mean(axis=1)
