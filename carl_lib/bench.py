@@ -3,7 +3,8 @@
 1. The 22-vehicle Python-controlled ring loop through libsumo against the same loop through TraCI.
 2. That libsumo loop's cost per step against SUMO stepping the same ring on its own (no Python control).
 3. The classical Table II grid of the paper profile: wall time and simulated steps per second.
-4. The I-24 reader and car-following filter on a generated day file of 1 GB: MB/s, documents/s, peak memory.
+4. RL environment throughput: the twin VecEnv against SUMO environments in SubprocVecEnv, random actions and PPO.
+5. The I-24 reader and car-following filter on a generated day file of 1 GB: MB/s, documents/s, peak memory.
 """
 
 from __future__ import annotations
@@ -52,7 +53,10 @@ def grid_timing(cfg: Config, n_seeds: int) -> dict:
     """Wall time of the classical grid (every method and penetration of the profile) with ``n_seeds`` seeds."""
     from carl_lib.grid import grid_tasks, run_grid
 
-    tasks = grid_tasks(cfg.rollout.methods, cfg.rollout.penetrations, range(n_seeds))
+    from carl_lib.rl.evaluation import RL_METHODS
+
+    classical = [m for m in cfg.rollout.methods if m not in RL_METHODS]
+    tasks = grid_tasks(classical, cfg.rollout.penetrations, range(n_seeds))
     with tempfile.TemporaryDirectory(prefix="carl_bench_") as out:
         timing = run_grid(cfg, tasks, Path(out), progress=False)
     timing["n_rollouts"] = len(tasks)
@@ -73,6 +77,52 @@ def i24_timing(target_mb: float) -> None:
           f"documents/s, peak memory {r['peak_rss_mb']:.0f} MB (goal < 2048), {r['samples']} samples")
 
 
+def _wu_sumo_env(cfg_dict: dict):
+    from carl_lib.config import from_dict
+    from carl_lib.rl.envs import WuEnv
+
+    return WuEnv(from_dict(cfg_dict))
+
+
+def rl_throughput(cfg: Config, steps: int = 2000, ppo_steps: int = 8192) -> None:
+    """Env steps/s of the twin VecEnv against SUMO in SubprocVecEnv (2 processes), random actions and PPO."""
+    import functools
+
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from carl_lib.rl.envs import TwinVecEnv
+
+    torch.set_num_threads(1)
+    cfg = cfg.replace(rl={"horizon_steps": 1000}, ring={"warmup_steps": 500})
+    envs = {
+        "twin VecEnv (16 rings, 1 process)": lambda: TwinVecEnv(cfg, "wu", 0.05, n_rings=16),
+        "SUMO SubprocVecEnv (2 processes)": lambda: SubprocVecEnv(
+            [functools.partial(_wu_sumo_env, cfg.to_dict())] * 2, start_method="spawn"),
+    }
+    rates = {}
+    for name, make in envs.items():
+        env = make()
+        env.reset()
+        start = time.perf_counter()
+        n = 0
+        while n < steps * (8 if "twin" in name else 1):
+            env.step(np.random.uniform(-3, 3, size=(env.num_envs, 1)))
+            n += env.num_envs
+        random_rate = n / (time.perf_counter() - start)
+        model = PPO("MlpPolicy", env, n_steps=max(64, ppo_steps // env.num_envs), batch_size=256, n_epochs=2,
+                    device="cpu", seed=0)
+        start = time.perf_counter()
+        model.learn(total_timesteps=ppo_steps)
+        ppo_rate = ppo_steps / (time.perf_counter() - start)
+        env.close()
+        rates[name] = (random_rate, ppo_rate)
+        print(f"{name}: {random_rate:.0f} env steps/s with random actions, {ppo_rate:.0f} during PPO training")
+    (tr, tp), (sr, sp) = rates.values()
+    print(f"  twin / SUMO: {tr / sr:.1f}x with random actions, {tp / sp:.1f}x during PPO training (goal: >= 10x)")
+
+
 def main(steps: int = 3000, profile: str = "paper", grid_seeds: int = 1, i24_mb: float = 1024.0) -> int:
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
     cfg = load_profile(profile)
@@ -91,6 +141,7 @@ def main(steps: int = 3000, profile: str = "paper", grid_seeds: int = 1, i24_mb:
         print(f"classical grid, {t['n_rollouts']} rollouts of {cfg.rollout.total_steps} steps ({grid_seeds} seed): "
               f"{t['wall_s']:.0f} s wall on {t['workers']} workers, {t['steps_per_s']:.0f} simulated steps/s; "
               f"{cfg.rollout.n_seeds} seeds take about {full / 60:.1f} min (goal: <= 15 min)")
+    rl_throughput(cfg)
     if i24_mb:
         i24_timing(i24_mb)
     return 0

@@ -238,6 +238,30 @@ class RLConfig:
     wu_accel_weight: float = 4.0
     n_rings: int = 8
     """Rings of the twin VecEnv stepped together."""
+    learning_rate: float = 5e-5
+    gamma: float = 0.999
+    gae_lambda: float = 0.97
+    target_kl: float = 0.02
+    ent_coef_initial: float = 0.1
+    ent_coef_final: float = 0.01
+    """The entropy coefficient falls linearly from initial to final over the training budget."""
+    clip_range: float = 0.1
+    clip_range_vf: float = 20.0
+    n_epochs: int = 2
+    batch_size: int = 128
+    """Minibatch size of the SGD epochs."""
+    n_steps: int = 4500
+    """Steps per environment entry between updates."""
+    net_ours: tuple[int, ...] = (64, 32, 16)
+    net_wu: tuple[int, ...] = (32, 32, 32)
+    timesteps_leader: int = 1_000_000
+    timesteps_follower: int = 1_000_000
+    timesteps_wu: int = 1_000_000
+    checkpoint_every: int = 200_000
+    policy_dir: str = ""
+    """Trained policies for evaluation; empty: notebook 06's artifacts, else the pretrained ones shipped."""
+    classifier_path: str = ""
+    """The congestion classifier for evaluation; empty: notebook 05's artifact."""
 
 
 @dataclass(frozen=True)
@@ -260,6 +284,21 @@ class RolloutConfig:
     """Parallel worker processes of the grid (one SUMO each)."""
     trajectory: str = "full"
     """What trajectory.parquet holds: "full" (every step), "window" (the metric window) or "none"."""
+
+
+@dataclass(frozen=True)
+class Fig4Config:
+    """The long run of Fig. 4: RL RVs at 5 % under 30 minutes of perturbations."""
+
+    warmup_steps: int = 4000
+    total_steps: int = 36000
+    perturbation_start_step: int = 10000
+    perturbation_end_step: int = 28000
+    n_seeds: int = 10
+    stable_std_mps: float = 0.2
+    """Traffic counts as stabilised once the speed spread across vehicles stays below this ..."""
+    stable_hold_steps: int = 100
+    """... for this many steps."""
 
 
 @dataclass(frozen=True)
@@ -377,6 +416,7 @@ class Config:
     i24: I24Config = field(default_factory=I24Config)
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
     rl: RLConfig = field(default_factory=RLConfig)
+    fig4: Fig4Config = field(default_factory=Fig4Config)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (tuples as lists), the inverse of :func:`from_dict`."""

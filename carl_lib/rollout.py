@@ -98,6 +98,11 @@ def simulate(
         if perturb else None
     )
     controller = FleetController(cfg, fleet, noise_rng, schedule, bc_model)
+    driver = None
+    if method in ("wu", "ours_safety", "ours_efficiency"):
+        from carl_lib.rl.evaluation import driver_for
+
+        driver = driver_for(cfg, method, penetration)
     total = cfg.rollout.total_steps
     n_rows = total + 1 - record_from
     shape = (n_rows, ring.n_vehicles)
@@ -110,7 +115,8 @@ def simulate(
             nb = neighbourhood(state, ring)
             collisions += int((nb.gap < 0).sum())
             if step < total:
-                accel, active = controller.accelerations(step, nb)
+                rv_accel = driver(state) if driver is not None and step >= ring.warmup_steps else None
+                accel, active = controller.accelerations(step, nb, rv_accel=rv_accel)
             r = step - record_from
             if r >= 0:
                 rec["travelled"][r] = state.travelled
@@ -174,7 +180,15 @@ def rollout_metrics(cfg: Config, rec: Recording) -> dict[str, Any]:
         "n_perturbations": n_perturbations,
         "bc_model_used": rec.info.get("bc_model", False),
         "bc_model_calls": rec.bc_calls,
+        "speed_series": speed_series(rec),
     }
+
+
+def speed_series(rec: Recording, every: int = 10) -> dict:
+    """Mean and std across vehicles of the speed, every ``every`` recorded steps (1 s at 0.1 s steps)."""
+    rows = slice(None, None, every)
+    return {"step": rec.steps[rows].tolist(), "mean_mps": rec.speed[rows].mean(axis=1).round(4).tolist(),
+            "std_mps": rec.speed[rows].std(axis=1, ddof=1).round(4).tolist()}
 
 
 def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):

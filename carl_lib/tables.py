@@ -17,12 +17,20 @@ from carl_lib.metrics import summarise
 
 METRICS = ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph")
 LABELS = {"ttc_s": "TTC", "drac_mps2": "DRAC", "fuel_economy_mpg": "FE", "throughput_vph": "Throughput"}
-METHOD_NAMES = {"idm": "IDM*", "fs": "FS", "piws": "PIwS", "bcm": "BCM", "lacc": "LACC", "wu": "Wu", "ours": "Ours"}
+METHOD_NAMES = {"idm": "IDM*", "fs": "FS", "piws": "PIwS", "bcm": "BCM", "lacc": "LACC", "wu": "Wu", "ours": "Ours",
+                "ours_safety": "Ours (safety RV)", "ours_efficiency": "Ours (efficiency RV)"}
+ORDER = list(METHOD_NAMES)
+SAFETY_METRICS = ("ttc_s", "drac_mps2")
+
+
+def paper_results() -> dict:
+    """Everything in ``params/paper_results.yaml``."""
+    return yaml.safe_load((PARAMS_DIR / "paper_results.yaml").read_text())
 
 
 def paper_table() -> dict:
-    """The paper's Table II from ``params/paper_results.yaml``: {method: {penetration: {metric: [mean, std]}}}."""
-    return yaml.safe_load((PARAMS_DIR / "paper_results.yaml").read_text())["table2"]
+    """The paper's Table II: {method: {penetration: {metric: [mean, std]}}}."""
+    return paper_results()["table2"]
 
 
 def aggregate(results: list[dict]) -> pd.DataFrame:
@@ -38,6 +46,25 @@ def aggregate(results: list[dict]) -> pd.DataFrame:
         row["collisions"] = int(group["collisions"].sum())
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def merge_ours(table: pd.DataFrame) -> pd.DataFrame:
+    """Add the paper's "Ours" rows: TTC and DRAC of the safety RV, fuel economy and throughput of the efficiency RV
+    (the paper's table merges the two controllers the same way); rows sorted as the paper's table."""
+    safety = table[table.method == "ours_safety"].set_index("penetration")
+    efficiency = table[table.method == "ours_efficiency"].set_index("penetration")
+    rows = []
+    for pen in sorted(set(safety.index) & set(efficiency.index)):
+        row = efficiency.loc[pen].to_dict()
+        for metric in SAFETY_METRICS:
+            for suffix in ("_mean", "_std", "_n_finite"):
+                row[metric + suffix] = safety.loc[pen, metric + suffix]
+        row.update(method="ours", penetration=pen, n_rollouts=int(min(safety.loc[pen, "n_rollouts"], row["n_rollouts"])),
+                   collisions=int(safety.loc[pen, "collisions"] + row["collisions"]))
+        rows.append(row)
+    out = pd.concat([table, pd.DataFrame(rows)], ignore_index=True) if rows else table.copy()
+    out["_order"] = out.method.map({m: i for i, m in enumerate(ORDER)}).fillna(len(ORDER))
+    return out.sort_values(["penetration", "_order"], kind="stable").drop(columns="_order").reset_index(drop=True)
 
 
 def with_paper(table: pd.DataFrame, paper: dict | None = None) -> pd.DataFrame:

@@ -67,7 +67,7 @@ config:
     window_start_step: 8000    # metric window, 6 min
     window_end_step: 11600
     n_seeds: 10                # paper Table II caption ("10 random rollouts")
-    methods: [idm, fs, piws, bcm, lacc]
+    methods: [idm, fs, piws, bcm, lacc, wu, ours_safety, ours_efficiency]
     penetrations: [0.05, 0.2, 0.4, 0.6]   # paper §Experiments
     workers: 2
     trajectory: full           # full | window | none: what trajectory.parquet holds
@@ -151,4 +151,31 @@ config:
     follower_abs_relative_speed: false
     wu_speed_weight: 0.2       # facts §2.6
     wu_accel_weight: 4.0       # facts §2.6
-    n_rings: 8
+    n_rings: 8                 # twin rings per VecEnv
+    learning_rate: 0.00005     # paper Table I (the original: 1e-4 falling to 5e-5)
+    gamma: 0.999               # paper Table I
+    gae_lambda: 0.97           # paper Table I
+    target_kl: 0.02            # paper Table I
+    ent_coef_initial: 0.1      # paper Table I
+    ent_coef_final: 0.01       # paper Table I
+    clip_range: 0.1            # facts §8 (clip_param)
+    clip_range_vf: 20.0        # paper Table I
+    n_epochs: 2                # paper Table I (SGD iterations)
+    batch_size: 128            # facts §8 (sgd_minibatch_size)
+    n_steps: 4500              # one episode per entry between updates (facts §8: horizon 4500)
+    net_ours: [64, 32, 16]     # paper Table I
+    net_wu: [32, 32, 32]       # paper Table I
+    timesteps_leader: 2000000  # ours (the original: 4.5-7.6 M with RLlib, facts §8)
+    timesteps_follower: 1000000
+    timesteps_wu: 1000000
+    checkpoint_every: 500000
+    policy_dir: ""
+    classifier_path: ""
+  fig4:                         # paper Fig. 4 and §Experiments; facts §9 ("Long term velocity plot")
+    warmup_steps: 4000         # paper: 400 s of IDM warm-up
+    total_steps: 36000
+    perturbation_start_step: 10000   # paper: perturbations from 1000 s to 2800 s
+    perturbation_end_step: 28000
+    n_seeds: 10                # paper: 10 rollouts
+    stable_std_mps: 0.2        # facts §4 (time to stabilise: std <= 0.2 for the next 100 steps)
+    stable_hold_steps: 100

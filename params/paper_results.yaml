@@ -34,3 +34,14 @@ table2:
     0.2:  {ttc_s: [5.84, 2.96], drac_mps2: [0.59, 0.28], fuel_economy_mpg: [12.87, 0.64], throughput_vph: [1336, 60.03]}
     0.4:  {ttc_s: [4.22, 2.08], drac_mps2: [0.89, 0.52], fuel_economy_mpg: [14.06, 0.45], throughput_vph: [1430, 75.63]}
     0.6:  {ttc_s: [6.58, 2.47], drac_mps2: [0.57, 0.27], fuel_economy_mpg: [13.61, 0.54], throughput_vph: [1473, 30.02]}
+# Fig. 4 and §Experiments: RL RVs at 5 % under perturbations from 1000 s to 2800 s (absolute times).
+fig4:
+  wu:              {stabilised_s: 640, speed_stabilising_mps: 4.88, speed_perturbed_mps: 3.35, std_perturbed_mps: 1.35}
+  ours_efficiency: {stabilised_s: 595, speed_stabilising_mps: 4.37, speed_perturbed_mps: 3.95, std_perturbed_mps: 0.80}
+  ours_safety:     {stabilised_s: 890, speed_stabilising_mps: 3.48, speed_perturbed_mps: 3.31, std_perturbed_mps: 0.70}
+# Claims of the abstract and §Experiments about the RL rows of Table II.
+claims:
+  safety_ttc_threshold_s: 4.0           # "increases TTC above the critical 4 s threshold" at every penetration
+  drac_reduction_vs_idm: 0.80           # "reducing DRAC by up to 80 %"
+  throughput_gain_vs_idm: 0.49          # "improvements in throughput of up to 49 %"
+  fuel_economy_rank: 2                  # "consistently maintaining the second-highest fuel economy"

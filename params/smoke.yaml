@@ -27,3 +27,18 @@ config:
     epochs: 5                  # paper: 400
     max_training_samples: 20000
     event_min_following_s: 10.0  # the smoke day is one minute long (paper: 60)
+  rl:
+    horizon_steps: 300         # paper: 4500
+    n_rings: 2
+    n_steps: 128
+    batch_size: 64
+    timesteps_leader: 1024     # paper profile: millions
+    timesteps_follower: 1024
+    timesteps_wu: 1024
+    checkpoint_every: 512
+  fig4:
+    warmup_steps: 500
+    total_steps: 2600
+    perturbation_start_step: 1400
+    perturbation_end_step: 2200
+    n_seeds: 2

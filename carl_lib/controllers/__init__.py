@@ -45,6 +45,9 @@ CONTROLLERS: dict[str, ControllerSpec] = {
     "bcm": ControllerSpec(bcm, lambda cfg: cfg.bcm, description="bilateral control module"),
     "lacc": ControllerSpec(lacc, lambda cfg: cfg.lacc, lambda n, p: lacc_memory(n), "linear adaptive cruise control"),
     "rl": ControllerSpec(external, description="RL policy (accelerations passed in by the environment)"),
+    "wu": ControllerSpec(external, description="Wu et al.'s RL policy (carl_lib.rl.evaluation)"),
+    "ours_safety": ControllerSpec(external, description="CARL safety RV: leader and followers (carl_lib.rl.evaluation)"),
+    "ours_efficiency": ControllerSpec(external, description="CARL efficiency RV: leader and followers"),
 }
 
 

@@ -1,0 +1,51 @@
+"""Fig. 4: speed over time of the RL RVs at 5 % under long perturbations, and the stabilisation numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from carl_lib.config import Config
+
+METHODS = ("wu", "ours_efficiency", "ours_safety")
+
+
+def fig4_config(cfg: Config) -> Config:
+    """The profile with Fig. 4's run: long warm-up, perturbations and metric window over the long window."""
+    f = cfg.fig4
+    return cfg.replace(
+        ring={"warmup_steps": f.warmup_steps},
+        perturbation={"start_step": f.perturbation_start_step, "end_step": f.perturbation_end_step},
+        rollout={"total_steps": f.total_steps, "window_start_step": f.perturbation_start_step,
+                 "window_end_step": f.perturbation_end_step, "n_seeds": f.n_seeds, "trajectory": "none"},
+    )
+
+
+def stabilisation_step(steps: np.ndarray, spread: np.ndarray, after_step: int, threshold: float,
+                       hold_steps: int) -> int | None:
+    """First step after ``after_step`` from which the speed spread across vehicles stays below ``threshold`` for
+    ``hold_steps``; None if it never does."""
+    steps, spread = np.asarray(steps), np.asarray(spread)
+    below = (spread < threshold) & (steps >= after_step)
+    every = steps[1] - steps[0] if len(steps) > 1 else 1
+    hold = max(1, int(np.ceil(hold_steps / every)))
+    for i in np.flatnonzero(below):
+        if i + hold <= len(below) and below[i : i + hold].all():
+            return int(steps[i])
+    return None
+
+
+def summarise_run(result: dict, cfg: Config) -> dict:
+    """Stabilisation time (absolute s), mean speed from then to the perturbations, mean and temporal std of the
+    mean speed during them, for one rollout's ``metrics.json``."""
+    f, dt = cfg.fig4, cfg.ring.step_s
+    s = result["speed_series"]
+    steps, mean, spread = np.array(s["step"]), np.array(s["mean_mps"]), np.array(s["std_mps"])
+    stable = stabilisation_step(steps, spread, f.warmup_steps, f.stable_std_mps, f.stable_hold_steps)
+    perturbed = (steps >= f.perturbation_start_step) & (steps < f.perturbation_end_step)
+    settling = (steps >= (stable if stable is not None else f.warmup_steps)) & (steps < f.perturbation_start_step)
+    return {
+        "stabilised_s": stable * dt if stable is not None else float("nan"),
+        "speed_stabilising_mps": float(mean[settling].mean()) if settling.any() else float("nan"),
+        "speed_perturbed_mps": float(mean[perturbed].mean()),
+        "std_perturbed_mps": float(mean[perturbed].std()),
+    }

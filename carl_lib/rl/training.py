@@ -1,0 +1,165 @@
+"""PPO training of the RL robot vehicles with stable-baselines3 on the twin VecEnv (Table I's hyperparameters).
+
+Every policy is named after its role (``safety_leader``, ``efficiency_leader``, ``safety_follower_p20``, ...,
+``wu_p05``, ...). Training writes TensorBoard logs and checkpoints under ``<out>/<name>/``; a run that was
+interrupted resumes from its latest checkpoint; the finished policy is ``<out>/<name>.zip``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from carl_lib.config import Config
+
+PENETRATIONS = (0.05, 0.2, 0.4, 0.6)
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """One policy to train: its name, setting, penetration and, for followers, its leader."""
+
+    name: str
+    setting: str
+    penetration: float
+    leader: str | None = None
+
+    @property
+    def family(self) -> str:
+        return "wu" if self.setting == "wu" else "ours"
+
+
+def pct(p: float) -> str:
+    return f"p{round(p * 100):02d}"
+
+
+def paper_policies() -> list[PolicySpec]:
+    """The paper's policies: Wu at each penetration, both leaders, followers behind each leader above 5 %."""
+    specs = [PolicySpec(f"wu_{pct(p)}", "wu", p) for p in PENETRATIONS]
+    specs += [PolicySpec(f"{kind}_leader", kind, 0.05) for kind in ("safety", "efficiency")]
+    specs += [PolicySpec(f"{kind}_follower_{pct(p)}", "follower", p, f"{kind}_leader")
+              for kind in ("safety", "efficiency") for p in PENETRATIONS[1:]]
+    return specs
+
+
+def frozen(model) -> "callable":
+    """A trained model as a deterministic policy function (observations -> accelerations)."""
+    return lambda obs: model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)[0].reshape(-1)
+
+
+def _callbacks(cfg: Config, total: int, folder: Path, progress: bool):
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+
+    class EntropySchedule(BaseCallback):
+        """Entropy coefficient falling linearly from ent_coef_initial to ent_coef_final over the budget."""
+
+        def _on_rollout_start(self) -> None:
+            frac = min(1.0, self.model.num_timesteps / max(total, 1))
+            self.model.ent_coef = cfg.rl.ent_coef_initial + frac * (cfg.rl.ent_coef_final - cfg.rl.ent_coef_initial)
+            self.logger.record("train/ent_coef_scheduled", self.model.ent_coef)
+
+        def _on_step(self) -> bool:
+            return True
+
+    class Progress(BaseCallback):
+        def _on_training_start(self) -> None:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, initial=self.model.num_timesteps, desc=folder.name, disable=not progress)
+
+        def _on_step(self) -> bool:
+            self.bar.n = min(self.model.num_timesteps, total)
+            self.bar.refresh()
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    class Curve(BaseCallback):
+        """Mean episode return per finished episode batch, for the notebook's learning curves."""
+
+        def _on_training_start(self) -> None:
+            self.points = []
+
+        def _on_step(self) -> bool:
+            for info in self.locals.get("infos", [])[:1]:
+                if "episode" in info:
+                    rewards = [i["episode"]["r"] for i in self.locals["infos"] if "episode" in i]
+                    self.points.append((int(self.model.num_timesteps), float(np.mean(rewards))))
+            return True
+
+    return EntropySchedule(), Progress(), Curve()
+
+
+def latest_checkpoint(folder: Path) -> Path | None:
+    found = sorted(folder.glob("checkpoints/ckpt_*_steps.zip"),
+                   key=lambda p: int(re.search(r"_(\d+)_steps", p.name).group(1)))
+    return found[-1] if found else None
+
+
+def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int = 0, classifier=None,
+          leader_policy=None, progress: bool = True) -> dict:
+    """Train (or resume) one policy on the twin; returns its record (timesteps, wall seconds, backend, curve)."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from carl_lib.rl.envs import TwinVecEnv
+
+    torch.set_num_threads(1)  # about 1.7x faster PPO on two cores
+    out = Path(out)
+    folder = out / spec.name
+    folder.mkdir(parents=True, exist_ok=True)
+    record_path = folder / "record.json"
+    if record_path.is_file() and (out / f"{spec.name}.zip").is_file():
+        record = json.loads(record_path.read_text())
+        if record["timesteps"] >= timesteps:  # trained already to this budget: load, do not retrain
+            return dict(record, loaded=True)
+    env = TwinVecEnv(cfg, spec.setting, spec.penetration, seed=seed, classifier=classifier,
+                     leader_policy=leader_policy)
+    rl = cfg.rl
+    net = list(rl.net_wu if spec.family == "wu" else rl.net_ours)
+    kwargs = dict(learning_rate=rl.learning_rate, n_steps=rl.n_steps, batch_size=rl.batch_size, n_epochs=rl.n_epochs,
+                  gamma=rl.gamma, gae_lambda=rl.gae_lambda, clip_range=rl.clip_range, clip_range_vf=rl.clip_range_vf,
+                  ent_coef=rl.ent_coef_initial, target_kl=rl.target_kl, seed=seed, device="cpu",
+                  tensorboard_log=str(folder / "tb"),
+                  policy_kwargs=dict(net_arch=dict(pi=net, vf=net), activation_fn=torch.nn.Tanh))
+    ckpt = latest_checkpoint(folder)
+    if ckpt is not None:
+        model = PPO.load(ckpt, env=env, device="cpu", tensorboard_log=str(folder / "tb"))
+    else:
+        model = PPO("MlpPolicy", env, **kwargs)
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    entropy, bar, curve = _callbacks(cfg, timesteps, folder, progress)
+    checkpoint = CheckpointCallback(save_freq=max(1, rl.checkpoint_every // env.num_envs),
+                                    save_path=str(folder / "checkpoints"), name_prefix="ckpt")
+    start = time.perf_counter()
+    remaining = timesteps - model.num_timesteps
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=[entropy, bar, curve, checkpoint],
+                    reset_num_timesteps=ckpt is None, tb_log_name="ppo")
+    wall = time.perf_counter() - start
+    model.save(out / f"{spec.name}.zip")
+    env.close()
+    curve_path = folder / "curve.json"
+    old = json.loads(curve_path.read_text())["curve"] if (ckpt is not None and curve_path.exists()) else []
+    record = {"name": spec.name, "setting": spec.setting, "penetration": spec.penetration, "leader": spec.leader,
+              "timesteps": int(model.num_timesteps), "wall_s": wall, "backend": "twin", "seed": seed,
+              "resumed_from": str(ckpt) if ckpt else None, "curve": old + getattr(curve, "points", [])}
+    curve_path.write_text(json.dumps({"curve": record["curve"]}))
+    record_path.write_text(json.dumps(record))
+    return dict(record, loaded=False)
+
+
+def load_policy(path: Path):
+    """A saved SB3 policy (zip) as a deterministic policy function."""
+    from stable_baselines3 import PPO
+
+    from carl_lib.artifacts import require
+
+    return frozen(PPO.load(require(Path(path), "notebook 06_rv_training"), device="cpu"))

@@ -1,0 +1,71 @@
+"""PPO training on the twin: checkpoints resume, a frozen leader stays frozen, trained policies drive rollouts."""
+
+import json
+
+import numpy as np
+import pytest
+
+from carl_lib.config import load_profile
+from carl_lib.rl.training import PolicySpec, frozen, latest_checkpoint, paper_policies, train
+
+CFG = load_profile("smoke").replace(ring={"warmup_steps": 100}, rl={"horizon_steps": 40, "n_rings": 2, "n_steps": 32,
+                                                                     "batch_size": 32, "checkpoint_every": 64})
+
+
+def test_the_papers_twelve_policies():
+    specs = paper_policies()
+    assert len(specs) == 12
+    assert {s.leader for s in specs if s.setting == "follower"} == {"safety_leader", "efficiency_leader"}
+
+
+def test_checkpoint_resumes_to_the_budget(tmp_path):
+    spec = PolicySpec("wu_p05", "wu", 0.05)
+    first = train(CFG, spec, tmp_path, timesteps=128, progress=False)
+    assert first["timesteps"] == 128 and not first["loaded"]
+    assert latest_checkpoint(tmp_path / "wu_p05") is not None
+    (tmp_path / "wu_p05" / "record.json").unlink()  # as if interrupted before the end was recorded
+    second = train(CFG, spec, tmp_path, timesteps=256, progress=False)
+    assert second["resumed_from"] and second["timesteps"] == 256
+    again = train(CFG, spec, tmp_path, timesteps=256, progress=False)
+    assert again["loaded"]  # trained to this budget already: loaded, not retrained
+
+
+def test_frozen_leader_is_frozen_while_followers_train(tmp_path):
+    from stable_baselines3 import PPO
+
+    leader_spec = PolicySpec("wu_p05", "wu", 0.05)
+    train(CFG, leader_spec, tmp_path, timesteps=64, progress=False)
+    leader_model = PPO.load(tmp_path / "wu_p05.zip", device="cpu")
+    before = [p.detach().clone() for p in leader_model.policy.parameters()]
+    calls = []
+
+    def leader(obs):
+        calls.append(len(obs))
+        return frozen(leader_model)(obs[:, :3] * 0)  # any fixed function of the observation
+
+    train(CFG, PolicySpec("safety_follower_p20", "follower", 0.2, "wu_p05"), tmp_path, timesteps=64,
+          leader_policy=leader, progress=False)
+    after = list(leader_model.policy.parameters())
+    assert calls and all((a == b).all() for a, b in zip(before, after))
+
+
+@pytest.mark.sumo
+def test_trained_policies_drive_sumo_rollouts(tmp_path):
+    from carl_lib.classifier import StageClassifier
+    from carl_lib.rollout import simulate
+
+    rng = np.random.default_rng(0)
+    clf = StageClassifier([rng.normal(size=(20, 6))], [np.zeros(6)], np.zeros(20), np.ones(20), {})
+    clf.save(tmp_path / "classifier.npz")
+    for spec in (PolicySpec("wu_p20", "wu", 0.2), PolicySpec("safety_leader", "safety", 0.05)):
+        train(CFG, spec, tmp_path, timesteps=64, classifier=clf, progress=False)
+    cfg = CFG.replace(rl={"policy_dir": str(tmp_path), "classifier_path": str(tmp_path / "classifier.npz")},
+                      rollout={"total_steps": 300, "window_start_step": 150, "window_end_step": 300},
+                      perturbation={"start_step": 150, "end_step": 300})
+    for method, pen in (("wu", 0.2), ("ours_safety", 0.05)):
+        rec = simulate(cfg, method, pen, 0)
+        rv = rec.fleet.is_rv
+        assert rec.collisions == 0 and np.isfinite(rec.speed[:, rv]).all()
+    with pytest.raises(FileNotFoundError, match="run notebook 06_rv_training first"):
+        simulate(cfg, "ours_efficiency", 0.05, 0)
+    assert json.loads((tmp_path / "wu_p20" / "record.json").read_text())["backend"] == "twin"
