@@ -237,7 +237,9 @@ class RLConfig:
     wu_speed_weight: float = 0.2
     wu_accel_weight: float = 4.0
     n_rings: int = 8
-    """Rings of the twin VecEnv stepped together."""
+    """Rings of the twin VecEnv stepped together (with the libsumo backend: SUMO processes)."""
+    backend: str = "twin"
+    """Training backend: "twin" (NumPy, every setting) or "libsumo" (SUMO in SubprocVecEnv; one-agent settings)."""
     learning_rate: float = 5e-5
     gamma: float = 0.999
     gae_lambda: float = 0.97

@@ -152,6 +152,7 @@ config:
     wu_speed_weight: 0.2       # facts §2.6
     wu_accel_weight: 4.0       # facts §2.6
     n_rings: 8                 # twin rings per VecEnv
+    backend: twin              # twin | libsumo (SUMO SubprocVecEnv, for the one-agent settings only)
     learning_rate: 0.00005     # paper Table I (the original: 1e-4 falling to 5e-5)
     gamma: 0.999               # paper Table I
     gae_lambda: 0.97           # paper Table I

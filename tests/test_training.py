@@ -69,3 +69,12 @@ def test_trained_policies_drive_sumo_rollouts(tmp_path):
     with pytest.raises(FileNotFoundError, match="run notebook 06_rv_training first"):
         simulate(cfg, "ours_efficiency", 0.05, 0)
     assert json.loads((tmp_path / "wu_p20" / "record.json").read_text())["backend"] == "twin"
+
+
+@pytest.mark.sumo
+def test_libsumo_backend_trains_one_agent_settings_in_subprocesses(tmp_path):
+    cfg = CFG.replace(rl={"backend": "libsumo", "n_rings": 2})
+    record = train(cfg, PolicySpec("wu_p05", "wu", 0.05), tmp_path, timesteps=64, progress=False)
+    assert record["backend"] == "libsumo" and record["timesteps"] >= 64
+    with pytest.raises(ValueError, match="use the twin"):
+        train(cfg, PolicySpec("wu_p20", "wu", 0.2), tmp_path, timesteps=64, progress=False)

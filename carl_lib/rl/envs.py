@@ -126,3 +126,27 @@ class WuEnv(_SumoSingleAgentEnv):
     """Wu et al.'s RV at 5 %: [v, dv, gap]; 0.2 mean speed - 4 |a|."""
 
     setting = "wu"
+
+
+SUMO_ENVS = {"safety": SafetyLeaderEnv, "efficiency": EfficiencyLeaderEnv, "wu": WuEnv}
+
+
+def _make_sumo_env(cfg_dict: dict, setting: str, classifier_path: str | None, seed: int):
+    from carl_lib.classifier import StageClassifier
+    from carl_lib.config import from_dict
+
+    classifier = StageClassifier.load(classifier_path) if classifier_path else None
+    return SUMO_ENVS[setting](from_dict(cfg_dict), classifier, seed)
+
+
+def sumo_vec_env(cfg: Config, setting: str, penetration: float, seed: int = 0, classifier_path: str | None = None):
+    """``cfg.rl.n_rings`` SUMO environments of a one-agent setting in subprocesses (one libsumo each)."""
+    import functools
+
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    if setting not in SUMO_ENVS or (setting == "wu" and penetration > 0.05):
+        raise ValueError(f"SUMO training covers the one-agent settings {list(SUMO_ENVS)} at 5 %; use the twin for "
+                         f"{setting} at {penetration:.0%}")
+    return SubprocVecEnv([functools.partial(_make_sumo_env, cfg.to_dict(), setting, classifier_path, seed + k)
+                          for k in range(cfg.rl.n_rings)], start_method="spawn")

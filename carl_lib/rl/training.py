@@ -119,9 +119,19 @@ def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int
         record = json.loads(record_path.read_text())
         if record["timesteps"] >= timesteps:  # trained already to this budget: load, do not retrain
             return dict(record, loaded=True)
-    env = TwinVecEnv(cfg, spec.setting, spec.penetration, seed=seed, classifier=classifier,
-                     leader_policy=leader_policy)
     rl = cfg.rl
+    if rl.backend == "twin":
+        env = TwinVecEnv(cfg, spec.setting, spec.penetration, seed=seed, classifier=classifier,
+                         leader_policy=leader_policy)
+    elif rl.backend == "libsumo":
+        from carl_lib.rl.envs import sumo_vec_env
+
+        path = None
+        if classifier is not None:
+            path = str(classifier.save(folder / "classifier.npz"))
+        env = sumo_vec_env(cfg, spec.setting, spec.penetration, seed, path)
+    else:
+        raise ValueError(f"rl.backend must be 'twin' or 'libsumo', got {rl.backend!r}")
     net = list(rl.net_wu if spec.family == "wu" else rl.net_ours)
     kwargs = dict(learning_rate=rl.learning_rate, n_steps=rl.n_steps, batch_size=rl.batch_size, n_epochs=rl.n_epochs,
                   gamma=rl.gamma, gae_lambda=rl.gae_lambda, clip_range=rl.clip_range, clip_range_vf=rl.clip_range_vf,
@@ -149,7 +159,7 @@ def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int
     curve_path = folder / "curve.json"
     old = json.loads(curve_path.read_text())["curve"] if (ckpt is not None and curve_path.exists()) else []
     record = {"name": spec.name, "setting": spec.setting, "penetration": spec.penetration, "leader": spec.leader,
-              "timesteps": int(model.num_timesteps), "wall_s": wall, "backend": "twin", "seed": seed,
+              "timesteps": int(model.num_timesteps), "wall_s": wall, "backend": rl.backend, "seed": seed,
               "resumed_from": str(ckpt) if ckpt else None, "curve": old + getattr(curve, "points", [])}
     curve_path.write_text(json.dumps({"curve": record["curve"]}))
     record_path.write_text(json.dumps(record))
