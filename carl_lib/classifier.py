@@ -8,13 +8,13 @@ evaluates it in numpy, fast enough to call every environment step.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from carl_lib.config import CongestionConfig
+from carl_lib.mlp_file import load_mlp, save_mlp
 
 
 @dataclass
@@ -60,23 +60,11 @@ class StageClassifier:
 
     def save(self, path: Path) -> Path:
         """Atomic ``.npz`` with weights, standardisation and layout."""
-        import io
-
-        from carl_lib.artifacts import write_bytes_atomic
-
-        buf = io.BytesIO()
-        arrays = {f"W{i}": W for i, W in enumerate(self.weights)} | {f"b{i}": b for i, b in enumerate(self.biases)}
-        np.savez(buf, mean=self.mean, std=self.std, layout=np.array(json.dumps(self.layout, sort_keys=True)), **arrays)
-        return write_bytes_atomic(Path(path), buf.getvalue())
+        return save_mlp(path, self.weights, self.biases, self.mean, self.std, "layout", self.layout)
 
     @classmethod
     def load(cls, path: Path) -> "StageClassifier":
-        from carl_lib.artifacts import require
-
-        with np.load(require(Path(path), "notebook 05_congestion_classifier")) as data:
-            n = sum(1 for k in data.files if k.startswith("W"))
-            return cls([data[f"W{i}"] for i in range(n)], [data[f"b{i}"] for i in range(n)], data["mean"],
-                       data["std"], json.loads(str(data["layout"])))
+        return cls(*load_mlp(path, "layout", "notebook 05_congestion_classifier"))
 
 
 def layout_of(c: CongestionConfig) -> dict:

@@ -9,14 +9,12 @@ callable with the perturbation hook's signature ``model(gap, speed, leader_speed
 
 from __future__ import annotations
 
-import io
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from carl_lib.artifacts import require, write_bytes_atomic
+from carl_lib.mlp_file import load_mlp, save_mlp
 
 HIDDEN = (32, 16, 8)
 INPUTS = ("space_headway_m", "ego_speed_mps", "leader_speed_mps")
@@ -55,17 +53,11 @@ class BCModel:
         return int(sum(W.size + b.size for W, b in zip(self.weights, self.biases)))
 
     def save(self, path: Path) -> Path:
-        buf = io.BytesIO()
-        arrays = {f"W{i}": W for i, W in enumerate(self.weights)} | {f"b{i}": b for i, b in enumerate(self.biases)}
-        np.savez(buf, mean=self.mean, std=self.std, info=np.array(json.dumps(self.info, sort_keys=True)), **arrays)
-        return write_bytes_atomic(Path(path), buf.getvalue())
+        return save_mlp(path, self.weights, self.biases, self.mean, self.std, "info", self.info)
 
     @classmethod
     def load(cls, path: Path) -> "BCModel":
-        with np.load(require(Path(path), "notebook 03_imitation_model")) as data:
-            n = sum(1 for k in data.files if k.startswith("W"))
-            return cls([data[f"W{i}"] for i in range(n)], [data[f"b{i}"] for i in range(n)], data["mean"],
-                       data["std"], json.loads(str(data["info"])))
+        return cls(*load_mlp(path, "info", "notebook 03_imitation_model"))
 
 
 def network(dropout: float = 0.1):

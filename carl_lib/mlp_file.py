@@ -1,0 +1,27 @@
+"""Small MLPs stored as ``.npz``: layer weights ``W0.., b0..``, the input standardisation and a JSON record."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from carl_lib.artifacts import require, write_bytes_atomic
+
+
+def save_mlp(path: Path, weights, biases, mean, std, meta_key: str, meta: dict) -> Path:
+    """Write atomically; ``meta`` is stored as JSON under ``meta_key``."""
+    buf = io.BytesIO()
+    arrays = {f"W{i}": W for i, W in enumerate(weights)} | {f"b{i}": b for i, b in enumerate(biases)}
+    np.savez(buf, mean=mean, std=std, **{meta_key: np.array(json.dumps(meta, sort_keys=True))}, **arrays)
+    return write_bytes_atomic(Path(path), buf.getvalue())
+
+
+def load_mlp(path: Path, meta_key: str, made_by: str):
+    """(weights, biases, mean, std, meta) of a saved MLP; a missing file names ``made_by``."""
+    with np.load(require(Path(path), made_by)) as data:
+        n = sum(1 for k in data.files if k.startswith("W"))
+        return ([data[f"W{i}"] for i in range(n)], [data[f"b{i}"] for i in range(n)], data["mean"], data["std"],
+                json.loads(str(data[meta_key])))
