@@ -123,6 +123,21 @@ def rl_throughput(cfg: Config, steps: int = 2000, ppo_steps: int = 8192) -> None
     print(f"  twin / SUMO: {tr / sr:.1f}x with random actions, {tp / sp:.1f}x during PPO training (goal: >= 10x)")
 
 
+def classifier_call_us(cfg: Config, calls: int = 5000) -> float:
+    """Microseconds per single-input call of a congestion classifier of the profile's size (numpy forward)."""
+    from carl_lib.classifier import StageClassifier
+
+    rng = np.random.default_rng(0)
+    sizes = [2 * cfg.congestion.max_rows, *cfg.congestion.hidden, 6]
+    clf = StageClassifier([rng.normal(size=(a, b)) for a, b in zip(sizes[:-1], sizes[1:])],
+                          [np.zeros(b) for b in sizes[1:]], np.zeros(sizes[0]), np.ones(sizes[0]), {})
+    x = rng.normal(size=(1, sizes[0]))
+    start = time.perf_counter()
+    for _ in range(calls):
+        clf.predict(x)
+    return (time.perf_counter() - start) / calls * 1e6
+
+
 def main(steps: int = 3000, profile: str = "paper", grid_seeds: int = 1, i24_mb: float = 1024.0) -> int:
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
     cfg = load_profile(profile)
@@ -141,6 +156,7 @@ def main(steps: int = 3000, profile: str = "paper", grid_seeds: int = 1, i24_mb:
         print(f"classical grid, {t['n_rollouts']} rollouts of {cfg.rollout.total_steps} steps ({grid_seeds} seed): "
               f"{t['wall_s']:.0f} s wall on {t['workers']} workers, {t['steps_per_s']:.0f} simulated steps/s; "
               f"{cfg.rollout.n_seeds} seeds take about {full / 60:.1f} min (goal: <= 15 min)")
+    print(f"congestion classifier: {classifier_call_us(cfg):.1f} us per call (one RV, one step)")
     rl_throughput(cfg)
     if i24_mb:
         i24_timing(i24_mb)

@@ -137,6 +137,9 @@ def test_stand_in_day_is_seeded_and_in_the_schema(tmp_path):
     assert (tmp_path / "a.json").read_bytes() != (tmp_path / "c.json").read_bytes()
     docs = list(iter_documents(tmp_path / "a.json"))
     assert len(docs) > 10 and all(d["synthetic"] for d in docs)
+    counts = filter_day(tmp_path / "a.json", tmp_path / "a.parquet", CFG, progress=False)
+    assert counts["synthetic_documents"] == len(docs)
+    assert pq.read_schema(tmp_path / "a.parquet").metadata[b"source"].startswith(b"SYNTHETIC")
     assert {d["direction"] for d in docs} == {-1, 1}
     for d in docs:
         assert np.allclose(np.diff(d["timestamp"]), 0.04, atol=1e-5)

@@ -29,10 +29,13 @@ MIN_LEADER_TOTAL_S = 5.0
 
 def compat_filter(path: Path) -> tuple[pd.DataFrame, dict]:
     """The original pipeline on a day file: samples (columns as the corrected filter's) and stage counts."""
-    chunks = [flatten(docs) for docs in iter_chunks(Path(path))]
+    chunks, synthetic = [], 0
+    for docs in iter_chunks(Path(path)):
+        synthetic += sum(bool(d.get("synthetic", False)) for d in docs)
+        chunks.append(flatten(docs))
     df = pd.DataFrame({k: np.concatenate([getattr(c, k) for c in chunks]) for k in
                        ("vehicle_id", "timestamp", "x_ft", "y_ft", "direction", "vehicle_class")})
-    counts = {"points": len(df)}
+    counts = {"synthetic_documents": synthetic, "points": len(df)}
     df = df[df.vehicle_class.isin([0, 1])]
     counts["classes_0_1"] = len(df)
     df = df.sort_values(["vehicle_id", "timestamp"], kind="stable")

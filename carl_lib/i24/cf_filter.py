@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import tempfile
 from pathlib import Path
@@ -99,6 +100,7 @@ def stage_points(path: Path, cfg: I24Config, folder: Path, counts: dict, ids: li
         number = len(ids)
         ids.append(doc["_id"]["$oid"])
         counts["documents"] += 1
+        counts["synthetic_documents"] += bool(doc.get("synthetic", False))
         counts["points"] += len(doc["timestamp"])
         kin = kinematics(doc, cfg, kernels)
         if kin is None:
@@ -155,7 +157,7 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
     """
     from tqdm.auto import tqdm
 
-    counts = dict.fromkeys(("documents", "points", "points_with_kinematics", "in_lane", "with_leader",
+    counts = dict.fromkeys(("documents", "synthetic_documents", "points", "points_with_kinematics", "in_lane", "with_leader",
                             "ego_car", "above_min_speed", "below_max_headway", "samples"), 0)
     min_speed = cfg.min_speed_fraction * cfg.speed_limit_mps
     min_frames = int(round(cfg.min_follow_s / FRAME_S))
@@ -173,12 +175,13 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
             raise I24FormatError(f"{err.reason}; the chunks read before it are kept in {kept}", err.document,
                                  err.offset) from None
         id_array = np.array(ids, dtype=object)
-        writer = None
         tmp_out = work / "samples.parquet"
         schema = pa.schema([("vehicle_id", pa.string()), ("leader_id", pa.string()), ("time_s", pa.float64()),
                             ("ego_speed_mps", pa.float64()), ("leader_speed_mps", pa.float64()),
                             ("space_headway_m", pa.float64()), ("accel_mps2", pa.float64()), ("lane", pa.int8()),
                             ("direction", pa.int8())])
+        source = "SYNTHETIC stand-in, not I-24 MOTION data" if counts["synthetic_documents"] else "I-24 MOTION"
+        schema = schema.with_metadata({"source": source, "counts": json.dumps(counts)})
         writer = pq.ParquetWriter(tmp_out, schema)
         if parts:
             dataset = ds.dataset([str(p) for p in parts], format="parquet")

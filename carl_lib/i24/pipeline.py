@@ -27,6 +27,8 @@ def run_filter(day_file: Path, out: Path, cfg: I24Config, mode: str | None = Non
     from carl_lib.artifacts import write_bytes_atomic
 
     sink = pa.BufferOutputStream()
-    pq.write_table(pa.Table.from_pandas(frame, preserve_index=False), sink)
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    source = "SYNTHETIC stand-in, not I-24 MOTION data" if counts["synthetic_documents"] else "I-24 MOTION"
+    pq.write_table(table.replace_schema_metadata({"source": source, "mode": "carl_compat"}), sink)
     write_bytes_atomic(Path(out), sink.getvalue().to_pybytes())
     return counts
