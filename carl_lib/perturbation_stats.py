@@ -73,7 +73,7 @@ def event_table(samples: pd.DataFrame, rule: EventRule) -> tuple[pd.DataFrame, p
 
 def frequency_per_6min(vehicles: pd.DataFrame, min_following_s: float = 60.0) -> pd.Series:
     """Events per 6 minutes of each vehicle followed for at least ``min_following_s``."""
-    v = vehicles[vehicles.following_s >= min_following_s]
+    v = vehicles[vehicles.following_s >= min_following_s].set_index("vehicle_id")
     return (v.n_events / v.following_s * 360.0).rename("per_6min")
 
 

@@ -62,7 +62,20 @@ def test_event_table_intensity_duration_and_frequency():
     np.testing.assert_allclose(events.intensity_mps2, [2.0, 1.0])
     np.testing.assert_allclose(events.duration_s, [1.0, 0.4])
     freq = frequency_per_6min(vehicles, min_following_s=60)
-    assert freq.iloc[0] == pytest.approx(2 / 120 * 360)
+    assert freq["v"] == pytest.approx(2 / 120 * 360)
     model = perturbation_model(events, freq, (0.0, 1.0))
     assert (model["tau_min_s"], model["tau_max_s"]) == pytest.approx((0.4, 1.0))
     assert model["corr_intensity_duration"] == pytest.approx(1.0)
+
+
+def test_intensity_frequency_correlation_pairs_each_vehicle_with_its_own_frequency():
+    t = np.arange(0, 120, 0.04)
+    frames = []
+    for k, (n_events, level) in enumerate([(1, 3.0), (3, 2.0), (6, 1.0)]):  # stronger events, fewer of them
+        a = np.zeros(len(t))
+        for e in range(n_events):
+            a[100 + 300 * e: 110 + 300 * e] = level
+        frames.append(pd.DataFrame({"vehicle_id": f"v{k}", "time_s": t, "accel_mps2": a}))
+    events, vehicles = event_table(pd.concat(frames), EventRule())
+    model = perturbation_model(events, frequency_per_6min(vehicles), (0.0, 1.0))
+    assert model["corr_intensity_frequency"] == pytest.approx(-1.0)
