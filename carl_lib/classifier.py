@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from carl_lib.config import CongestionConfig
-from carl_lib.mlp_file import load_mlp, save_mlp
+from carl_lib.mlp_file import SavedMLP
 
 
 @dataclass
@@ -36,35 +36,23 @@ def stratified_split(y: np.ndarray, fraction: float, rng: np.random.Generator) -
     return train, val
 
 
-class StageClassifier:
-    """Numpy forward pass of the trained MLP (ReLU hidden layers, logits out)."""
+def relu(x: np.ndarray) -> np.ndarray:
+    return np.maximum(x, 0.0)
 
-    def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], mean: np.ndarray, std: np.ndarray,
-                 layout: dict) -> None:
-        self.weights, self.biases = weights, biases
-        self.mean, self.std = mean, std
-        self.layout = layout
+
+class StageClassifier(SavedMLP):
+    """Numpy forward pass of the trained MLP (ReLU hidden layers, logits out); ``meta`` holds the zone layout."""
+
+    meta_key = "layout"
+    made_by = "notebook 05_congestion_classifier"
+    activation = staticmethod(relu)
 
     def logits(self, X: np.ndarray) -> np.ndarray:
-        h = (np.atleast_2d(X) - self.mean) / self.std
-        for W, b in zip(self.weights[:-1], self.biases[:-1]):
-            h = np.maximum(h @ W + b, 0.0)
-        return h @ self.weights[-1] + self.biases[-1]
+        return self.forward(X)
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """Stage labels (argmax of the logits) of zone inputs of shape (n, 2 * max_rows) or (2 * max_rows,)."""
         return self.logits(X).argmax(axis=1)
-
-    def n_parameters(self) -> int:
-        return int(sum(W.size + b.size for W, b in zip(self.weights, self.biases)))
-
-    def save(self, path: Path) -> Path:
-        """Atomic ``.npz`` with weights, standardisation and layout."""
-        return save_mlp(path, self.weights, self.biases, self.mean, self.std, "layout", self.layout)
-
-    @classmethod
-    def load(cls, path: Path) -> "StageClassifier":
-        return cls(*load_mlp(path, "layout", "notebook 05_congestion_classifier"))
 
 
 def layout_of(c: CongestionConfig) -> dict:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from carl_lib.mlp_file import load_mlp, save_mlp
+from carl_lib.mlp_file import SavedMLP
 
 HIDDEN = (32, 16, 8)
 INPUTS = ("space_headway_m", "ego_speed_mps", "leader_speed_mps")
@@ -29,35 +29,22 @@ class BCLog:
     """Variance of the validation targets: the MSE of always predicting their mean."""
 
 
-class BCModel:
+class BCModel(SavedMLP):
     """Numpy forward pass of the trained network (dropout off), with its stored input standardisation."""
 
-    def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], mean: np.ndarray, std: np.ndarray,
-                 info: dict) -> None:
-        self.weights, self.biases, self.mean, self.std, self.info = weights, biases, mean, std, info
+    meta_key = "info"
+    made_by = "notebook 03_imitation_model"
 
-    def normalise(self, X: np.ndarray) -> np.ndarray:
-        return (np.asarray(X, dtype=float) - self.mean) / self.std
+    @property
+    def info(self) -> dict:
+        return self.meta
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """Accelerations for rows of (space headway, ego speed, leader speed)."""
-        h = self.normalise(np.atleast_2d(X))
-        for W, b in zip(self.weights[:-1], self.biases[:-1]):
-            h = np.tanh(h @ W + b)
-        return (h @ self.weights[-1] + self.biases[-1])[:, 0]
+        return self.forward(X)[:, 0]
 
     def __call__(self, gap: np.ndarray, speed: np.ndarray, leader_speed: np.ndarray) -> np.ndarray:
         return self.predict(np.column_stack([gap, speed, leader_speed]))
-
-    def n_parameters(self) -> int:
-        return int(sum(W.size + b.size for W, b in zip(self.weights, self.biases)))
-
-    def save(self, path: Path) -> Path:
-        return save_mlp(path, self.weights, self.biases, self.mean, self.std, "info", self.info)
-
-    @classmethod
-    def load(cls, path: Path) -> "BCModel":
-        return cls(*load_mlp(path, "info", "notebook 03_imitation_model"))
 
 
 def network(dropout: float = 0.1):

@@ -25,3 +25,34 @@ def load_mlp(path: Path, meta_key: str, made_by: str):
         n = sum(1 for k in data.files if k.startswith("W"))
         return ([data[f"W{i}"] for i in range(n)], [data[f"b{i}"] for i in range(n)], data["mean"], data["std"],
                 json.loads(str(data[meta_key])))
+
+
+class SavedMLP:
+    """A small MLP evaluated in numpy: standardised inputs, hidden layers with ``activation``, linear output."""
+
+    meta_key = "meta"
+    """Name of the JSON record in the file."""
+    made_by = "the notebook that trains it"
+    activation = staticmethod(np.tanh)
+
+    def __init__(self, weights, biases, mean, std, meta: dict) -> None:
+        self.weights, self.biases, self.mean, self.std, self.meta = weights, biases, mean, std, meta
+
+    def normalise(self, X: np.ndarray) -> np.ndarray:
+        return (np.asarray(X, dtype=float) - self.mean) / self.std
+
+    def forward(self, X: np.ndarray) -> np.ndarray:
+        h = self.normalise(np.atleast_2d(X))
+        for W, b in zip(self.weights[:-1], self.biases[:-1]):
+            h = self.activation(h @ W + b)
+        return h @ self.weights[-1] + self.biases[-1]
+
+    def n_parameters(self) -> int:
+        return int(sum(W.size + b.size for W, b in zip(self.weights, self.biases)))
+
+    def save(self, path: Path) -> Path:
+        return save_mlp(path, self.weights, self.biases, self.mean, self.std, self.meta_key, self.meta)
+
+    @classmethod
+    def load(cls, path: Path):
+        return cls(*load_mlp(path, cls.meta_key, cls.made_by))
