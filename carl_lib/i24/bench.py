@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import resource
 import subprocess
 import sys
 import time
@@ -43,22 +42,20 @@ def tiled_day(path: Path, target_mb: float, base_minutes: float = 10.0, seed: in
 
 
 _CHILD = """
-import json, sys, time
+import json, resource, sys, time
 from carl_lib.config import load_profile
 from carl_lib.i24.cf_filter import filter_day
 start = time.perf_counter()
 counts = filter_day(sys.argv[1], sys.argv[2], load_profile("paper").i24, progress=False)
-print(json.dumps({"seconds": time.perf_counter() - start, **counts}))
+peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({"seconds": time.perf_counter() - start, "peak_rss_mb": peak_mb, **counts}))
 """
 
 
 def measure(day: Path, out: Path) -> dict:
-    """Filter ``day`` in a child process; seconds, counts and the child's peak resident memory (MB)."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    """Filter ``day`` in a child process; seconds, counts and the child's own peak resident memory (MB)."""
     start = time.perf_counter()
     res = subprocess.run([sys.executable, "-c", _CHILD, str(day), str(out)], check=True, capture_output=True, text=True)
-    wall = time.perf_counter() - start
-    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     result = json.loads(res.stdout.strip().splitlines()[-1])
-    result.update(wall_s=wall, peak_rss_mb=max(peak_kb, before) / 1024)
+    result["wall_s"] = time.perf_counter() - start
     return result
