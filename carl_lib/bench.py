@@ -77,29 +77,18 @@ def i24_timing(target_mb: float) -> None:
           f"documents/s, peak memory {r['peak_rss_mb']:.0f} MB (goal < 2048), {r['samples']} samples")
 
 
-def _wu_sumo_env(cfg_dict: dict):
-    from carl_lib.config import from_dict
-    from carl_lib.rl.envs import WuEnv
-
-    return WuEnv(from_dict(cfg_dict))
-
-
 def rl_throughput(cfg: Config, steps: int = 2000, ppo_steps: int = 8192) -> None:
     """Env steps/s of the twin VecEnv against SUMO in SubprocVecEnv (2 processes), random actions and PPO."""
-    import functools
-
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    from carl_lib.rl.envs import TwinVecEnv
+    from carl_lib.rl.envs import TwinVecEnv, sumo_vec_env
 
     torch.set_num_threads(1)
     cfg = cfg.replace(rl={"horizon_steps": 1000}, ring={"warmup_steps": 500})
     envs = {
         "twin VecEnv (16 rings, 1 process)": lambda: TwinVecEnv(cfg, "wu", 0.05, n_rings=16),
-        "SUMO SubprocVecEnv (2 processes)": lambda: SubprocVecEnv(
-            [functools.partial(_wu_sumo_env, cfg.to_dict())] * 2, start_method="spawn"),
+        "SUMO SubprocVecEnv (2 processes)": lambda: sumo_vec_env(cfg.replace(rl={"n_rings": 2}), "wu", 0.05),
     }
     rates = {}
     for name, make in envs.items():

@@ -15,6 +15,7 @@ import numpy as np
 
 from carl_lib.config import CongestionConfig
 from carl_lib.mlp_file import SavedMLP
+from carl_lib.torch_fit import fit
 
 
 @dataclass
@@ -65,7 +66,6 @@ def train(
 ) -> tuple[StageClassifier, TrainingLog, np.ndarray]:
     """Train on a stratified split; returns the best-validation-loss model, its log and the validation indices."""
     import torch
-    from tqdm.auto import tqdm
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -85,32 +85,12 @@ def train(
     model = torch.nn.Sequential(*layers)
     opt = torch.optim.Adam(model.parameters(), lr=c.learning_rate)
     loss_fn = torch.nn.CrossEntropyLoss()
-    gen = torch.Generator().manual_seed(seed)
-    log, best, best_loss = TrainingLog(), None, float("inf")
-    for epoch in tqdm(range(c.epochs), desc="CSC epochs", disable=not progress):
-        model.train()
-        order = torch.randperm(len(yt), generator=gen)
-        total = 0.0
-        for start in range(0, len(order), c.batch_size):
-            batch = order[start : start + c.batch_size]
-            opt.zero_grad()
-            loss = loss_fn(model(Xt[batch]), yt[batch])
-            loss.backward()
-            opt.step()
-            total += float(loss.detach()) * len(batch)
-        model.eval()
-        with torch.no_grad():
-            logits = model(Xv)
-            val_loss = float(loss_fn(logits, yv))
-            acc = float((logits.argmax(1) == yv).float().mean())
-        log.train_loss.append(total / len(yt))
-        log.val_loss.append(val_loss)
-        log.val_accuracy.append(acc)
-        if val_loss < best_loss:
-            best_loss, log.best_epoch = val_loss, epoch
-            best = [p.detach().numpy().copy() for p in model.parameters()]
-    weights = [W.T.astype(np.float64) for W in best[0::2]]
-    biases = [b.astype(np.float64) for b in best[1::2]]
+    fitted = fit(model, loss_fn, opt, Xt, yt, Xv, yv, epochs=c.epochs, batch_size=c.batch_size, seed=seed,
+                 desc="CSC epochs", progress=progress,
+                 val_metric=lambda logits, target: (logits.argmax(1) == target).float().mean())
+    log = TrainingLog(fitted.train_loss, fitted.val_loss, fitted.val_metric, fitted.best_epoch)
+    weights = [W.T for W in fitted.best_parameters[0::2]]
+    biases = list(fitted.best_parameters[1::2])
     return StageClassifier(weights, biases, mean, std, layout_of(c)), log, val_idx
 
 

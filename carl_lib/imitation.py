@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from carl_lib.mlp_file import SavedMLP
+from carl_lib.torch_fit import fit
 
 HIDDEN = (32, 16, 8)
 INPUTS = ("space_headway_m", "ego_speed_mps", "leader_speed_mps")
@@ -73,7 +74,6 @@ def train_bc(
 ) -> tuple[BCModel, BCLog]:
     """MSE training with Adam; keeps the weights of the epoch with the lowest validation loss."""
     import torch
-    from tqdm.auto import tqdm
 
     torch.manual_seed(seed)
     train_idx, val_idx = split(len(y), val_fraction, np.random.default_rng(seed))
@@ -85,28 +85,10 @@ def train_bc(
     model = network(dropout)
     opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=weight_decay)
     loss_fn = torch.nn.MSELoss()
-    gen = torch.Generator().manual_seed(seed)
-    log = BCLog(target_variance=float(y[val_idx].var()))
-    best, best_loss = None, float("inf")
-    for epoch in tqdm(range(epochs), desc="BC epochs", disable=not progress):
-        model.train()
-        order = torch.randperm(len(yt), generator=gen)
-        total = 0.0
-        for start in range(0, len(order), batch_size):
-            batch = order[start : start + batch_size]
-            opt.zero_grad()
-            loss = loss_fn(model(Xt[batch]), yt[batch])
-            loss.backward()
-            opt.step()
-            total += float(loss.detach()) * len(batch)
-        model.eval()
-        with torch.no_grad():
-            val_loss = float(loss_fn(model(Xv), yv))
-        log.train_loss.append(total / len(yt))
-        log.val_loss.append(val_loss)
-        if val_loss < best_loss:
-            best_loss, log.best_epoch = val_loss, epoch
-            best = [p.detach().numpy().astype(np.float64).copy() for p in model.parameters()]
+    fitted = fit(model, loss_fn, opt, Xt, yt, Xv, yv, epochs=epochs, batch_size=batch_size, seed=seed,
+                 desc="BC epochs", progress=progress)
+    log = BCLog(fitted.train_loss, fitted.val_loss, fitted.best_epoch, float(y[val_idx].var()))
+    best, best_loss = fitted.best_parameters, fitted.best_loss
     weights = [W.T for W in best[0::2]]
     info = {"inputs": list(INPUTS), "hidden": list(HIDDEN), "val_mse": best_loss, "best_epoch": log.best_epoch + 1,
             "target_variance": log.target_variance, "n_train": int(len(train_idx)), "n_val": int(len(val_idx))}

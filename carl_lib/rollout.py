@@ -99,9 +99,9 @@ def simulate(
     )
     controller = FleetController(cfg, fleet, noise_rng, schedule, bc_model)
     driver = None
-    if method in ("wu", "ours_safety", "ours_efficiency"):
-        from carl_lib.rl.evaluation import driver_for
+    from carl_lib.rl.evaluation import RL_METHODS, driver_for
 
+    if method in RL_METHODS:
         driver = driver_for(cfg, method, penetration)
     total = cfg.rollout.total_steps
     n_rows = total + 1 - record_from

@@ -13,6 +13,7 @@ from typing import Callable
 import numpy as np
 
 from carl_lib.config import Config
+from carl_lib.congestion import UNDEFINED
 from carl_lib.control import FleetController
 from carl_lib.rl import settings as S
 from carl_lib.ring import make_fleet, neighbourhood, rv_count
@@ -111,11 +112,10 @@ class RingTask:
         return S.wu_observation(x, v, self.columns, self.cfg).reshape(-1, self.obs_dim)
 
     def _leader_observation(self, x, v) -> np.ndarray:
-        stage = None
         if self.classifier is not None:
             stage = np.asarray(self.classifier.predict(S.stage_inputs(x, v, self.cfg.ring.n_vehicles - 1, self.cfg)))
         else:
-            stage = np.full(len(x), 4)  # Undefined when no classifier is given
+            stage = np.full(len(x), UNDEFINED)  # no classifier given: the stage is unknown
         return S.leader_observation(x, v, stage, self.cfg)
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
