@@ -162,6 +162,9 @@ class PerturbationConfig:
     """At or below this gap a perturbed HV takes the behavioural-cloning model's acceleration."""
     bc_model_path: str = ""
     """The behavioural-cloning model (notebook 03); empty: none, the sampled intensity applies at every gap."""
+    data_ranges: str = "real_only"
+    """Whether ring runs take tau and frequency ranges from notebook 04: "real_only" (only when derived from real
+    I-24 MOTION data, not the synthetic stand-in), "always" or "never"."""
     tau_min_s: float = 0.1
     """Shortest perturbation duration."""
     tau_max_s: float = 2.5

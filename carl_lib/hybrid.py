@@ -1,8 +1,9 @@
 """CARL's hybrid perturbations from the artifacts of notebooks 03 and 04.
 
-Ring runs take the behavioural-cloning model (perturbed HVs at headway <= 5 m) and the data-derived duration and
-frequency ranges when those notebooks have run for the profile; otherwise the profile's values and sampling at
-every headway, and the returned note says so.
+Ring runs take the behavioural-cloning model (perturbed HVs at headway <= 5 m) when notebook 03 has run for the
+profile, else sampling at every headway. They take notebook 04's duration and frequency ranges as
+``perturbation.data_ranges`` says: by default only when those come from real I-24 MOTION data, since ranges
+measured on the synthetic stand-in describe its generator, not human drivers. The returned note says what was used.
 """
 
 from __future__ import annotations
@@ -21,8 +22,29 @@ def perturbation_model_file(profile: str):
     return artifacts_root() / profile / "04_perturbations" / "perturbation_model.json"
 
 
+DATA_RANGES = ("real_only", "always", "never")
+
+
+def _ranges_apply(rule: str, model: dict) -> bool:
+    return rule == "always" or (rule == "real_only" and model.get("synthetic") is False)
+
+
+def _data_ranges(model: dict) -> dict:
+    used = {}
+    lo, hi = model.get("tau_min_s"), model.get("tau_max_s")
+    if lo is not None and hi is not None and lo < hi:
+        used.update(tau_min_s=lo, tau_max_s=hi)
+    lo, hi = model.get("frequency_min_per_6min"), model.get("frequency_max_per_6min")
+    if lo is not None and hi is not None:  # null when no vehicle was followed long enough
+        used["frequency_range"] = [int(round(lo)), max(int(round(lo)), int(round(hi)))]
+    return used
+
+
 def with_hybrid_perturbations(cfg: Config, profile: str) -> tuple[Config, dict]:
     """``cfg`` with the BC model path and the perturbation model of ``profile``'s artifacts, where they exist."""
+    rule = cfg.perturbation.data_ranges
+    if rule not in DATA_RANGES:
+        raise ValueError(f"perturbation.data_ranges must be one of {DATA_RANGES}, got {rule!r}")
     updates: dict = {}
     note = {"bc_model": None, "perturbation_model": None}
     bc = bc_model_file(profile)
@@ -32,12 +54,8 @@ def with_hybrid_perturbations(cfg: Config, profile: str) -> tuple[Config, dict]:
     model_path = perturbation_model_file(profile)
     if model_path.is_file():
         m = json.loads(model_path.read_text())
-        used = {}
-        if m.get("tau_min_s") is not None and m.get("tau_max_s") is not None and m["tau_min_s"] < m["tau_max_s"]:
-            used.update(tau_min_s=m["tau_min_s"], tau_max_s=m["tau_max_s"])
-        lo, hi = m.get("frequency_min_per_6min"), m.get("frequency_max_per_6min")
-        if lo is not None and hi is not None:  # null when no vehicle was followed long enough
-            used["frequency_range"] = [int(round(lo)), max(int(round(lo)), int(round(hi)))]
+        used = _data_ranges(m) if _ranges_apply(rule, m) else {}
         updates.update(used)
-        note["perturbation_model"] = {"path": str(model_path), "source": m.get("source", "data"), "used": used}
+        note["perturbation_model"] = {"path": str(model_path), "source": m.get("source", "data"),
+                                     "ranges_used": bool(used), "used": used}
     return (cfg.replace(perturbation=updates) if updates else cfg), note

@@ -57,6 +57,7 @@ config:
     intensity_min_abs_mps2: 0.0         # the original: 1.0 (facts §3)
     close_headway_m: 5.0       # paper: BC model at headway <= 5 m, sampling above
     bc_model_path: ""          # set by notebook 07 from notebook 03's artifact when it exists
+    data_ranges: real_only     # notebook 04's tau / frequency ranges apply only when measured on real I-24 data
     tau_min_s: 0.1             # facts §3 (notebook 04 derives them from data)
     tau_max_s: 2.5             # facts §3
     duration_mode_trend: negative       # paper: higher intensity, shorter mode; the original: "positive"

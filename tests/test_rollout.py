@@ -91,8 +91,18 @@ def test_hybrid_perturbations_come_from_the_notebook_artifacts(tiny, tmp_path, m
     assert cfg == tiny and note == {"bc_model": None, "perturbation_model": None}
     brake = BCModel([np.zeros((3, 1))], [np.array([-0.7])], np.zeros(3), np.ones(3), {})
     brake.save(bc_model_file("smoke"))
-    write_json(perturbation_model_file("smoke"), {"tau_min_s": 0.2, "tau_max_s": 1.5, "frequency_min_per_6min": 12.4,
-                                                  "frequency_max_per_6min": 27.6})
+    measured = {"tau_min_s": 0.2, "tau_max_s": 1.5, "frequency_min_per_6min": 12.4, "frequency_max_per_6min": 27.6}
+    write_json(perturbation_model_file("smoke"), {**measured, "synthetic": True})
+    cfg, note = with_hybrid_perturbations(tiny, "smoke")  # synthetic ranges: the profile's stay by default
+    assert cfg.perturbation.bc_model_path == str(bc_model_file("smoke"))
+    assert (cfg.perturbation.tau_min_s, cfg.perturbation.frequency_range) == (tiny.perturbation.tau_min_s,
+                                                                              tiny.perturbation.frequency_range)
+    assert note["perturbation_model"]["ranges_used"] is False
+    cfg, _ = with_hybrid_perturbations(tiny.replace(perturbation={"data_ranges": "always"}), "smoke")
+    assert cfg.perturbation.tau_max_s == 1.5
+    with pytest.raises(ValueError, match="data_ranges must be one of"):
+        with_hybrid_perturbations(tiny.replace(perturbation={"data_ranges": "sometimes"}), "smoke")
+    write_json(perturbation_model_file("smoke"), {**measured, "synthetic": False})
     cfg, note = with_hybrid_perturbations(tiny, "smoke")
     assert cfg.perturbation.bc_model_path == str(bc_model_file("smoke"))
     assert (cfg.perturbation.tau_min_s, cfg.perturbation.tau_max_s, cfg.perturbation.frequency_range) == (0.2, 1.5, (12, 28))
