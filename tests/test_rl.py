@@ -7,7 +7,8 @@ from carl_lib.classifier import StageClassifier
 from carl_lib.config import load_profile
 from carl_lib.congestion import CONGESTED, FORMING, FREE_FLOW, LEAVING
 from carl_lib.rl import settings as S
-from carl_lib.rl.envs import EfficiencyLeaderEnv, SafetyLeaderEnv, TwinVecEnv, WuEnv
+from carl_lib.rl.envs import (AgentsVecEnv, EfficiencyLeaderEnv, FollowerEnv, SafetyLeaderEnv, TwinVecEnv, WuEnv,
+                              WuSharedEnv)
 
 CFG = load_profile("smoke").replace(ring={"warmup_steps": 200}, rl={"horizon_steps": 60, "n_rings": 3})
 
@@ -106,6 +107,34 @@ def test_sumo_environments_pass_check_env():
         env = cls(CFG, random_classifier())
         check_env(env, skip_render_check=True)
         env.close()
+    for env in (FollowerEnv(CFG, 0.4, lambda o: np.full(len(o), 0.3), random_classifier()), WuSharedEnv(CFG, 0.2)):
+        check_env(env, skip_render_check=True)
+        assert env.observation_space.shape[0] == env.action_space.shape[0] == env.task.n_agents > 1
+        env.close()
+
+
+def test_sumo_followers_match_the_twin_entry_by_entry():
+    """The SUMO follower ring through AgentsVecEnv gives the twin's observations, rewards and episode ends."""
+    from stable_baselines3.common.vec_env import DummyVecEnv  # one SUMO env in this process: allowed
+
+    clf = random_classifier(1)
+    leader = lambda o: np.clip(o[:, 2] * 5.0, -1.0, 1.0)  # a fixed function of the leader's own observation
+    sumo = AgentsVecEnv(DummyVecEnv([lambda: FollowerEnv(CFG, 0.2, leader, clf, seed=4)]))
+    twin = TwinVecEnv(CFG, "follower", 0.2, seed=4, classifier=clf, leader_policy=leader, n_rings=1)
+    assert sumo.num_envs == twin.num_envs == 3 and sumo.observation_space == twin.observation_space
+    sumo.seed(4)
+    np.testing.assert_allclose(sumo.reset(), twin.reset(), atol=1e-5)
+    actions = np.random.default_rng(2).uniform(-3, 3, size=(CFG.rl.horizon_steps, 3, 1))
+    for a in actions:
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = sumo.step(a), twin.step(a)
+        np.testing.assert_allclose(o1, o2, atol=1e-4)
+        np.testing.assert_allclose(r1, r2, rtol=1e-4, atol=1e-3)
+        assert (d1 == d2).all()
+    assert d1.all() and i1[0]["TimeLimit.truncated"]
+    np.testing.assert_allclose(i1[2]["terminal_observation"], i2[2]["terminal_observation"], atol=1e-4)
+    assert i1[0]["episode"]["l"] == CFG.rl.horizon_steps
+    np.testing.assert_allclose([i["episode"]["r"] for i in i1], [i["episode"]["r"] for i in i2], rtol=1e-4)
+    sumo.close()
 
 
 def test_same_seed_same_training_for_a_tiny_budget():

@@ -76,5 +76,23 @@ def test_libsumo_backend_trains_one_agent_settings_in_subprocesses(tmp_path):
     cfg = CFG.replace(rl={"backend": "libsumo", "n_rings": 2})
     record = train(cfg, PolicySpec("wu_p05", "wu", 0.05), tmp_path, timesteps=64, progress=False)
     assert record["backend"] == "libsumo" and record["timesteps"] >= 64
-    with pytest.raises(ValueError, match="use the twin"):
-        train(cfg, PolicySpec("wu_p20", "wu", 0.2), tmp_path, timesteps=64, progress=False)
+    with pytest.raises(FileNotFoundError, match="run training of wu_p05 first"):
+        train(cfg, PolicySpec("follower_p20", "follower", 0.2, "wu_p05"), tmp_path / "empty", timesteps=64,
+              progress=False)
+
+
+@pytest.mark.sumo
+def test_libsumo_backend_trains_shared_policy_settings_in_subprocesses(tmp_path):
+    """Followers behind a frozen leader, and Wu above 5 %, train on SUMO rings: every agent one VecEnv entry."""
+    from carl_lib.classifier import StageClassifier
+
+    rng = np.random.default_rng(0)
+    clf = StageClassifier([rng.normal(size=(20, 6))], [np.zeros(6)], np.zeros(20), np.ones(20), {})
+    train(CFG, PolicySpec("safety_leader", "safety", 0.05), tmp_path, timesteps=64, classifier=clf, progress=False)
+    cfg = CFG.replace(rl={"backend": "libsumo", "n_rings": 2})
+    follower = train(cfg, PolicySpec("safety_follower_p20", "follower", 0.2, "safety_leader"), tmp_path,
+                     timesteps=64, classifier=clf, progress=False)
+    wu = train(cfg, PolicySpec("wu_p20", "wu", 0.2), tmp_path, timesteps=64, progress=False)
+    assert follower["backend"] == wu["backend"] == "libsumo"
+    assert follower["timesteps"] >= 64 and wu["timesteps"] >= 64
+    assert follower["curve"] is not None

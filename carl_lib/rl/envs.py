@@ -5,8 +5,10 @@ for all of them (parameter sharing for followers and multi-RV Wu). All rings run
 lockstep and reset together, so every entry ends its episode at the same step, as SB3 expects of time limits
 (``TimeLimit.truncated`` and ``terminal_observation`` in the infos).
 
-The gymnasium classes run one SUMO ring with one agent: :class:`SafetyLeaderEnv`, :class:`EfficiencyLeaderEnv`
-and :class:`WuEnv` (at 5 %). Use them in ``SubprocVecEnv``, never several in one process (libsumo).
+The gymnasium classes run one SUMO ring, one class per setting: :class:`SafetyLeaderEnv`, :class:`EfficiencyLeaderEnv`
+and :class:`WuEnv` (at 5 %) with one agent; :class:`FollowerEnv` and :class:`WuSharedEnv` (any penetration) with
+several agents sharing one policy, which :class:`AgentsVecEnv` turns into one VecEnv entry each. Use them in
+``SubprocVecEnv`` (:func:`sumo_vec_env`), never several in one process (libsumo).
 """
 
 from __future__ import annotations
@@ -27,47 +29,46 @@ def spaces(cfg: Config, obs_dim: int) -> tuple[gym.spaces.Box, gym.spaces.Box]:
     return obs, gym.spaces.Box(-bound, bound, shape=(1,), dtype=np.float32)
 
 
-class TwinVecEnv(VecEnv):
-    """All agents of ``cfg.rl.n_rings`` twin rings of one setting as one SB3 VecEnv."""
+class _AgentEntries(VecEnv):
+    """Every agent of several rings one VecEnv entry. All rings run episodes of the same length and reset
+    together, so the bookkeeping (returns, time-limit infos, terminal observations) is shared here."""
 
-    def __init__(self, cfg: Config, setting: str, penetration: float, seed: int = 0, classifier=None,
-                 leader_policy: Policy | None = None, n_rings: int | None = None) -> None:
-        self.task = RingTask(cfg, setting, penetration, n_rings or cfg.rl.n_rings, "twin", seed, classifier,
-                             leader_policy)
-        obs_space, act_space = spaces(cfg, self.task.obs_dim)
+    def __init__(self, n_entries: int, obs_space: gym.spaces.Box, act_space: gym.spaces.Box) -> None:
         self.render_mode = None
-        super().__init__(self.task.n_agents, obs_space, act_space)
+        super().__init__(n_entries, obs_space, act_space)
         self._actions: np.ndarray | None = None
         self._returns = np.zeros(self.num_envs)
+        self._length = 0
+
+    def _reset_all(self) -> np.ndarray:
+        """Observations (num_envs, obs_dim) of a new episode."""
+        raise NotImplementedError
+
+    def _step_all(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, np.ndarray | None]:
+        """One step: observations (of the next episode when it ended), rewards, ended, terminal observations."""
+        raise NotImplementedError
 
     def reset(self) -> np.ndarray:
         self._returns[:] = 0.0
-        return self.task.reset().astype(np.float32)
+        self._length = 0
+        return self._reset_all().astype(np.float32)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions, dtype=float).reshape(self.num_envs)
 
     def step_wait(self):
-        obs, rewards, done = self.task.step(self._actions)
-        obs = obs.astype(np.float32)
+        obs, rewards, done, terminal = self._step_all(self._actions)
+        rewards = np.asarray(rewards, dtype=np.float32)
         self._returns += rewards
-        dones = np.full(self.num_envs, done)
+        self._length += 1
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done:
             for i, info in enumerate(infos):
-                info.update({"terminal_observation": obs[i], "TimeLimit.truncated": True,
-                             "episode": {"r": float(self._returns[i]), "l": self.task.t, "t": 0.0}})
-            obs = self.reset()
-        return obs, rewards, dones, infos
-
-    def close(self) -> None:
-        self.task.close()
-
-    def seed(self, seed: int | None = None):
-        if seed is not None:
-            self.task.seed = seed
-            self.task.episode = 0
-        return [seed] * self.num_envs
+                info.update({"terminal_observation": terminal[i].astype(np.float32), "TimeLimit.truncated": True,
+                             "episode": {"r": float(self._returns[i]), "l": self._length, "t": 0.0}})
+            self._returns[:] = 0.0
+            self._length = 0
+        return obs.astype(np.float32), rewards, np.full(self.num_envs, done), infos
 
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
         return [getattr(self, attr_name)] * len(self._get_indices(indices))
@@ -80,6 +81,65 @@ class TwinVecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False] * len(self._get_indices(indices))
+
+
+class TwinVecEnv(_AgentEntries):
+    """All agents of ``cfg.rl.n_rings`` twin rings of one setting as one SB3 VecEnv."""
+
+    def __init__(self, cfg: Config, setting: str, penetration: float, seed: int = 0, classifier=None,
+                 leader_policy: Policy | None = None, n_rings: int | None = None) -> None:
+        self.task = RingTask(cfg, setting, penetration, n_rings or cfg.rl.n_rings, "twin", seed, classifier,
+                             leader_policy)
+        super().__init__(self.task.n_agents, *spaces(cfg, self.task.obs_dim))
+
+    def _reset_all(self) -> np.ndarray:
+        return self.task.reset()
+
+    def _step_all(self, actions):
+        obs, rewards, done = self.task.step(actions)
+        return (self.task.reset() if done else obs), rewards, done, (obs if done else None)
+
+    def close(self) -> None:
+        self.task.close()
+
+    def seed(self, seed: int | None = None):
+        if seed is not None:
+            self.task.seed = seed
+            self.task.episode = 0
+        return [seed] * self.num_envs
+
+
+class AgentsVecEnv(_AgentEntries):
+    """The agents of a VecEnv of shared-policy environments (:class:`FollowerEnv`, :class:`WuSharedEnv`; e.g. SUMO
+    rings in a ``SubprocVecEnv``) as one entry each, so that one policy acts for all of them."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        self.venv = venv
+        self.n_agents, obs_dim = venv.observation_space.shape
+        bound = float(venv.action_space.high[0])
+        obs = gym.spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float32)
+        super().__init__(venv.num_envs * self.n_agents, obs, gym.spaces.Box(-bound, bound, shape=(1,), dtype=np.float32))
+
+    def _flat(self, obs: np.ndarray) -> np.ndarray:
+        return np.asarray(obs).reshape(self.num_envs, -1)
+
+    def _reset_all(self) -> np.ndarray:
+        return self._flat(self.venv.reset())
+
+    def _step_all(self, actions):
+        obs, _, dones, infos = self.venv.step(actions.reshape(self.venv.num_envs, self.n_agents))
+        if dones.any() != dones.all():
+            raise RuntimeError("shared-policy rings must end their episodes together")
+        rewards = np.concatenate([info["agent_rewards"] for info in infos])
+        terminal = self._flat([info["terminal_observation"] for info in infos]) if dones.all() else None
+        return self._flat(obs), rewards, bool(dones.all()), terminal
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def seed(self, seed: int | None = None):
+        self.venv.seed(seed)
+        return [seed] * self.num_envs
 
 
 class _SumoSingleAgentEnv(gym.Env):
@@ -128,25 +188,93 @@ class WuEnv(_SumoSingleAgentEnv):
     setting = "wu"
 
 
+class _SumoSharedPolicyEnv(gym.Env):
+    """One SUMO ring whose agents share one policy: observation (n_agents, obs_dim), one action per agent.
+
+    The reward is the agents' mean; ``info["agent_rewards"]`` holds each agent's own, which
+    :class:`AgentsVecEnv` trains on.
+    """
+
+    metadata = {"render_modes": []}
+    setting = ""
+
+    def __init__(self, cfg: Config, penetration: float, seed: int = 0, classifier=None,
+                 leader_policy: Policy | None = None) -> None:
+        super().__init__()
+        self.task = RingTask(cfg, self.setting, penetration, 1, "libsumo", seed, classifier, leader_policy)
+        bound = cfg.rv.accel_bound_mps2
+        n = self.task.n_agents
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n, self.task.obs_dim), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-bound, bound, shape=(n,), dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.task.seed, self.task.episode = seed, 0
+        return self.task.reset().astype(np.float32), {}
+
+    def step(self, action):
+        obs, rewards, done = self.task.step(np.asarray(action, dtype=float).reshape(self.task.n_agents))
+        return obs.astype(np.float32), float(rewards.mean()), False, bool(done), {"agent_rewards": rewards}
+
+    def close(self) -> None:
+        self.task.close()
+
+
+class FollowerEnv(_SumoSharedPolicyEnv):
+    """The platoon's followers above 5 % behind a frozen leader (``leader_policy``, which observes the congestion
+    stage through ``classifier``): each sees the platoon's relative positions and speeds and earns
+    lambda4 dp + lambda5 dv + lambda6 |a| + lambda7 to its immediate leader."""
+
+    setting = "follower"
+
+    def __init__(self, cfg: Config, penetration: float, leader_policy: Policy, classifier=None, seed: int = 0) -> None:
+        super().__init__(cfg, penetration, seed, classifier, leader_policy)
+
+
+class WuSharedEnv(_SumoSharedPolicyEnv):
+    """Wu et al.'s RVs at any penetration: each sees [v, dv, gap]; all share 0.2 mean speed - 4 mean |a|."""
+
+    setting = "wu"
+
+    def __init__(self, cfg: Config, penetration: float, seed: int = 0) -> None:
+        super().__init__(cfg, penetration, seed)
+
+
 SUMO_ENVS = {"safety": SafetyLeaderEnv, "efficiency": EfficiencyLeaderEnv, "wu": WuEnv}
 
 
-def _make_sumo_env(cfg_dict: dict, setting: str, classifier_path: str | None, seed: int):
+def _make_sumo_env(cfg_dict: dict, setting: str, penetration: float, classifier_path: str | None,
+                   leader_path: str | None, seed: int):
     from carl_lib.classifier import StageClassifier
     from carl_lib.config import from_dict
 
+    cfg = from_dict(cfg_dict)
     classifier = StageClassifier.load(classifier_path) if classifier_path else None
-    return SUMO_ENVS[setting](from_dict(cfg_dict), classifier, seed)
+    if setting == "follower":
+        from carl_lib.rl.training import load_policy
+
+        return FollowerEnv(cfg, penetration, load_policy(leader_path), classifier, seed)
+    if setting == "wu" and penetration > 0.05:
+        return WuSharedEnv(cfg, penetration, seed)
+    return SUMO_ENVS[setting](cfg, classifier, seed)
 
 
-def sumo_vec_env(cfg: Config, setting: str, penetration: float, seed: int = 0, classifier_path: str | None = None):
-    """``cfg.rl.n_rings`` SUMO environments of a one-agent setting in subprocesses (one libsumo each)."""
+def sumo_vec_env(cfg: Config, setting: str, penetration: float, seed: int = 0, classifier_path: str | None = None,
+                 leader_path: str | None = None) -> VecEnv:
+    """``cfg.rl.n_rings`` SUMO rings of a setting in subprocesses (one libsumo each), every agent one entry.
+
+    The one-agent settings (leaders, Wu at 5 %) give a ``SubprocVecEnv`` of their gymnasium envs; the shared-policy
+    ones (followers, needing ``leader_path``, and Wu above 5 %) wrap theirs in :class:`AgentsVecEnv`.
+    """
     import functools
 
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    if setting not in SUMO_ENVS or (setting == "wu" and penetration > 0.05):
-        raise ValueError(f"SUMO training covers the one-agent settings {list(SUMO_ENVS)} at 5 %; use the twin for "
-                         f"{setting} at {penetration:.0%}")
-    return SubprocVecEnv([functools.partial(_make_sumo_env, cfg.to_dict(), setting, classifier_path, seed + k)
-                          for k in range(cfg.rl.n_rings)], start_method="spawn")
+    if setting == "follower" and not leader_path:
+        raise ValueError("the follower setting needs the frozen leader's policy file (leader_path)")
+    make = [functools.partial(_make_sumo_env, cfg.to_dict(), setting, penetration, classifier_path, leader_path,
+                              seed + k) for k in range(cfg.rl.n_rings)]
+    venv = SubprocVecEnv(make, start_method="spawn")
+    shared = setting == "follower" or (setting == "wu" and penetration > 0.05)
+    return AgentsVecEnv(venv) if shared else venv

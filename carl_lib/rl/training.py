@@ -1,4 +1,5 @@
-"""PPO training of the RL robot vehicles with stable-baselines3 on the twin VecEnv (Table I's hyperparameters).
+"""PPO training of the RL robot vehicles with stable-baselines3 (Table I's hyperparameters), on the twin VecEnv or
+SUMO rings in subprocesses (``rl.backend``).
 
 Every policy is named after its role (``safety_leader``, ``efficiency_leader``, ``safety_follower_p20``, ...,
 ``wu_p05``, ...). Training writes TensorBoard logs and checkpoints under ``<out>/<name>/``; a run that was
@@ -104,7 +105,7 @@ def latest_checkpoint(folder: Path) -> Path | None:
 
 def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int = 0, classifier=None,
           leader_policy=None, progress: bool = True) -> dict:
-    """Train (or resume) one policy on the twin; returns its record (timesteps, wall seconds, backend, curve)."""
+    """Train (or resume) one policy; returns its record (timesteps, wall seconds, backend, curve)."""
     import torch
     from stable_baselines3 import PPO
 
@@ -126,10 +127,11 @@ def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int
     elif rl.backend == "libsumo":
         from carl_lib.rl.envs import sumo_vec_env
 
-        path = None
-        if classifier is not None:
-            path = str(classifier.save(folder / "classifier.npz"))
-        env = sumo_vec_env(cfg, spec.setting, spec.penetration, seed, path)
+        from carl_lib.artifacts import require
+
+        path = str(classifier.save(folder / "classifier.npz")) if classifier is not None else None
+        leader_path = str(require(out / f"{spec.leader}.zip", f"training of {spec.leader}")) if spec.leader else None
+        env = sumo_vec_env(cfg, spec.setting, spec.penetration, seed, path, leader_path)
     else:
         raise ValueError(f"rl.backend must be 'twin' or 'libsumo', got {rl.backend!r}")
     net = list(rl.net_wu if spec.family == "wu" else rl.net_ours)
