@@ -41,6 +41,13 @@ def require(path: Path, made_by: str) -> Path:
     return Path(path)
 
 
+def file_digest(path: Path) -> str:
+    """SHA-256 of a file's bytes (hex), to tell whether an input changed."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def _json_safe(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None  # JSON has no inf or NaN; null means "not finite"

@@ -263,6 +263,8 @@ class RLConfig:
     timesteps_follower: int = 1_000_000
     timesteps_wu: int = 1_000_000
     checkpoint_every: int = 200_000
+    workers: int = 1
+    """Policies trained at once, each in its own process (followers after their leaders)."""
     policy_dir: str = ""
     """Trained policies for evaluation; empty: notebook 06's artifacts, else the pretrained ones shipped."""
     classifier_path: str = ""

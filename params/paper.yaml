@@ -167,10 +167,11 @@ config:
     n_steps: 4500              # one episode per entry between updates (facts §8: horizon 4500)
     net_ours: [64, 32, 16]     # paper Table I
     net_wu: [32, 32, 32]       # paper Table I
-    timesteps_leader: 2000000  # ours (the original: 4.5-7.6 M with RLlib, facts §8)
+    timesteps_leader: 4000000  # ours (the original's evaluated checkpoints: 4.5-7.6 M with RLlib, facts §8)
     timesteps_follower: 1000000
     timesteps_wu: 1000000
     checkpoint_every: 500000
+    workers: 2                 # policies trained at once (2 cores)
     policy_dir: ""
     classifier_path: ""
   fig4:                         # paper Fig. 4 and §Experiments; facts §9 ("Long term velocity plot")

@@ -20,14 +20,36 @@ def test_the_papers_twelve_policies():
 
 def test_checkpoint_resumes_to_the_budget(tmp_path):
     spec = PolicySpec("wu_p05", "wu", 0.05)
-    first = train(CFG, spec, tmp_path, timesteps=128, progress=False)
-    assert first["timesteps"] == 128 and not first["loaded"]
-    assert latest_checkpoint(tmp_path / "wu_p05") is not None
-    (tmp_path / "wu_p05" / "record.json").unlink()  # as if interrupted before the end was recorded
+    first = train(CFG, spec, tmp_path, timesteps=256, progress=False)
+    assert first["timesteps"] == 256 and not first["loaded"]
+    folder = tmp_path / "wu_p05"
+    for name in ("record.json", "checkpoints/ckpt_192_steps.zip", "checkpoints/ckpt_256_steps.zip"):
+        (folder / name).unlink()  # as if killed after the checkpoint at 128 steps
     second = train(CFG, spec, tmp_path, timesteps=256, progress=False)
-    assert second["resumed_from"] and second["timesteps"] == 256
+    assert second["resumed_from"].endswith("ckpt_128_steps.zip") and second["timesteps"] == 256
     again = train(CFG, spec, tmp_path, timesteps=256, progress=False)
     assert again["loaded"]  # trained to this budget already: loaded, not retrained
+    (folder / "record.json").unlink()
+    bigger = train(CFG, spec, tmp_path, timesteps=320, progress=False)
+    assert bigger["resumed_from"] is None and bigger["timesteps"] == 320  # another budget: a fresh run
+
+
+def test_followers_behind_a_retrained_leader_are_retrained(tmp_path):
+    leader, follower = PolicySpec("wu_p05", "wu", 0.05), PolicySpec("f_p20", "follower", 0.2, "wu_p05")
+    from stable_baselines3 import PPO
+
+    def behind():  # the Wu policy as a leader: it sees the first three entries of the leader observation
+        policy = frozen(PPO.load(tmp_path / "wu_p05.zip", device="cpu"))
+        return lambda obs: policy(obs[:, :3])
+
+    train(CFG, leader, tmp_path, timesteps=64, progress=False)
+    first = train(CFG, follower, tmp_path, timesteps=64, leader_policy=behind(), progress=False)
+    assert train(CFG, follower, tmp_path, timesteps=64, leader_policy=behind(), progress=False)["loaded"]
+    (tmp_path / "wu_p05" / "record.json").unlink()
+    train(CFG, leader, tmp_path, timesteps=128, progress=False)  # the leader changes
+    second = train(CFG, follower, tmp_path, timesteps=64, leader_policy=behind(), progress=False)
+    assert not second["loaded"] and second["resumed_from"] is None
+    assert second["leader_sha256"] != first["leader_sha256"]
 
 
 def test_frozen_leader_is_frozen_while_followers_train(tmp_path):

@@ -3,7 +3,8 @@ SUMO rings in subprocesses (``rl.backend``).
 
 Every policy is named after its role (``safety_leader``, ``efficiency_leader``, ``safety_follower_p20``, ...,
 ``wu_p05``, ...). Training writes TensorBoard logs and checkpoints under ``<out>/<name>/``; a run that was
-interrupted resumes from its latest checkpoint; the finished policy is ``<out>/<name>.zip``.
+interrupted resumes from its latest checkpoint (a run with another budget, seed or leader starts afresh); the
+finished policy is ``<out>/<name>.zip``. A policy trained to the budget (behind the same leader) is loaded.
 """
 
 from __future__ import annotations
@@ -109,6 +110,7 @@ def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int
     import torch
     from stable_baselines3 import PPO
 
+    from carl_lib.artifacts import file_digest, require
     from carl_lib.rl.envs import TwinVecEnv
 
     torch.set_num_threads(1)  # about 1.7x faster PPO on two cores
@@ -116,10 +118,12 @@ def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int
     folder = out / spec.name
     folder.mkdir(parents=True, exist_ok=True)
     record_path = folder / "record.json"
+    # followers learn behind one particular leader: a retrained leader makes them stale
+    leader_digest = file_digest(require(out / f"{spec.leader}.zip", f"training of {spec.leader}")) if spec.leader else None
     if record_path.is_file() and (out / f"{spec.name}.zip").is_file():
         record = json.loads(record_path.read_text())
-        if record["timesteps"] >= timesteps:  # trained already to this budget: load, do not retrain
-            return dict(record, loaded=True)
+        if record["timesteps"] >= timesteps and record.get("leader_sha256") == leader_digest:
+            return dict(record, loaded=True)  # trained already to this budget (behind this leader): load
     rl = cfg.rl
     if rl.backend == "twin":
         env = TwinVecEnv(cfg, spec.setting, spec.penetration, seed=seed, classifier=classifier,
@@ -127,10 +131,8 @@ def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int
     elif rl.backend == "libsumo":
         from carl_lib.rl.envs import sumo_vec_env
 
-        from carl_lib.artifacts import require
-
         path = str(classifier.save(folder / "classifier.npz")) if classifier is not None else None
-        leader_path = str(require(out / f"{spec.leader}.zip", f"training of {spec.leader}")) if spec.leader else None
+        leader_path = str(out / f"{spec.leader}.zip") if spec.leader else None
         env = sumo_vec_env(cfg, spec.setting, spec.penetration, seed, path, leader_path)
     else:
         raise ValueError(f"rl.backend must be 'twin' or 'libsumo', got {rl.backend!r}")
@@ -140,6 +142,13 @@ def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int
                   ent_coef=rl.ent_coef_initial, target_kl=rl.target_kl, seed=seed, device="cpu",
                   tensorboard_log=str(folder / "tb"),
                   policy_kwargs=dict(net_arch=dict(pi=net, vf=net), activation_fn=torch.nn.Tanh))
+    # checkpoints resume only the run they belong to (same budget, seed and leader); others start afresh
+    run = {"timesteps": timesteps, "seed": seed, "leader_sha256": leader_digest}
+    run_path = folder / "run.json"
+    if not run_path.is_file() or json.loads(run_path.read_text()) != run:
+        for old_ckpt in folder.glob("checkpoints/ckpt_*_steps.zip"):
+            old_ckpt.unlink()
+    run_path.write_text(json.dumps(run))
     ckpt = latest_checkpoint(folder)
     if ckpt is not None:
         model = PPO.load(ckpt, env=env, device="cpu", tensorboard_log=str(folder / "tb"))
@@ -162,7 +171,7 @@ def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int
     old = json.loads(curve_path.read_text())["curve"] if (ckpt is not None and curve_path.exists()) else []
     record = {"name": spec.name, "setting": spec.setting, "penetration": spec.penetration, "leader": spec.leader,
               "timesteps": int(model.num_timesteps), "wall_s": wall, "backend": rl.backend, "seed": seed,
-              "resumed_from": str(ckpt) if ckpt else None, "curve": old + getattr(curve, "points", [])}
+              "leader_sha256": leader_digest, "resumed_from": str(ckpt) if ckpt else None, "curve": old + getattr(curve, "points", [])}
     curve_path.write_text(json.dumps({"curve": record["curve"]}))
     record_path.write_text(json.dumps(record))
     return dict(record, loaded=False)
@@ -175,3 +184,38 @@ def load_policy(path: Path):
     from carl_lib.artifacts import require
 
     return frozen(PPO.load(require(Path(path), "notebook 06_rv_training"), device="cpu"))
+
+
+def _train_in_worker(cfg_dict: dict, spec: PolicySpec, out: str, timesteps: int, seed: int,
+                     classifier_path: str | None) -> dict:
+    from carl_lib.classifier import StageClassifier
+    from carl_lib.config import from_dict
+
+    classifier = StageClassifier.load(classifier_path) if classifier_path else None
+    leader = load_policy(Path(out) / f"{spec.leader}.zip") if spec.leader else None
+    return train(from_dict(cfg_dict), spec, Path(out), timesteps=timesteps, seed=seed, classifier=classifier,
+                 leader_policy=leader, progress=False)
+
+
+def train_all(cfg: Config, specs: list[PolicySpec], out: Path, budgets: dict[str, int], *, seed: int = 0,
+              classifier_path: str | None = None, workers: int = 1) -> dict[str, dict]:
+    """Train (or load) every policy, ``workers`` at a time in separate processes: the policies without a leader
+    first, then the followers behind them. Each policy trains as :func:`train` would alone (same seed, same
+    result); returns the records by name, in ``specs`` order."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm.auto import tqdm
+
+    records: dict[str, dict] = {}
+    bar = tqdm(total=len(specs), desc="policies")
+    ctx = multiprocessing.get_context("spawn")  # fresh processes: one torch thread each, no forked state
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx) as pool:
+        for stage in ([s for s in specs if not s.leader], [s for s in specs if s.leader]):
+            futures = {s.name: pool.submit(_train_in_worker, cfg.to_dict(), s, str(out), budgets[s.setting], seed,
+                                           classifier_path) for s in stage}
+            for name, fut in futures.items():
+                records[name] = fut.result()
+                bar.update()
+    bar.close()
+    return {s.name: records[s.name] for s in specs}
