@@ -2,7 +2,8 @@
 
 Each rollout lands in ``<out>/<method>/p<percent>/seed_<k>/`` by one directory rename once it is complete, so a
 grid that was interrupted resumes by skipping the rollouts whose ``metrics.json`` exists and was made with the
-same parameters (a rollout made with other parameters is redone).
+same parameters and input files (a rollout made with other parameters, or with a model or policy since retrained,
+is redone).
 """
 
 from __future__ import annotations
@@ -64,12 +65,19 @@ def grid_tasks(methods: Iterable[str], penetrations: Iterable[float], seeds: Ite
     return tasks
 
 
-def is_done(task: Task, out: Path, parameters: dict | None = None) -> bool:
-    """The rollout exists, and was made with ``parameters`` when they are given (else it is redone)."""
+def is_done(task: Task, out: Path, cfg: Config | None = None) -> bool:
+    """The rollout exists and, when ``cfg`` is given, was made with its parameters and the same input files
+    (behavioural-cloning model, policies, classifier); else it is redone."""
+    from carl_lib.rollout import input_digests
+
     path = task.folder(out) / "metrics.json"
     if not path.is_file():
         return False
-    return parameters is None or json.loads(path.read_text()).get("parameters") == parameters
+    if cfg is None:
+        return True
+    made = json.loads(path.read_text())
+    return (made.get("parameters") == json.loads(json.dumps(cfg.to_dict()))  # as metrics.json stores them
+            and made.get("inputs") == input_digests(cfg, task.method, task.penetration))
 
 
 def _run_task(cfg_dict: dict, task: Task, out: str) -> tuple[Task, float]:
@@ -101,8 +109,7 @@ def run_grid(cfg: Config, tasks: list[Task], out: Path, workers: int | None = No
     Returns timing: wall seconds, rollouts run and skipped, simulated steps per second of wall time.
     """
     check_writable(out)
-    params = json.loads(json.dumps(cfg.to_dict()))  # as metrics.json stores them
-    todo = [t for t in tasks if not is_done(t, out, params)]
+    todo = [t for t in tasks if not is_done(t, out, cfg)]
     workers = max(1, min(workers or cfg.rollout.workers, len(todo) or 1))
     start = time.perf_counter()
     durations = []

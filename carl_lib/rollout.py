@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from carl_lib import metrics as m
-from carl_lib.artifacts import provenance, publish_dir, write_json
+from carl_lib.artifacts import file_digest, provenance, publish_dir, write_json
 from carl_lib.config import Config
 from carl_lib.control import FleetController
 from carl_lib.controllers import get_controller
@@ -99,10 +99,10 @@ def simulate(
     )
     controller = FleetController(cfg, fleet, noise_rng, schedule, bc_model)
     driver = None
-    from carl_lib.rl.evaluation import RL_METHODS, driver_for
+    from carl_lib.rl.evaluation import RL_METHODS, PolicyDriver
 
     if method in RL_METHODS:
-        driver = driver_for(cfg, method, penetration)
+        driver = PolicyDriver(cfg, method, penetration)
     total = cfg.rollout.total_steps
     n_rows = total + 1 - record_from
     shape = (n_rows, ring.n_vehicles)
@@ -226,6 +226,17 @@ def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
     })
 
 
+def input_digests(cfg: Config, method: str, penetration: float) -> dict[str, str]:
+    """SHA-256 of the files a rollout reads besides its parameters (the BC model; an RL method's policies and
+    classifier), by path: a retrained model makes the rollouts made with the old one stale."""
+    from carl_lib.rl.evaluation import RL_METHODS, policy_files
+
+    paths = [Path(cfg.perturbation.bc_model_path)] if cfg.perturbation.bc_model_path else []
+    if method in RL_METHODS:
+        paths += list(policy_files(cfg, method, penetration).values())
+    return {str(p): file_digest(p) for p in paths if p.is_file()}
+
+
 def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, seed: int, out_dir: Path) -> dict:
     """Write ``trajectory.parquet`` and ``metrics.json`` into ``out_dir`` in one atomic directory rename."""
     import pyarrow.parquet as pq
@@ -234,7 +245,7 @@ def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, 
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     result = rollout_metrics(cfg, rec)
     result.update({"method": method, "penetration": penetration, "seed": seed, "parameters": cfg.to_dict(),
-                   "provenance": provenance()})
+                   "inputs": input_digests(cfg, method, penetration), "provenance": provenance()})
     with tempfile.TemporaryDirectory(dir=out_dir.parent, prefix=f".{out_dir.name}.") as tmp:
         tmp_dir = Path(tmp) / "rollout"
         tmp_dir.mkdir()

@@ -123,6 +123,19 @@ def test_interrupted_grid_resumes_without_redoing(tiny, tmp_path):
     assert run_grid(changed, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 4
 
 
+def test_grid_redoes_rollouts_whose_model_was_retrained(tiny, tmp_path):
+    from carl_lib.imitation import BCModel
+
+    model_path = tmp_path / "bc_model.npz"
+    BCModel([np.zeros((3, 1))], [np.array([-0.7])], np.zeros(3), np.ones(3), {}).save(model_path)
+    cfg = tiny.replace(perturbation={"bc_model_path": str(model_path)})
+    tasks = grid_tasks(["idm"], [0.0], [0])
+    assert run_grid(cfg, tasks, tmp_path / "runs", workers=1, progress=False)["rollouts_run"] == 1
+    assert run_grid(cfg, tasks, tmp_path / "runs", workers=1, progress=False)["rollouts_run"] == 0
+    BCModel([np.zeros((3, 1))], [np.array([-1.2])], np.zeros(3), np.ones(3), {}).save(model_path)  # same path
+    assert run_grid(cfg, tasks, tmp_path / "runs", workers=1, progress=False)["rollouts_run"] == 1
+
+
 def test_bad_input_gives_clear_errors(tmp_path):
     with pytest.raises(KeyError, match="unknown method 'warp'"):
         grid_tasks(["warp"], [0.2], [0])

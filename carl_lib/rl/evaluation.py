@@ -21,26 +21,40 @@ RL_METHODS = ("wu", "ours_safety", "ours_efficiency")
 PRETRAINED_DIR = REPO_ROOT / "carl_lib" / "pretrained"
 
 
-class PolicyDriver:
-    """RV accelerations from ring state with the trained policies of one method and penetration."""
+def policy_files(cfg: Config, method: str, penetration: float) -> dict[str, Path]:
+    """The files ``method`` drives its RVs with at ``penetration``, by role, from where the profile points."""
+    if method not in RL_METHODS:
+        raise ValueError(f"unknown RL method {method!r}; RL methods: {list(RL_METHODS)}")
+    policy_dir = Path(cfg.rl.policy_dir or PRETRAINED_DIR)
+    if method == "wu":
+        return {"policy": policy_dir / f"wu_{pct(penetration)}.zip"}
+    kind = method.split("_", 1)[1]
+    files = {"classifier": Path(cfg.rl.classifier_path or PRETRAINED_DIR / "classifier.npz"),
+             "leader": policy_dir / f"{kind}_leader.zip"}
+    if rv_count(cfg.ring.n_vehicles, penetration) > 1:
+        files["followers"] = policy_dir / f"{kind}_follower_{pct(penetration)}.zip"
+    return files
 
-    def __init__(self, cfg: Config, method: str, penetration: float, policy_dir: Path, classifier=None) -> None:
-        if method not in RL_METHODS:
-            raise ValueError(f"unknown RL method {method!r}; RL methods: {list(RL_METHODS)}")
+
+class PolicyDriver:
+    """RV accelerations from ring state with the trained policies of one method and penetration (the files of
+    :func:`policy_files`)."""
+
+    def __init__(self, cfg: Config, method: str, penetration: float) -> None:
+        from carl_lib.artifacts import require
+        from carl_lib.classifier import StageClassifier
+
+        files = policy_files(cfg, method, penetration)
         self.cfg, self.method = cfg, method
         n = cfg.ring.n_vehicles
         self.n_rv = rv_count(n, penetration)
-        policy_dir = Path(policy_dir)
         if method == "wu":
             self.columns = S.agent_columns("wu", n, self.n_rv)
-            self.policy = load_policy(policy_dir / f"wu_{pct(penetration)}.zip")
+            self.policy = load_policy(files["policy"])
             return
-        if classifier is None:
-            raise ValueError(f"{method} needs the congestion classifier (notebook 05)")
-        kind = method.split("_", 1)[1]
-        self.classifier = classifier
-        self.leader = load_policy(policy_dir / f"{kind}_leader.zip")
-        self.followers = load_policy(policy_dir / f"{kind}_follower_{pct(penetration)}.zip") if self.n_rv > 1 else None
+        self.classifier = StageClassifier.load(require(files["classifier"], "notebook 05_congestion_classifier"))
+        self.leader = load_policy(files["leader"])
+        self.followers = load_policy(files["followers"]) if "followers" in files else None
 
     def __call__(self, state: RingState) -> np.ndarray:
         x, v = state.travelled[None, :], state.speed[None, :]
@@ -52,16 +66,6 @@ class PolicyDriver:
         if self.followers is not None:
             accel[:-1] = self.followers(S.follower_observation(x, v, self.n_rv, self.cfg)[0])
         return accel
-
-
-def driver_for(cfg: Config, method: str, penetration: float) -> PolicyDriver:
-    """The driver of ``method`` from the policies and classifier the profile points at."""
-    from carl_lib.classifier import StageClassifier
-
-    classifier = None
-    if method != "wu":
-        classifier = StageClassifier.load(Path(cfg.rl.classifier_path or PRETRAINED_DIR / "classifier.npz"))
-    return PolicyDriver(cfg, method, penetration, Path(cfg.rl.policy_dir or PRETRAINED_DIR), classifier)
 
 
 def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
