@@ -242,14 +242,13 @@ class RLConfig:
     n_rings: int = 8
     """Rings of the twin VecEnv stepped together (with the libsumo backend: SUMO processes)."""
     backend: str = "twin"
-    """Training backend: "twin" (NumPy, every setting) or "libsumo" (SUMO in SubprocVecEnv; one-agent settings)."""
+    """Training backend: "twin" (NumPy, every setting) or "libsumo" (SUMO rings in SubprocVecEnv)."""
     learning_rate: float = 5e-5
     gamma: float = 0.999
     gae_lambda: float = 0.97
     target_kl: float = 0.02
-    ent_coef_initial: float = 0.1
-    ent_coef_final: float = 0.01
-    """The entropy coefficient falls linearly from initial to final over the training budget."""
+    ent_coef_schedule: tuple[tuple[float, float], ...] = ((0, 0.1), (100_000, 0.02), (500_000, 0.01))
+    """Entropy coefficient as (timestep, value) knots: linear between them, the last value after the last."""
     clip_range: float = 0.1
     clip_range_vf: float = 20.0
     n_epochs: int = 2

@@ -158,8 +158,8 @@ config:
     gamma: 0.999               # paper Table I
     gae_lambda: 0.97           # paper Table I
     target_kl: 0.02            # paper Table I
-    ent_coef_initial: 0.1      # paper Table I
-    ent_coef_final: 0.01       # paper Table I
+    ent_coef_schedule: [[0, 0.1], [100000, 0.02], [500000, 0.01]]   # paper Table I: 0.1 -> 0.01; when it
+                               # falls is the original's schedule (facts §8), the paper does not say
     clip_range: 0.1            # facts §8 (clip_param)
     clip_range_vf: 20.0        # paper Table I
     n_epochs: 2                # paper Table I (SGD iterations)
@@ -168,8 +168,8 @@ config:
     net_ours: [64, 32, 16]     # paper Table I
     net_wu: [32, 32, 32]       # paper Table I
     timesteps_leader: 4000000  # ours (the original's evaluated checkpoints: 4.5-7.6 M with RLlib, facts §8)
-    timesteps_follower: 1000000
-    timesteps_wu: 1000000
+    timesteps_follower: 2000000
+    timesteps_wu: 2000000
     checkpoint_every: 500000
     workers: 2                 # policies trained at once (2 cores)
     policy_dir: ""

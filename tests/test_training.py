@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from carl_lib.config import load_profile
-from carl_lib.rl.training import PolicySpec, frozen, latest_checkpoint, paper_policies, train
+from carl_lib.rl.training import PolicySpec, entropy_coefficient, frozen, latest_checkpoint, paper_policies, train
 
 CFG = load_profile("smoke").replace(ring={"warmup_steps": 100}, rl={"horizon_steps": 40, "n_rings": 2, "n_steps": 32,
                                                                      "batch_size": 32, "checkpoint_every": 64})
@@ -16,6 +16,24 @@ def test_the_papers_twelve_policies():
     specs = paper_policies()
     assert len(specs) == 12
     assert {s.leader for s in specs if s.setting == "follower"} == {"safety_leader", "efficiency_leader"}
+
+
+def test_entropy_coefficient_follows_the_schedule_knots():
+    paper = load_profile("paper")  # 0.1 at 0, 0.02 at 100k, 0.01 from 500k
+    expected = {0: 0.1, 50_000: 0.06, 100_000: 0.02, 300_000: 0.015, 500_000: 0.01, 4_000_000: 0.01}
+    for t, value in expected.items():
+        assert entropy_coefficient(paper, t) == pytest.approx(value)
+    with pytest.raises(ValueError, match="rising timesteps"):
+        entropy_coefficient(paper.replace(rl={"ent_coef_schedule": [[0, 0.1], [0, 0.01]]}), 10)
+
+
+def test_training_applies_the_entropy_schedule(tmp_path):
+    from stable_baselines3 import PPO
+
+    cfg = CFG.replace(rl={"ent_coef_schedule": [[0, 0.5], [128, 0.1]]})
+    train(cfg, PolicySpec("wu_p05", "wu", 0.05), tmp_path, timesteps=192, progress=False)
+    model = PPO.load(tmp_path / "wu_p05.zip", device="cpu")
+    assert model.ent_coef == pytest.approx(entropy_coefficient(cfg, 128))  # set at the last rollout's start
 
 
 def test_checkpoint_resumes_to_the_budget(tmp_path):

@@ -54,15 +54,23 @@ def frozen(model) -> "callable":
     return lambda obs: model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)[0].reshape(-1)
 
 
+def entropy_coefficient(cfg: Config, timestep: int) -> float:
+    """``rl.ent_coef_schedule`` at ``timestep``: linear between its knots, held after the last."""
+    knots = np.asarray(cfg.rl.ent_coef_schedule, dtype=float)
+    if knots.ndim != 2 or knots.shape[1] != 2 or (np.diff(knots[:, 0]) <= 0).any():
+        raise ValueError(f"rl.ent_coef_schedule must be [[timestep, value], ...] with rising timesteps, "
+                         f"got {cfg.rl.ent_coef_schedule!r}")
+    return float(np.interp(timestep, knots[:, 0], knots[:, 1]))
+
+
 def _callbacks(cfg: Config, total: int, folder: Path, progress: bool):
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
     class EntropySchedule(BaseCallback):
-        """Entropy coefficient falling linearly from ent_coef_initial to ent_coef_final over the budget."""
+        """Entropy coefficient of ``rl.ent_coef_schedule`` at the current timestep."""
 
         def _on_rollout_start(self) -> None:
-            frac = min(1.0, self.model.num_timesteps / max(total, 1))
-            self.model.ent_coef = cfg.rl.ent_coef_initial + frac * (cfg.rl.ent_coef_final - cfg.rl.ent_coef_initial)
+            self.model.ent_coef = entropy_coefficient(cfg, self.model.num_timesteps)
             self.logger.record("train/ent_coef_scheduled", self.model.ent_coef)
 
         def _on_step(self) -> bool:
@@ -139,7 +147,7 @@ def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int
     net = list(rl.net_wu if spec.family == "wu" else rl.net_ours)
     kwargs = dict(learning_rate=rl.learning_rate, n_steps=rl.n_steps, batch_size=rl.batch_size, n_epochs=rl.n_epochs,
                   gamma=rl.gamma, gae_lambda=rl.gae_lambda, clip_range=rl.clip_range, clip_range_vf=rl.clip_range_vf,
-                  ent_coef=rl.ent_coef_initial, target_kl=rl.target_kl, seed=seed, device="cpu",
+                  ent_coef=entropy_coefficient(cfg, 0), target_kl=rl.target_kl, seed=seed, device="cpu",
                   tensorboard_log=str(folder / "tb"),
                   policy_kwargs=dict(net_arch=dict(pi=net, vf=net), activation_fn=torch.nn.Tanh))
     # checkpoints resume only the run they belong to (same budget, seed and leader); others start afresh
