@@ -237,6 +237,9 @@ class RLConfig:
     lambda7: float = 10.0
     follower_abs_relative_speed: bool = False
     """The original used -4 |dv| where the paper writes lambda5 dv."""
+    reward_accel: str = "action"
+    """The a_t of the rewards: "action" (the agent's acceleration, clipped to the bound) or "applied" (after the
+    safe-speed cap and the stop at v = 0, which an agent can lean on: full throttle behind its leader costs nothing)."""
     wu_speed_weight: float = 0.2
     wu_accel_weight: float = 4.0
     n_rings: int = 8

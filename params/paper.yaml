@@ -150,6 +150,7 @@ config:
     lambda6: -4.0              # paper
     lambda7: 10.0              # paper
     follower_abs_relative_speed: false
+    reward_accel: action       # paper: R(s_t, a_t), a_t the action (clipped to the bound)
     wu_speed_weight: 0.2       # facts §2.6
     wu_accel_weight: 4.0       # facts §2.6
     n_rings: 8                 # twin rings per VecEnv

@@ -128,20 +128,26 @@ class RingTask:
         if self.setting == "follower":
             rv_accel[:, -1] = np.asarray(self.leader_policy(self._leader_observation(x, v))).reshape(-1)
         rv_accel = np.clip(rv_accel, -bound, bound)
+        if self.cfg.rl.reward_accel not in ("action", "applied"):
+            raise ValueError(f"rl.reward_accel must be 'action' or 'applied', got {self.cfg.rl.reward_accel!r}")
         step = self.cfg.ring.warmup_steps + self.t
         accel, _ = self.controller.accelerations(step, neighbourhood(self.state, self.cfg.ring, self.n_rings),
                                                  rv_accel=rv_accel.ravel())
         self.state = self.sim.step(accel)
         self.t += 1
         self.stage = self._stage()
-        applied = accel.reshape(self.n_rings, n)
         x, v = self._arrays()
+        if self.cfg.rl.reward_accel == "applied":
+            charged = accel.reshape(self.n_rings, n)
+        else:  # the action a_t itself (clipped to the bound), as the paper's R(s_t, a_t)
+            charged = np.zeros((self.n_rings, n))
+            charged[:, n - self.n_rv:] = rv_accel
         if self.setting == "efficiency":
-            reward = S.efficiency_reward(v[:, -1], v.mean(axis=1), applied[:, -1], self.stage, self.cfg)
+            reward = S.efficiency_reward(v[:, -1], v.mean(axis=1), charged[:, -1], self.stage, self.cfg)
         elif self.setting == "safety":
-            reward = S.safety_reward(v.mean(axis=1), applied[:, -1], self.stage, self.cfg)
+            reward = S.safety_reward(v.mean(axis=1), charged[:, -1], self.stage, self.cfg)
         elif self.setting == "follower":
-            reward = S.follower_reward(x, v, applied[:, self.columns], self.n_rv, self.cfg).ravel()
+            reward = S.follower_reward(x, v, charged[:, self.columns], self.n_rv, self.cfg).ravel()
         else:
-            reward = np.repeat(S.wu_reward(v, applied[:, self.columns], self.cfg), len(self.columns))
+            reward = np.repeat(S.wu_reward(v, charged[:, self.columns], self.cfg), len(self.columns))
         return self.observe(), reward.astype(np.float32), self.t >= self.cfg.rl.horizon_steps
