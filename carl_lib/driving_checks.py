@@ -1,0 +1,42 @@
+"""Plausibility of the RVs' driving in evaluation rollouts: whether a metric reflects safe, smooth driving or a
+behaviour the simulation allows but no road would (standing still, platooning bumper to bumper).
+
+The safe-speed cap lets any vehicle follow 0.1 m behind its leader, so a policy can pack its RVs into a platoon
+at time headways far below what drivers or ACC systems keep, and the HVs then get the room to go fast: throughput
+and fuel economy rise for that reason. These checks read the RVs' gaps from the rollouts' trajectories.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+SHORT_TIME_HEADWAY_S = 0.5
+"""RVs whose median time headway falls below this are flagged (drivers and ACC keep roughly 1-2 s)."""
+
+
+def rv_headways(tasks, rollout_dir: Path, window: tuple[int, int]) -> pd.DataFrame:
+    """Median gap (m) and median time headway (s, gap / speed for moving RVs) of the RVs over the metric window,
+    per method and penetration, pooled over seeds; tasks without RVs or a trajectory file are left out."""
+    import pyarrow.parquet as pq
+
+    rows = []
+    for task in tasks:
+        path = task.folder(rollout_dir) / "trajectory.parquet"
+        if task.penetration == 0 or not path.is_file():
+            continue
+        t = pq.read_table(path, columns=["step", "kind", "gap_m", "speed_mps"],
+                          filters=[("kind", "=", "rv"), ("step", ">=", window[0]), ("step", "<", window[1])])
+        gap, speed = t["gap_m"].to_numpy(), t["speed_mps"].to_numpy()
+        moving = speed > 0.5
+        rows.append({"method": task.method, "penetration": task.penetration, "gaps": gap,
+                     "headways": gap[moving] / speed[moving]})
+    if not rows:
+        return pd.DataFrame(columns=["median_gap_m", "median_time_headway_s"])
+    frame = pd.DataFrame(rows).groupby(["method", "penetration"]).agg(
+        median_gap_m=("gaps", lambda g: float(np.median(np.concatenate(list(g))))),
+        median_time_headway_s=("headways", lambda h: float(np.median(np.concatenate(list(h)))) if
+                               sum(map(len, h)) else float("nan")))
+    return frame

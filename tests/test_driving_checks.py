@@ -1,0 +1,32 @@
+"""RV plausibility checks on hand-made trajectories."""
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from carl_lib.driving_checks import rv_headways
+from carl_lib.grid import Task
+
+
+def write(task, out, steps, kind, gap, speed):
+    folder = task.folder(out)
+    folder.mkdir(parents=True)
+    pq.write_table(pa.table({"step": steps, "kind": kind, "gap_m": gap, "speed_mps": speed}),
+                   folder / "trajectory.parquet")
+
+
+def test_median_gap_and_time_headway_of_the_rvs_in_the_window(tmp_path):
+    steps = np.repeat(np.arange(4), 3)  # 4 steps x (2 RVs + 1 HV)
+    kind = np.tile(["rv", "rv", "hv"], 4)
+    gap = np.tile([1.0, 3.0, 50.0], 4)
+    speed = np.tile([10.0, 10.0, 1.0], 4)
+    speed[9:11] = 0.0  # both RVs stopped at step 3: no time headway then
+    fs = Task("fs", 0.2, 0)
+    write(fs, tmp_path, steps, kind, gap, speed)
+    write(Task("fs", 0.2, 1), tmp_path, steps, kind, gap * 2, speed)
+    out = rv_headways([fs, Task("fs", 0.2, 1), Task("idm", 0.0, 0)], tmp_path, (1, 4))
+    assert list(out.index) == [("fs", 0.2)]  # IDM has no RVs
+    # window steps 1-3 of both seeds: gaps {1, 3} and {2, 6}; moving only at steps 1 and 2
+    assert out.loc[("fs", 0.2), "median_gap_m"] == pytest.approx(np.median([1, 3] * 3 + [2, 6] * 3))
+    assert out.loc[("fs", 0.2), "median_time_headway_s"] == pytest.approx(np.median([0.1, 0.3, 0.2, 0.6] * 2))
