@@ -19,7 +19,7 @@ def check_claims(table: pd.DataFrame, tolerance: float = 0.1) -> list[dict]:
     """Each claim with the replication's value and whether it reproduces.
 
     "Up to X %" claims reproduce when the best value over penetrations comes within ``tolerance`` (absolute, as a
-    fraction) of X; the TTC claim needs every penetration above the threshold; the fuel-economy claim needs the
+    fraction) of X, on either side (far more than X is another number, not a reproduction); the TTC claim needs every penetration above the threshold; the fuel-economy claim needs the
     efficiency RV second among the RV types at every penetration.
     """
     c = paper_claims()
@@ -38,11 +38,12 @@ def check_claims(table: pd.DataFrame, tolerance: float = 0.1) -> list[dict]:
         rank[p] = order.index("ours") + 1
     return [
         {"claim": f"safety RV TTC above {c['safety_ttc_threshold_s']} s at every penetration", "value": ttc,
-         "reproduced": all(v > c["safety_ttc_threshold_s"] for v in ttc.values())},
+         "method": "ours_safety", "reproduced": all(v > c["safety_ttc_threshold_s"] for v in ttc.values())},
         {"claim": f"DRAC down by up to {c['drac_reduction_vs_idm']:.0%} vs IDM*", "value": drac_cut,
-         "reproduced": max(drac_cut.values()) >= c["drac_reduction_vs_idm"] - tolerance},
+         "method": "ours_safety", "reproduced": abs(max(drac_cut.values()) - c["drac_reduction_vs_idm"]) <= tolerance},
         {"claim": f"efficiency RV throughput up by up to {c['throughput_gain_vs_idm']:.0%} vs IDM*", "value": gain,
-         "reproduced": max(gain.values()) >= c["throughput_gain_vs_idm"] - tolerance},
+         "method": "ours_efficiency",
+         "reproduced": abs(max(gain.values()) - c["throughput_gain_vs_idm"]) <= tolerance},
         {"claim": "efficiency RV fuel economy second highest at every penetration", "value": rank,
-         "reproduced": all(r == c["fuel_economy_rank"] for r in rank.values())},
+         "method": "ours_efficiency", "reproduced": all(r == c["fuel_economy_rank"] for r in rank.values())},
     ]

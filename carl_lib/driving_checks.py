@@ -40,3 +40,26 @@ def rv_headways(tasks, rollout_dir: Path, window: tuple[int, int]) -> pd.DataFra
         median_time_headway_s=("headways", lambda h: float(np.median(np.concatenate(list(h)))) if
                                sum(map(len, h)) else float("nan")))
     return frame
+
+
+STANDSTILL_SPEED_SHARE = 0.25
+"""RVs whose ring's mean speed falls below this share of IDM*'s are flagged as nearly standing still."""
+
+
+def driving_flags(mean_speed: pd.Series, headways: pd.DataFrame, idm_speed: float, zone_m: float) -> dict:
+    """What is implausible about each (method, penetration)'s RVs, as {(method, penetration): [reasons]}.
+
+    ``mean_speed``: the ring's mean speed per (method, penetration); ``headways``: :func:`rv_headways`.
+    """
+    flags: dict = {}
+    for key, v in mean_speed.items():
+        if key[0] != "idm" and v < STANDSTILL_SPEED_SHARE * idm_speed:
+            flags.setdefault(key, []).append(f"ring nearly stands still ({v:.2f} m/s)")
+    for key, row in headways.iterrows():
+        if row.median_gap_m > zone_m:
+            flags.setdefault(key, []).append(f"RVs hang back beyond the {zone_m:g} m sensing zone "
+                                             f"(median gap {row.median_gap_m:.0f} m)")
+        if row.median_time_headway_s < SHORT_TIME_HEADWAY_S:
+            flags.setdefault(key, []).append(f"RVs platoon bumper to bumper (median time headway "
+                                             f"{row.median_time_headway_s:.2f} s)")
+    return flags

@@ -30,3 +30,17 @@ def test_median_gap_and_time_headway_of_the_rvs_in_the_window(tmp_path):
     # window steps 1-3 of both seeds: gaps {1, 3} and {2, 6}; moving only at steps 1 and 2
     assert out.loc[("fs", 0.2), "median_gap_m"] == pytest.approx(np.median([1, 3] * 3 + [2, 6] * 3))
     assert out.loc[("fs", 0.2), "median_time_headway_s"] == pytest.approx(np.median([0.1, 0.3, 0.2, 0.6] * 2))
+
+
+def test_flags_name_what_is_implausible():
+    import pandas as pd
+
+    from carl_lib.driving_checks import driving_flags
+
+    speeds = pd.Series({("idm", 0.0): 3.2, ("ours_safety", 0.05): 0.5, ("fs", 0.2): 3.0, ("wu", 0.6): 6.0})
+    headways = pd.DataFrame({"median_gap_m": [66.0, 5.0, 1.0], "median_time_headway_s": [30.0, 1.5, 0.1]},
+                            index=pd.MultiIndex.from_tuples([("ours_safety", 0.05), ("fs", 0.2), ("wu", 0.6)]))
+    flags = driving_flags(speeds, headways, idm_speed=3.2, zone_m=55.0)
+    assert set(flags) == {("ours_safety", 0.05), ("wu", 0.6)}
+    assert len(flags[("ours_safety", 0.05)]) == 2  # stands still and hangs back
+    assert "bumper to bumper" in flags[("wu", 0.6)][0]
