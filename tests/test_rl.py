@@ -181,14 +181,12 @@ def test_rewards_charge_the_action_not_what_the_safe_speed_cap_made_of_it():
         for _ in range(cfg.rl.horizon_steps):
             _, r, _ = task.step(np.array([3.0]))
             rewards.append(r[0])
-            expected.append(0.2 * task._arrays()[1].mean() - 4 * 3.0)
+            expected.append(0.2 * task.arrays()[1].mean() - 4 * 3.0)
         return np.array(rewards), np.array(expected)
 
     rewards, expected = run("action")
     np.testing.assert_allclose(rewards, expected, rtol=1e-5)
     applied, full_throttle = run("applied")
     assert (applied > full_throttle + 1.0).any()  # once capped, the applied acceleration is far below 3
-    task = RingTask(CFG.replace(rl={"reward_accel": "both"}), "wu", 0.05, 1, "twin")
-    task.reset()
     with pytest.raises(ValueError, match="reward_accel must be"):
-        task.step(np.zeros(1))
+        RingTask(CFG.replace(rl={"reward_accel": "both"}), "wu", 0.05, 1, "twin")

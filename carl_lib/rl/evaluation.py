@@ -60,7 +60,7 @@ class PolicyDriver:
         x, v = state.travelled[None, :], state.speed[None, :]
         if self.method == "wu":
             return self.policy(S.wu_observation(x, v, self.columns, self.cfg)[0])
-        stage = np.asarray(self.classifier.predict(S.stage_inputs(x, v, self.cfg.ring.n_vehicles - 1, self.cfg)))
+        stage = S.leader_stage(x, v, self.classifier, self.cfg)
         accel = np.zeros(self.n_rv)
         accel[-1] = self.leader(S.leader_observation(x, v, stage, self.cfg))[0]
         if self.followers is not None:

@@ -70,7 +70,7 @@ def audit(cfg: Config, setting: str, policies: dict[str, Policy], classifier, n_
         done = False
         while not done:
             obs, reward, done = task.step(policy(obs.astype(np.float32)))
-            x, v = task._arrays()
+            v = task.arrays()[1]
             total += reward
             speeds.append(v.mean())
             rv_speeds.append(v[:, -1].mean())

@@ -13,7 +13,6 @@ from typing import Callable
 import numpy as np
 
 from carl_lib.config import Config
-from carl_lib.congestion import UNDEFINED
 from carl_lib.control import FleetController
 from carl_lib.rl import settings as S
 from carl_lib.ring import make_fleet, neighbourhood, rv_count
@@ -51,6 +50,8 @@ class RingTask:
             raise ValueError(f"the {setting} setting needs the congestion classifier (run notebook 05)")
         if setting == "follower" and leader_policy is None:
             raise ValueError("the follower setting needs the frozen leader's policy")
+        if cfg.rl.reward_accel not in ("action", "applied"):
+            raise ValueError(f"rl.reward_accel must be 'action' or 'applied', got {cfg.rl.reward_accel!r}")
         if backend != "twin" and n_rings != 1:
             raise ValueError("SUMO runs one ring per process; use the twin for several")
         self.cfg, self.setting, self.n_rings, self.backend = cfg, setting, n_rings, backend
@@ -62,7 +63,8 @@ class RingTask:
         self.sim = None
 
     # -- ring access ----------------------------------------------------------------------------------------------
-    def _arrays(self):
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unwrapped positions and speeds, (n_rings, N) each."""
         n = self.cfg.ring.n_vehicles
         return self.state.travelled.reshape(self.n_rings, n), self.state.speed.reshape(self.n_rings, n)
 
@@ -99,44 +101,35 @@ class RingTask:
     def _stage(self) -> np.ndarray | None:
         if self.setting not in ("safety", "efficiency"):
             return None
-        x, v = self._arrays()
-        return np.asarray(self.classifier.predict(S.stage_inputs(x, v, self.cfg.ring.n_vehicles - 1, self.cfg)))
+        return S.leader_stage(*self.arrays(), self.classifier, self.cfg)
 
     def observe(self) -> np.ndarray:
         """Observations of every agent, (n_agents, obs_dim), ring by ring."""
-        x, v = self._arrays()
+        x, v = self.arrays()
         if self.setting in ("safety", "efficiency"):
             return S.leader_observation(x, v, self.stage, self.cfg)
         if self.setting == "follower":
             return S.follower_observation(x, v, self.n_rv, self.cfg).reshape(-1, self.obs_dim)
         return S.wu_observation(x, v, self.columns, self.cfg).reshape(-1, self.obs_dim)
 
-    def _leader_observation(self, x, v) -> np.ndarray:
-        if self.classifier is not None:
-            stage = np.asarray(self.classifier.predict(S.stage_inputs(x, v, self.cfg.ring.n_vehicles - 1, self.cfg)))
-        else:
-            stage = np.full(len(x), UNDEFINED)  # no classifier given: the stage is unknown
-        return S.leader_observation(x, v, stage, self.cfg)
-
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         """Apply one acceleration per agent; returns observations, rewards and whether the episode ended."""
         n, bound = self.cfg.ring.n_vehicles, self.cfg.rv.accel_bound_mps2
-        x, v = self._arrays()
+        x, v = self.arrays()
         rv_accel = np.zeros((self.n_rings, self.n_rv))
         cols = self.columns - (n - self.n_rv)
         rv_accel[:, cols] = np.asarray(actions, dtype=float).reshape(self.n_rings, len(self.columns))
         if self.setting == "follower":
-            rv_accel[:, -1] = np.asarray(self.leader_policy(self._leader_observation(x, v))).reshape(-1)
+            stage = S.leader_stage(x, v, self.classifier, self.cfg)
+            rv_accel[:, -1] = np.asarray(self.leader_policy(S.leader_observation(x, v, stage, self.cfg))).reshape(-1)
         rv_accel = np.clip(rv_accel, -bound, bound)
-        if self.cfg.rl.reward_accel not in ("action", "applied"):
-            raise ValueError(f"rl.reward_accel must be 'action' or 'applied', got {self.cfg.rl.reward_accel!r}")
         step = self.cfg.ring.warmup_steps + self.t
         accel, _ = self.controller.accelerations(step, neighbourhood(self.state, self.cfg.ring, self.n_rings),
                                                  rv_accel=rv_accel.ravel())
         self.state = self.sim.step(accel)
         self.t += 1
         self.stage = self._stage()
-        x, v = self._arrays()
+        x, v = self.arrays()
         if self.cfg.rl.reward_accel == "applied":
             charged = accel.reshape(self.n_rings, n)
         else:  # the action a_t itself (clipped to the bound), as the paper's R(s_t, a_t)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from carl_lib.config import Config
-from carl_lib.congestion import CONGESTED, FORMING, LEAVING, zone_inputs
+from carl_lib.congestion import CONGESTED, FORMING, LEAVING, UNDEFINED, zone_inputs
 
 SETTINGS = ("safety", "efficiency", "follower", "wu")
 
@@ -66,6 +66,14 @@ def stage_inputs(x: np.ndarray, v: np.ndarray, rv: int, cfg: Config) -> np.ndarr
     ahead_cols = (rv + 1 + np.arange(min(cfg.congestion.max_rows - 1, n - 1))) % n
     ahead = centre_distance(x, rv, ahead_cols, cfg.ring.length_m)
     return zone_inputs(ahead, v[:, ahead_cols], v[:, rv], cfg.congestion)
+
+
+def leader_stage(x: np.ndarray, v: np.ndarray, classifier, cfg: Config) -> np.ndarray:
+    """The congestion stage the classifier sees for the leader RV (column N - 1) of every ring, (B,);
+    Undefined in every ring when there is no classifier."""
+    if classifier is None:
+        return np.full(len(x), UNDEFINED)
+    return np.asarray(classifier.predict(stage_inputs(x, v, x.shape[1] - 1, cfg)))
 
 
 def leader_observation(x: np.ndarray, v: np.ndarray, stage: np.ndarray, cfg: Config) -> np.ndarray:
