@@ -23,10 +23,11 @@ from carl_lib.config import Config
 from carl_lib.rl.ring_task import Policy, RingTask
 
 
-def spaces(cfg: Config, obs_dim: int) -> tuple[gym.spaces.Box, gym.spaces.Box]:
-    bound = cfg.rv.accel_bound_mps2
-    obs = gym.spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float32)
-    return obs, gym.spaces.Box(-bound, bound, shape=(1,), dtype=np.float32)
+def spaces(bound: float, obs_dim: int, n_agents: int | None = None) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    """Observation and action spaces of one agent, or of ``n_agents`` stacked (shapes (n, obs_dim) and (n,))."""
+    obs_shape, act_shape = ((obs_dim,), (1,)) if n_agents is None else ((n_agents, obs_dim), (n_agents,))
+    obs = gym.spaces.Box(-np.inf, np.inf, shape=obs_shape, dtype=np.float32)
+    return obs, gym.spaces.Box(-bound, bound, shape=act_shape, dtype=np.float32)
 
 
 class _AgentEntries(VecEnv):
@@ -90,7 +91,7 @@ class TwinVecEnv(_AgentEntries):
                  leader_policy: Policy | None = None, n_rings: int | None = None) -> None:
         self.task = RingTask(cfg, setting, penetration, n_rings or cfg.rl.n_rings, "twin", seed, classifier,
                              leader_policy)
-        super().__init__(self.task.n_agents, *spaces(cfg, self.task.obs_dim))
+        super().__init__(self.task.n_agents, *spaces(cfg.rv.accel_bound_mps2, self.task.obs_dim))
 
     def _reset_all(self) -> np.ndarray:
         return self.task.reset()
@@ -116,9 +117,7 @@ class AgentsVecEnv(_AgentEntries):
     def __init__(self, venv: VecEnv) -> None:
         self.venv = venv
         self.n_agents, obs_dim = venv.observation_space.shape
-        bound = float(venv.action_space.high[0])
-        obs = gym.spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float32)
-        super().__init__(venv.num_envs * self.n_agents, obs, gym.spaces.Box(-bound, bound, shape=(1,), dtype=np.float32))
+        super().__init__(venv.num_envs * self.n_agents, *spaces(float(venv.action_space.high[0]), obs_dim))
 
     def _flat(self, obs: np.ndarray) -> np.ndarray:
         return np.asarray(obs).reshape(self.num_envs, -1)
@@ -142,32 +141,47 @@ class AgentsVecEnv(_AgentEntries):
         return [seed] * self.num_envs
 
 
-class _SumoSingleAgentEnv(gym.Env):
-    """One SUMO ring, one agent."""
+class _SumoRingEnv(gym.Env):
+    """One SUMO ring of a setting. With ``shared`` its agents share one policy: observation (n_agents, obs_dim),
+    one action per agent, the agents' mean reward, and each agent's own in ``info["agent_rewards"]`` (what
+    :class:`AgentsVecEnv` trains on); else it has exactly one agent and plain shapes."""
 
     metadata = {"render_modes": []}
     setting = ""
-    penetration = 0.05
+    shared = False
 
-    def __init__(self, cfg: Config, classifier=None, seed: int = 0) -> None:
+    def __init__(self, cfg: Config, penetration: float, seed: int = 0, classifier=None,
+                 leader_policy: Policy | None = None) -> None:
         super().__init__()
-        self.task = RingTask(cfg, self.setting, self.penetration, 1, "libsumo", seed, classifier)
-        if self.task.n_agents != 1:
+        self.task = RingTask(cfg, self.setting, penetration, 1, "libsumo", seed, classifier, leader_policy)
+        if not self.shared and self.task.n_agents != 1:
             raise ValueError(f"{type(self).__name__} has one agent; got {self.task.n_agents}")
-        self.observation_space, self.action_space = spaces(cfg, self.task.obs_dim)
+        n_agents = self.task.n_agents if self.shared else None
+        self.observation_space, self.action_space = spaces(cfg.rv.accel_bound_mps2, self.task.obs_dim, n_agents)
+
+    def _shaped(self, obs: np.ndarray) -> np.ndarray:
+        return (obs if self.shared else obs[0]).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if seed is not None:
             self.task.seed, self.task.episode = seed, 0
-        return self.task.reset()[0].astype(np.float32), {}
+        return self._shaped(self.task.reset()), {}
 
     def step(self, action):
-        obs, reward, done = self.task.step(np.asarray(action, dtype=float).reshape(1))
-        return obs[0].astype(np.float32), float(reward[0]), False, bool(done), {}
+        obs, rewards, done = self.task.step(np.asarray(action, dtype=float).reshape(self.task.n_agents))
+        info = {"agent_rewards": rewards} if self.shared else {}
+        return self._shaped(obs), float(rewards.mean()), False, bool(done), info
 
     def close(self) -> None:
         self.task.close()
+
+
+class _SumoSingleAgentEnv(_SumoRingEnv):
+    """One SUMO ring, one agent, at 5 %."""
+
+    def __init__(self, cfg: Config, classifier=None, seed: int = 0) -> None:
+        super().__init__(cfg, 0.05, seed, classifier)
 
 
 class SafetyLeaderEnv(_SumoSingleAgentEnv):
@@ -188,54 +202,23 @@ class WuEnv(_SumoSingleAgentEnv):
     setting = "wu"
 
 
-class _SumoSharedPolicyEnv(gym.Env):
-    """One SUMO ring whose agents share one policy: observation (n_agents, obs_dim), one action per agent.
-
-    The reward is the agents' mean; ``info["agent_rewards"]`` holds each agent's own, which
-    :class:`AgentsVecEnv` trains on.
-    """
-
-    metadata = {"render_modes": []}
-    setting = ""
-
-    def __init__(self, cfg: Config, penetration: float, seed: int = 0, classifier=None,
-                 leader_policy: Policy | None = None) -> None:
-        super().__init__()
-        self.task = RingTask(cfg, self.setting, penetration, 1, "libsumo", seed, classifier, leader_policy)
-        bound = cfg.rv.accel_bound_mps2
-        n = self.task.n_agents
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n, self.task.obs_dim), dtype=np.float32)
-        self.action_space = gym.spaces.Box(-bound, bound, shape=(n,), dtype=np.float32)
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        if seed is not None:
-            self.task.seed, self.task.episode = seed, 0
-        return self.task.reset().astype(np.float32), {}
-
-    def step(self, action):
-        obs, rewards, done = self.task.step(np.asarray(action, dtype=float).reshape(self.task.n_agents))
-        return obs.astype(np.float32), float(rewards.mean()), False, bool(done), {"agent_rewards": rewards}
-
-    def close(self) -> None:
-        self.task.close()
-
-
-class FollowerEnv(_SumoSharedPolicyEnv):
+class FollowerEnv(_SumoRingEnv):
     """The platoon's followers above 5 % behind a frozen leader (``leader_policy``, which observes the congestion
     stage through ``classifier``): each sees the platoon's relative positions and speeds and earns
     lambda4 dp + lambda5 dv + lambda6 |a| + lambda7 to its immediate leader."""
 
     setting = "follower"
+    shared = True
 
     def __init__(self, cfg: Config, penetration: float, leader_policy: Policy, classifier=None, seed: int = 0) -> None:
         super().__init__(cfg, penetration, seed, classifier, leader_policy)
 
 
-class WuSharedEnv(_SumoSharedPolicyEnv):
+class WuSharedEnv(_SumoRingEnv):
     """Wu et al.'s RVs at any penetration: each sees [v, dv, gap]; all share 0.2 mean speed - 4 mean |a|."""
 
     setting = "wu"
+    shared = True
 
     def __init__(self, cfg: Config, penetration: float, seed: int = 0) -> None:
         super().__init__(cfg, penetration, seed)
