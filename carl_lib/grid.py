@@ -65,19 +65,16 @@ def grid_tasks(methods: Iterable[str], penetrations: Iterable[float], seeds: Ite
     return tasks
 
 
-def is_done(task: Task, out: Path, cfg: Config | None = None) -> bool:
-    """The rollout exists and, when ``cfg`` is given, was made with its parameters and the same input files
-    (behavioural-cloning model, policies, classifier); else it is redone."""
-    from carl_lib.rollout import input_digests
-
+def is_done(task: Task, out: Path, parameters: dict | None = None, inputs: dict | None = None) -> bool:
+    """The rollout exists and, when ``parameters`` (as metrics.json stores them) and ``inputs``
+    (:func:`~carl_lib.rollout.input_digests`) are given, was made with them; else it is redone."""
     path = task.folder(out) / "metrics.json"
     if not path.is_file():
         return False
-    if cfg is None:
+    if parameters is None:
         return True
     made = json.loads(path.read_text())
-    return (made.get("parameters") == json.loads(json.dumps(cfg.to_dict()))  # as metrics.json stores them
-            and made.get("inputs") == input_digests(cfg, task.method, task.penetration))
+    return made.get("parameters") == parameters and made.get("inputs") == inputs
 
 
 def _run_task(cfg_dict: dict, task: Task, out: str) -> tuple[Task, float]:
@@ -109,7 +106,11 @@ def run_grid(cfg: Config, tasks: list[Task], out: Path, workers: int | None = No
     Returns timing: wall seconds, rollouts run and skipped, simulated steps per second of wall time.
     """
     check_writable(out)
-    todo = [t for t in tasks if not is_done(t, out, cfg)]
+    from carl_lib.rollout import input_digests
+
+    params = json.loads(json.dumps(cfg.to_dict()))  # as metrics.json stores them
+    inputs = {key: input_digests(cfg, *key) for key in {(t.method, t.penetration) for t in tasks}}
+    todo = [t for t in tasks if not is_done(t, out, params, inputs[(t.method, t.penetration)])]
     workers = max(1, min(workers or cfg.rollout.workers, len(todo) or 1))
     start = time.perf_counter()
     durations = []

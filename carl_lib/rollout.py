@@ -98,11 +98,9 @@ def simulate(
         if perturb else None
     )
     controller = FleetController(cfg, fleet, noise_rng, schedule, bc_model)
-    driver = None
     from carl_lib.rl.evaluation import RL_METHODS, PolicyDriver
 
-    if method in RL_METHODS:
-        driver = PolicyDriver(cfg, method, penetration)
+    driver = PolicyDriver(cfg, method, penetration) if method in RL_METHODS else None
     total = cfg.rollout.total_steps
     n_rows = total + 1 - record_from
     shape = (n_rows, ring.n_vehicles)
