@@ -22,7 +22,7 @@ def rv_headways(tasks, rollout_dir: Path, window: tuple[int, int]) -> pd.DataFra
     per method and penetration, pooled over seeds; tasks without RVs or a trajectory file are left out."""
     import pyarrow.parquet as pq
 
-    rows = []
+    pooled: dict[tuple[str, float], tuple[list, list]] = {}
     for task in tasks:
         path = task.folder(rollout_dir) / "trajectory.parquet"
         if task.penetration == 0 or not path.is_file():
@@ -31,15 +31,18 @@ def rv_headways(tasks, rollout_dir: Path, window: tuple[int, int]) -> pd.DataFra
                           filters=[("kind", "=", "rv"), ("step", ">=", window[0]), ("step", "<", window[1])])
         gap, speed = t["gap_m"].to_numpy(), t["speed_mps"].to_numpy()
         moving = speed > 0.5
-        rows.append({"method": task.method, "penetration": task.penetration, "gaps": gap,
-                     "headways": gap[moving] / speed[moving]})
+        gaps, headways = pooled.setdefault((task.method, task.penetration), ([], []))
+        gaps.append(gap)
+        headways.append(gap[moving] / speed[moving])
+    rows = {key: {"median_gap_m": float(np.median(np.concatenate(gaps))),
+                  "median_time_headway_s": float(np.median(np.concatenate(headways))) if sum(map(len, headways))
+                  else float("nan")}
+            for key, (gaps, headways) in pooled.items()}
+    columns = ["median_gap_m", "median_time_headway_s"]
     if not rows:
-        return pd.DataFrame(columns=["median_gap_m", "median_time_headway_s"])
-    frame = pd.DataFrame(rows).groupby(["method", "penetration"]).agg(
-        median_gap_m=("gaps", lambda g: float(np.median(np.concatenate(list(g))))),
-        median_time_headway_s=("headways", lambda h: float(np.median(np.concatenate(list(h)))) if
-                               sum(map(len, h)) else float("nan")))
-    return frame
+        return pd.DataFrame(columns=columns)
+    index = pd.MultiIndex.from_tuples(list(rows), names=["method", "penetration"])
+    return pd.DataFrame(list(rows.values()), index=index, columns=columns).sort_index()
 
 
 STANDSTILL_SPEED_SHARE = 0.25
