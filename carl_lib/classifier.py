@@ -8,22 +8,13 @@ evaluates it in numpy, fast enough to call every environment step.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from carl_lib.config import CongestionConfig
 from carl_lib.mlp_file import SavedMLP
-from carl_lib.torch_fit import fit
-
-
-@dataclass
-class TrainingLog:
-    train_loss: list[float] = field(default_factory=list)
-    val_loss: list[float] = field(default_factory=list)
-    val_accuracy: list[float] = field(default_factory=list)
-    best_epoch: int = 0
+from carl_lib.torch_fit import FitResult, fit
 
 
 def stratified_split(y: np.ndarray, fraction: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -63,8 +54,9 @@ def layout_of(c: CongestionConfig) -> dict:
 
 def train(
     X: np.ndarray, y: np.ndarray, c: CongestionConfig, seed: int, n_classes: int = 6, progress: bool = True
-) -> tuple[StageClassifier, TrainingLog, np.ndarray]:
-    """Train on a stratified split; returns the best-validation-loss model, its log and the validation indices."""
+) -> tuple[StageClassifier, FitResult, np.ndarray]:
+    """Train on a stratified split; returns the best-validation-loss model, its training log (``val_metric`` is the
+    validation accuracy) and the validation indices."""
     import torch
 
     torch.manual_seed(seed)
@@ -88,10 +80,9 @@ def train(
     fitted = fit(model, loss_fn, opt, Xt, yt, Xv, yv, epochs=c.epochs, batch_size=c.batch_size, seed=seed,
                  desc="CSC epochs", progress=progress,
                  val_metric=lambda logits, target: (logits.argmax(1) == target).float().mean())
-    log = TrainingLog(fitted.train_loss, fitted.val_loss, fitted.val_metric, fitted.best_epoch)
     weights = [W.T for W in fitted.best_parameters[0::2]]
     biases = list(fitted.best_parameters[1::2])
-    return StageClassifier(weights, biases, mean, std, layout_of(c)), log, val_idx
+    return StageClassifier(weights, biases, mean, std, layout_of(c)), fitted, val_idx
 
 
 def confusion_matrix(y_true: np.ndarray, y_pred: np.ndarray, n_classes: int = 6) -> np.ndarray:

@@ -64,7 +64,7 @@ def entropy_coefficient(cfg: Config, timestep: int) -> float:
 
 
 def _callbacks(cfg: Config, total: int, folder: Path, progress: bool):
-    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+    from stable_baselines3.common.callbacks import BaseCallback
 
     class EntropySchedule(BaseCallback):
         """Entropy coefficient of ``rl.ent_coef_schedule`` at the current timestep."""
