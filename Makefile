@@ -7,7 +7,7 @@ PROFILE ?= paper
 ONLY ?=
 STAMP := $(VENV)/.installed
 
-.PHONY: setup reproduce test bench clean
+.PHONY: setup reproduce test lint bench clean
 
 $(STAMP): environment.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -25,7 +25,13 @@ reproduce: $(STAMP)
 	$(PY) -m carl_lib run --profile $(PROFILE) $(if $(ONLY),--only $(ONLY),)
 
 test: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
 	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(PY) -m ruff check --fix .
+	$(PY) -m ruff format .
 
 bench: $(STAMP)
 	$(PY) -m carl_lib bench

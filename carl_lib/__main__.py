@@ -16,15 +16,17 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _rollout(args: argparse.Namespace) -> int:
+    import carl_lib.rl  # noqa: F401  (registers the RL methods)
     from carl_lib.config import load_profile
-    from carl_lib.grid import Task, grid_tasks, load_metrics, parse_seeds, run_grid
-
-    from carl_lib.hybrid import with_hybrid_perturbations
+    from carl_lib.evaluation.grid import grid_tasks, load_metrics, parse_seeds, run_grid
+    from carl_lib.perturbation.hybrid import with_hybrid_perturbations
 
     cfg, note = with_hybrid_perturbations(load_profile(args.profile), args.profile)
     if note["bc_model"] is None:
-        print("note: no behavioural-cloning model for this profile (notebook 03): perturbed HVs at close headway "
-              "use the sampled intensity")
+        print(
+            "note: no behavioural-cloning model for this profile (notebook 03): perturbed HVs at close headway "
+            "use the sampled intensity"
+        )
     seeds = parse_seeds(args.seeds) if args.seeds else list(range(cfg.rollout.n_seeds))
     penetrations = [args.penetration] if args.penetration is not None else list(cfg.rollout.penetrations)
     tasks = grid_tasks(args.method or cfg.rollout.methods, penetrations, seeds)
@@ -32,8 +34,10 @@ def _rollout(args: argparse.Namespace) -> int:
         raise SystemExit("error: idm is the 100 % HV baseline and runs at penetration 0 only")
     timing = run_grid(cfg, tasks, Path(args.out), workers=args.workers)
     for t, r in zip(tasks, load_metrics(tasks, Path(args.out))):
-        print(f"{t.method:>5} {t.penetration:4.0%} seed {t.seed}: TTC {r['ttc_s']} s, DRAC {r['drac_mps2']} m/s2, "
-              f"FE {r['fuel_economy_mpg']:.2f} mpg, throughput {r['throughput_vph']:.0f} veh/h")
+        print(
+            f"{t.method:>5} {t.penetration:4.0%} seed {t.seed}: TTC {r['ttc_s']} s, DRAC {r['drac_mps2']} m/s2, "
+            f"FE {r['fuel_economy_mpg']:.2f} mpg, throughput {r['throughput_vph']:.0f} veh/h"
+        )
     print(f"{timing['rollouts_run']} run, {timing['rollouts_skipped']} already done, {timing['wall_s']:.1f} s wall")
     return 0
 
@@ -42,8 +46,10 @@ def _synth_i24(args: argparse.Namespace) -> int:
     from carl_lib.i24.synthetic import SyntheticDay, write_day
 
     info = write_day(Path(args.out), SyntheticDay(minutes=args.minutes), args.seed)
-    print(f"SYNTHETIC stand-in day (not real I-24 MOTION data): {info['documents']} documents, "
-          f"{info['points']} points -> {args.out}")
+    print(
+        f"SYNTHETIC stand-in day (not real I-24 MOTION data): {info['documents']} documents, "
+        f"{info['points']} points -> {args.out}"
+    )
     return 0
 
 
@@ -75,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     run.set_defaults(func=_run)
 
     ro = sub.add_parser("rollout", help="evaluation rollouts: trajectory.parquet and metrics.json per seed")
-    ro.add_argument("--method", nargs="+", help="registered controller(s); default: the profile's methods")
+    ro.add_argument("--method", nargs="+", help="registered method(s); default: the profile's methods")
     ro.add_argument("--penetration", type=float, help="RV share in [0, 1]; default: the profile's penetrations")
     ro.add_argument("--seeds", help="e.g. 0-9 or 0,3,5-6; default: 0..n_seeds-1")
     ro.add_argument("--profile", default="paper")

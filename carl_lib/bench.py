@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from carl_lib.config import Config, load_profile
-from carl_lib.control import FleetController
-from carl_lib.ring import make_fleet, neighbourhood
-from carl_lib.sumo_ring import SumoRing
+from carl_lib.sim.control import FleetController
+from carl_lib.sim.ring import make_fleet, neighbourhood
+from carl_lib.sim.sumo_ring import SumoRing
 
 
 def controlled_loop_seconds(cfg: Config, steps: int, backend: str) -> float:
@@ -51,11 +51,10 @@ def sumo_only_seconds(cfg: Config, steps: int) -> float:
 
 def grid_timing(cfg: Config, n_seeds: int) -> dict:
     """Wall time of the classical grid (every method and penetration of the profile) with ``n_seeds`` seeds."""
-    from carl_lib.grid import grid_tasks, run_grid
+    from carl_lib.controllers import CONTROLLERS
+    from carl_lib.evaluation.grid import grid_tasks, run_grid
 
-    from carl_lib.rl.evaluation import RL_METHODS
-
-    classical = [m for m in cfg.rollout.methods if m not in RL_METHODS]
+    classical = [m for m in cfg.rollout.methods if m in CONTROLLERS]
     tasks = grid_tasks(classical, cfg.rollout.penetrations, range(n_seeds))
     with tempfile.TemporaryDirectory(prefix="carl_bench_") as out:
         timing = run_grid(cfg, tasks, Path(out), progress=False)
@@ -72,9 +71,11 @@ def i24_timing(target_mb: float) -> None:
         info = tiled_day(day, target_mb)
         r = measure(day, Path(tmp) / "samples.parquet")
     mb = info["bytes"] / 1e6
-    print(f"I-24 reader + filter on a {mb:.0f} MB stand-in day ({info['documents']} documents, {r['points']} points): "
-          f"{r['seconds']:.0f} s, {mb / r['seconds']:.1f} MB/s (goal >= 30), {info['documents'] / r['seconds']:.0f} "
-          f"documents/s, peak memory {r['peak_rss_mb']:.0f} MB (goal < 2048), {r['samples']} samples")
+    print(
+        f"I-24 reader + filter on a {mb:.0f} MB stand-in day ({info['documents']} documents, {r['points']} points): "
+        f"{r['seconds']:.0f} s, {mb / r['seconds']:.1f} MB/s (goal >= 30), {info['documents'] / r['seconds']:.0f} "
+        f"documents/s, peak memory {r['peak_rss_mb']:.0f} MB (goal < 2048), {r['samples']} samples"
+    )
 
 
 def rl_throughput(cfg: Config, steps: int = 2000, ppo_steps: int = 8192) -> None:
@@ -100,8 +101,15 @@ def rl_throughput(cfg: Config, steps: int = 2000, ppo_steps: int = 8192) -> None
             env.step(np.random.uniform(-3, 3, size=(env.num_envs, 1)))
             n += env.num_envs
         random_rate = n / (time.perf_counter() - start)
-        model = PPO("MlpPolicy", env, n_steps=max(64, ppo_steps // env.num_envs), batch_size=256, n_epochs=2,
-                    device="cpu", seed=0)
+        model = PPO(
+            "MlpPolicy",
+            env,
+            n_steps=max(64, ppo_steps // env.num_envs),
+            batch_size=256,
+            n_epochs=2,
+            device="cpu",
+            seed=0,
+        )
         start = time.perf_counter()
         model.learn(total_timesteps=ppo_steps)
         ppo_rate = ppo_steps / (time.perf_counter() - start)
@@ -114,12 +122,17 @@ def rl_throughput(cfg: Config, steps: int = 2000, ppo_steps: int = 8192) -> None
 
 def classifier_call_us(cfg: Config, calls: int = 5000) -> float:
     """Microseconds per single-input call of a congestion classifier of the profile's size (numpy forward)."""
-    from carl_lib.classifier import StageClassifier
+    from carl_lib.congestion.classifier import StageClassifier
 
     rng = np.random.default_rng(0)
     sizes = [2 * cfg.congestion.max_rows, *cfg.congestion.hidden, 6]
-    clf = StageClassifier([rng.normal(size=(a, b)) for a, b in zip(sizes[:-1], sizes[1:])],
-                          [np.zeros(b) for b in sizes[1:]], np.zeros(sizes[0]), np.ones(sizes[0]), {})
+    clf = StageClassifier(
+        [rng.normal(size=(a, b)) for a, b in zip(sizes[:-1], sizes[1:])],
+        [np.zeros(b) for b in sizes[1:]],
+        np.zeros(sizes[0]),
+        np.ones(sizes[0]),
+        {},
+    )
     x = rng.normal(size=(1, sizes[0]))
     start = time.perf_counter()
     for _ in range(calls):
@@ -131,20 +144,33 @@ def main(steps: int = 3000, profile: str = "paper", grid_seeds: int = 1, i24_mb:
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
     cfg = load_profile(profile)
     # interleaved repeats, best of three: the machine's noise only ever adds time
-    lib, traci, own = (min(r) for r in zip(*[
-        (controlled_loop_seconds(cfg, steps, "libsumo"), controlled_loop_seconds(cfg, max(steps // 10, 200), "traci"),
-         sumo_only_seconds(cfg, steps)) for _ in range(3)
-    ]))
+    lib, traci, own = (
+        min(r)
+        for r in zip(
+            *[
+                (
+                    controlled_loop_seconds(cfg, steps, "libsumo"),
+                    controlled_loop_seconds(cfg, max(steps // 10, 200), "traci"),
+                    sumo_only_seconds(cfg, steps),
+                )
+                for _ in range(3)
+            ]
+        )
+    )
     print(f"ring loop, 22 vehicles, Python control: libsumo {lib * 1e6:.0f} us/step, TraCI {traci * 1e6:.0f} us/step")
     print(f"  libsumo is {traci / lib:.1f}x faster than TraCI (goal: >= 50x)")
-    print(f"  SUMO stepping on its own: {own * 1e6:.0f} us/step; Python-controlled libsumo loop costs "
-          f"{lib / own:.2f}x that (goal: <= 3x)")
+    print(
+        f"  SUMO stepping on its own: {own * 1e6:.0f} us/step; Python-controlled libsumo loop costs "
+        f"{lib / own:.2f}x that (goal: <= 3x)"
+    )
     if grid_seeds:
         t = grid_timing(cfg, grid_seeds)
         full = t["wall_s"] * cfg.rollout.n_seeds / grid_seeds
-        print(f"classical grid, {t['n_rollouts']} rollouts of {cfg.rollout.total_steps} steps ({grid_seeds} seed): "
-              f"{t['wall_s']:.0f} s wall on {t['workers']} workers, {t['steps_per_s']:.0f} simulated steps/s; "
-              f"{cfg.rollout.n_seeds} seeds take about {full / 60:.1f} min (goal: <= 15 min)")
+        print(
+            f"classical grid, {t['n_rollouts']} rollouts of {cfg.rollout.total_steps} steps ({grid_seeds} seed): "
+            f"{t['wall_s']:.0f} s wall on {t['workers']} workers, {t['steps_per_s']:.0f} simulated steps/s; "
+            f"{cfg.rollout.n_seeds} seeds take about {full / 60:.1f} min (goal: <= 15 min)"
+        )
     print(f"congestion classifier: {classifier_call_us(cfg):.1f} us per call (one RV, one step)")
     rl_throughput(cfg)
     if i24_mb:

@@ -431,7 +431,7 @@ class Config:
         """Plain nested dict (tuples as lists), the inverse of :func:`from_dict`."""
         return _plain(dataclasses.asdict(self))
 
-    def replace(self, **sections: dict[str, Any]) -> "Config":
+    def replace(self, **sections: dict[str, Any]) -> Config:
         """Copy with some keys of some sections changed, validated like a profile."""
         return from_dict(_merge(self.to_dict(), sections))
 

@@ -49,7 +49,11 @@ def run_notebooks(profile: str, only: list[str] | None = None, progress: bool = 
         print(f"[carl] {nb.name} (profile {profile}) -> {output}", flush=True)
         try:
             pm.execute_notebook(
-                str(nb), str(output), parameters=parameters, kernel_name="python3", cwd=str(NOTEBOOKS_DIR),
+                str(nb),
+                str(output),
+                parameters=parameters,
+                kernel_name="python3",
+                cwd=str(NOTEBOOKS_DIR),
                 progress_bar=progress,
             )
         except pm.PapermillExecutionError as err:

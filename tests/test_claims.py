@@ -3,19 +3,43 @@
 import pandas as pd
 import pytest
 
-from carl_lib.claims import check_claims
+from carl_lib.reporting.claims import check_claims
 
 
 def table(ours, others_fe=None):
     """IDM* with TTC 2, DRAC 2, throughput 1000; Ours per penetration as (ttc, drac, throughput, fe)."""
-    rows = [{"method": "idm", "penetration": 0.0, "ttc_s_mean": 2.0, "drac_mps2_mean": 2.0,
-             "throughput_vph_mean": 1000.0, "fuel_economy_mpg_mean": 8.0}]
+    rows = [
+        {
+            "method": "idm",
+            "penetration": 0.0,
+            "ttc_s_mean": 2.0,
+            "drac_mps2_mean": 2.0,
+            "throughput_vph_mean": 1000.0,
+            "fuel_economy_mpg_mean": 8.0,
+        }
+    ]
     for p, (ttc, drac, thr, fe) in ours.items():
-        rows.append({"method": "ours", "penetration": p, "ttc_s_mean": ttc, "drac_mps2_mean": drac,
-                     "throughput_vph_mean": thr, "fuel_economy_mpg_mean": fe})
+        rows.append(
+            {
+                "method": "ours",
+                "penetration": p,
+                "ttc_s_mean": ttc,
+                "drac_mps2_mean": drac,
+                "throughput_vph_mean": thr,
+                "fuel_economy_mpg_mean": fe,
+            }
+        )
         for m, value in (others_fe or {}).items():
-            rows.append({"method": m, "penetration": p, "ttc_s_mean": 1.0, "drac_mps2_mean": 1.0,
-                         "throughput_vph_mean": 1000.0, "fuel_economy_mpg_mean": value})
+            rows.append(
+                {
+                    "method": m,
+                    "penetration": p,
+                    "ttc_s_mean": 1.0,
+                    "drac_mps2_mean": 1.0,
+                    "throughput_vph_mean": 1000.0,
+                    "fuel_economy_mpg_mean": value,
+                }
+            )
     return pd.DataFrame(rows)
 
 

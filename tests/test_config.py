@@ -19,7 +19,11 @@ def test_smoke_inherits_everything_it_does_not_change(paper):
 
 def test_original_profile_changes_model_choices_not_run_lengths(paper):
     original = load_profile("original")
-    assert original.rv.accel_bound_mps2 == 1.0 and (original.lacc.k1, original.lacc.k2, original.lacc.h_s) == (0.4, 0.7, 1.4)
+    assert original.rv.accel_bound_mps2 == 1.0 and (original.lacc.k1, original.lacc.k2, original.lacc.h_s) == (
+        0.4,
+        0.7,
+        1.4,
+    )
     assert original.rl.safety_forming_needs_nonneg_accel and original.rl.efficiency_speed == "mean"
     assert original.perturbation.frequency_scope == "shared_total" and original.perturbation.end_step == 11000
     for section in ("ring", "idm", "rollout", "fig4"):

@@ -3,28 +3,38 @@
 import numpy as np
 import pytest
 
-from carl_lib.classifier import StageClassifier, stratified_split, train
 from carl_lib.config import CongestionConfig, load_profile
-from carl_lib.congestion import (
-    CONGESTED, FORMING, FREE_FLOW, LEAVING, NO_VEHICLE, UNDEFINED, label_spacings, zone_features,
+from carl_lib.congestion.classifier import StageClassifier, stratified_split, train
+from carl_lib.congestion.data import Run, balance, collect_run, make_pairs
+from carl_lib.congestion.zones import (
+    CONGESTED,
+    FORMING,
+    FREE_FLOW,
+    LEAVING,
+    NO_VEHICLE,
+    UNDEFINED,
+    label_spacings,
+    zone_features,
 )
-from carl_lib.congestion_data import Run, balance, collect_run, make_pairs
 
 RULE = CongestionConfig()
 
 
-@pytest.mark.parametrize("spacings, label", [
-    ([], NO_VEHICLE),
-    ([7.0, 8.0, 9.0], LEAVING),        # each spacing > 1.05 x the one before, not all >= 9.86 m
-    ([10.0, 8.0, 7.0], FORMING),       # 10 > 1.1 x 8
-    ([12.0, 12.0, 12.0], FREE_FLOW),   # all >= 1.45 x 6.8 m
-    ([7.0, 7.0, 7.0], CONGESTED),      # all <= 1.2 x 6.8 m
-    ([8.0, 7.0, 6.5], CONGESTED),      # shrinking, but Congested overrides Forming
-    ([10.0, 12.0, 14.0], FREE_FLOW),   # growing, but Free flow overrides Leaving
-    ([7.0, 9.0, 8.5], UNDEFINED),
-    ([20.0], FREE_FLOW),               # one vehicle ahead, far
-    ([7.0], LEAVING),                  # one vehicle ahead, close: Leaving holds vacuously and wins (original)
-])
+@pytest.mark.parametrize(
+    "spacings, label",
+    [
+        ([], NO_VEHICLE),
+        ([7.0, 8.0, 9.0], LEAVING),  # each spacing > 1.05 x the one before, not all >= 9.86 m
+        ([10.0, 8.0, 7.0], FORMING),  # 10 > 1.1 x 8
+        ([12.0, 12.0, 12.0], FREE_FLOW),  # all >= 1.45 x 6.8 m
+        ([7.0, 7.0, 7.0], CONGESTED),  # all <= 1.2 x 6.8 m
+        ([8.0, 7.0, 6.5], CONGESTED),  # shrinking, but Congested overrides Forming
+        ([10.0, 12.0, 14.0], FREE_FLOW),  # growing, but Free flow overrides Leaving
+        ([7.0, 9.0, 8.5], UNDEFINED),
+        ([20.0], FREE_FLOW),  # one vehicle ahead, far
+        ([7.0], LEAVING),  # one vehicle ahead, close: Leaving holds vacuously and wins (original)
+    ],
+)
 def test_labelling_rule_on_hand_made_zones(spacings, label):
     assert label_spacings(np.array(spacings), RULE) == label
 
@@ -73,8 +83,8 @@ def test_balancing_gives_equal_cells_and_fills_no_vehicle():
     np.add.at(cells, (transition, pairs.future[~dropped]), 1)
     assert info["per_cell"] == cells[:, :NO_VEHICLE].min()
     np.testing.assert_array_equal(np.bincount(y, minlength=6), 2 * info["per_cell"])
-    synthetic = X[len(X) - info["synthetic_no_vehicle"]:]
-    assert (synthetic[:, 0] == 0).all() and (y[len(X) - info["synthetic_no_vehicle"]:] == NO_VEHICLE).all()
+    synthetic = X[len(X) - info["synthetic_no_vehicle"] :]
+    assert (synthetic[:, 0] == 0).all() and (y[len(X) - info["synthetic_no_vehicle"] :] == NO_VEHICLE).all()
 
 
 def separable(n=600, seed=0):

@@ -7,12 +7,22 @@ import pytest
 
 from carl_lib.config import BCMParams, FollowerStopperParams, IDMParams, LACCParams, PIWSParams
 from carl_lib.controllers import (
-    CONTROLLERS, ControllerSpec, UnknownControllerError, bcm, follower_stopper, get_controller, idm,
-    idm_equilibrium_speed, idm_noise, lacc, piws, register,
+    CONTROLLERS,
+    ControllerSpec,
+    UnknownControllerError,
+    bcm,
+    follower_stopper,
+    get_controller,
+    idm,
+    idm_equilibrium_speed,
+    idm_noise,
+    lacc,
+    piws,
+    register,
 )
 from carl_lib.controllers.lacc import lacc_memory
 from carl_lib.controllers.piws import piws_memory
-from carl_lib.ring import Neighbourhood
+from carl_lib.sim.ring import Neighbourhood
 
 
 def nb(speed, gap, leader_speed, follower_gap=None, follower_speed=None):

@@ -5,15 +5,16 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from carl_lib.driving_checks import rv_headways
-from carl_lib.grid import Task
+from carl_lib.evaluation.driving_checks import rv_headways
+from carl_lib.evaluation.grid import Task
 
 
 def write(task, out, steps, kind, gap, speed):
     folder = task.folder(out)
     folder.mkdir(parents=True)
-    pq.write_table(pa.table({"step": steps, "kind": kind, "gap_m": gap, "speed_mps": speed}),
-                   folder / "trajectory.parquet")
+    pq.write_table(
+        pa.table({"step": steps, "kind": kind, "gap_m": gap, "speed_mps": speed}), folder / "trajectory.parquet"
+    )
 
 
 def test_median_gap_and_time_headway_of_the_rvs_in_the_window(tmp_path):
@@ -35,11 +36,13 @@ def test_median_gap_and_time_headway_of_the_rvs_in_the_window(tmp_path):
 def test_flags_name_what_is_implausible():
     import pandas as pd
 
-    from carl_lib.driving_checks import driving_flags
+    from carl_lib.evaluation.driving_checks import driving_flags
 
     speeds = pd.Series({("idm", 0.0): 3.2, ("ours_safety", 0.05): 0.5, ("fs", 0.2): 3.0, ("wu", 0.6): 6.0})
-    headways = pd.DataFrame({"median_gap_m": [66.0, 5.0, 1.0], "median_time_headway_s": [30.0, 1.5, 0.1]},
-                            index=pd.MultiIndex.from_tuples([("ours_safety", 0.05), ("fs", 0.2), ("wu", 0.6)]))
+    headways = pd.DataFrame(
+        {"median_gap_m": [66.0, 5.0, 1.0], "median_time_headway_s": [30.0, 1.5, 0.1]},
+        index=pd.MultiIndex.from_tuples([("ours_safety", 0.05), ("fs", 0.2), ("wu", 0.6)]),
+    )
     flags = driving_flags(speeds, headways, idm_speed=3.2, zone_m=55.0)
     assert set(flags) == {("ours_safety", 0.05), ("wu", 0.6)}
     assert len(flags[("ours_safety", 0.05)]) == 2  # stands still and hangs back

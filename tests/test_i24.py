@@ -25,10 +25,13 @@ def fixture(name):
     return path
 
 
-@pytest.mark.parametrize("name, n, speed_range", [
-    ("i24motion_inception_2022-11-22_traj_638bb843.json", 278, (13.0, 17.7)),
-    ("i24motion_2022-11-15_traj_648f27a5.json", 665, (21.1, 29.8)),
-])
+@pytest.mark.parametrize(
+    "name, n, speed_range",
+    [
+        ("i24motion_inception_2022-11-22_traj_638bb843.json", 278, (13.0, 17.7)),
+        ("i24motion_2022-11-15_traj_648f27a5.json", 665, (21.1, 29.8)),
+    ],
+)
 def test_reader_on_the_real_fixtures(name, n, speed_range):
     (doc,) = list(iter_documents(fixture(name)))
     assert len(doc["timestamp"]) == n and doc["direction"] == -1
@@ -46,8 +49,19 @@ def docs_file(tmp_path, docs, text=None):
     return path
 
 
-def make_doc(oid, direction, x0_ft, speed_mps, y_ft, seconds=20.0, cls=0, length_ft=15.0, t0=1669118400.0,
-             lane_change=None, lost=None):
+def make_doc(
+    oid,
+    direction,
+    x0_ft,
+    speed_mps,
+    y_ft,
+    seconds=20.0,
+    cls=0,
+    length_ft=15.0,
+    t0=1669118400.0,
+    lane_change=None,
+    lost=None,
+):
     t = t0 + np.arange(int(seconds / 0.04)) * 0.04
     x = x0_ft + direction * speed_mps * (t - t0) / FEET_TO_M
     y = np.full(len(t), y_ft)
@@ -57,9 +71,19 @@ def make_doc(oid, direction, x0_ft, speed_mps, y_ft, seconds=20.0, cls=0, length
     if lost:
         keep &= ~((t - t0 >= lost[0]) & (t - t0 < lost[1]))
     t, x, y = t[keep], x[keep], y[keep]
-    return {"_id": {"$oid": oid}, "timestamp": t.tolist(), "x_position": x.tolist(), "y_position": y.tolist(),
-            "direction": direction, "coarse_vehicle_class": cls, "length": length_ft, "width": 6.0, "height": 5.0,
-            "first_timestamp": float(t[0]), "last_timestamp": float(t[-1])}
+    return {
+        "_id": {"$oid": oid},
+        "timestamp": t.tolist(),
+        "x_position": x.tolist(),
+        "y_position": y.tolist(),
+        "direction": direction,
+        "coarse_vehicle_class": cls,
+        "length": length_ft,
+        "width": 6.0,
+        "height": 5.0,
+        "first_timestamp": float(t[0]),
+        "last_timestamp": float(t[-1]),
+    }
 
 
 def test_bad_documents_and_truncated_files_say_where_and_why(tmp_path):
@@ -98,7 +122,7 @@ def test_filter_finds_the_leader_ahead_in_both_directions(tmp_path):
     counts = filter_day(docs_file(tmp_path, [A, B, C, D, E]), out, CFG, progress=False)
     df = pq.read_table(out).to_pandas()
     name = {d["_id"]["$oid"]: k for k, d in zip("ABCDE", [A, B, C, D, E])}
-    pairs = {(name[v], name[l]) for v, l in zip(df.vehicle_id, df.leader_id)}
+    pairs = {(name[v], name[lead]) for v, lead in zip(df.vehicle_id, df.leader_id)}
     assert pairs == {("A", "B"), ("C", "A"), ("C", "B"), ("D", "E")}  # never the vehicle behind
     assert counts["samples"] == len(df)
     a = df[df.vehicle_id == A["_id"]["$oid"]]

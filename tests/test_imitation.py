@@ -4,8 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from carl_lib.imitation import BCModel, network, train_bc
-from carl_lib.perturbation_stats import EventRule, event_table, frequency_per_6min, perturbation_model, segment_events
+from carl_lib.models.imitation import BCModel, network, train_bc
+from carl_lib.perturbation.events import EventRule, event_table, frequency_per_6min, perturbation_model, segment_events
 
 
 def linear_data(n=3000, seed=0):
@@ -54,8 +54,8 @@ def test_event_segmentation_on_a_hand_made_series():
 def test_event_table_intensity_duration_and_frequency():
     t = np.arange(0, 120, 0.04)
     a = np.zeros(len(t))
-    a[100:125] = -2.0    # 1 s at -2
-    a[500:510] = 1.0     # 0.4 s at +1
+    a[100:125] = -2.0  # 1 s at -2
+    a[500:510] = 1.0  # 0.4 s at +1
     samples = pd.DataFrame({"vehicle_id": "v", "time_s": t, "accel_mps2": a})
     events, vehicles = event_table(samples, EventRule())
     assert list(events.sign) == [-1, 1]
@@ -63,9 +63,11 @@ def test_event_table_intensity_duration_and_frequency():
     np.testing.assert_allclose(events.duration_s, [1.0, 0.4])
     freq = frequency_per_6min(vehicles, min_following_s=60)
     assert freq["v"] == pytest.approx(2 / 120 * 360)
-    model = perturbation_model(events, freq, (0.0, 1.0))
+    model = perturbation_model(events, freq, (0.0, 1.0), synthetic=True)
     assert (model["tau_min_s"], model["tau_max_s"]) == pytest.approx((0.4, 1.0))
     assert model["corr_intensity_duration"] == pytest.approx(1.0)
+    assert model["synthetic"] is True and "SYNTHETIC" in model["source"]  # the flag carl_lib.perturbation.hybrid reads
+    assert perturbation_model(events, freq, (0.0, 1.0), synthetic=False)["synthetic"] is False
 
 
 def test_intensity_frequency_correlation_pairs_each_vehicle_with_its_own_frequency():
@@ -74,8 +76,8 @@ def test_intensity_frequency_correlation_pairs_each_vehicle_with_its_own_frequen
     for k, (n_events, level) in enumerate([(1, 3.0), (3, 2.0), (6, 1.0)]):  # stronger events, fewer of them
         a = np.zeros(len(t))
         for e in range(n_events):
-            a[100 + 300 * e: 110 + 300 * e] = level
+            a[100 + 300 * e : 110 + 300 * e] = level
         frames.append(pd.DataFrame({"vehicle_id": f"v{k}", "time_s": t, "accel_mps2": a}))
     events, vehicles = event_table(pd.concat(frames), EventRule())
-    model = perturbation_model(events, frequency_per_6min(vehicles), (0.0, 1.0))
+    model = perturbation_model(events, frequency_per_6min(vehicles), (0.0, 1.0), synthetic=True)
     assert model["corr_intensity_frequency"] == pytest.approx(-1.0)

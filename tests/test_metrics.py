@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from carl_lib import metrics as m
+from carl_lib.evaluation import metrics as m
 
 
 def test_ttc_takes_the_worst_closing_step_and_ignores_opening_ones():

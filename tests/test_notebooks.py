@@ -49,8 +49,10 @@ def test_a_failing_notebook_names_its_cell(tmp_path, monkeypatch):
     import carl_lib.notebooks as runner
 
     bad = nbformat.v4.new_notebook()
-    bad.cells = [nbformat.v4.new_code_cell("profile = 'smoke'\nconfig = {}", metadata={"tags": ["parameters"]}),
-                 nbformat.v4.new_code_cell("raise ValueError('boom')")]
+    bad.cells = [
+        nbformat.v4.new_code_cell("profile = 'smoke'\nconfig = {}", metadata={"tags": ["parameters"]}),
+        nbformat.v4.new_code_cell("raise ValueError('boom')"),
+    ]
     bad.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     nbformat.write(bad, tmp_path / "99_bad.ipynb")
     monkeypatch.setattr(runner, "NOTEBOOKS_DIR", tmp_path)

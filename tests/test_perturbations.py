@@ -2,8 +2,13 @@ import numpy as np
 import pytest
 
 from carl_lib.config import PerturbationConfig
-from carl_lib.perturbations import (
-    PerturbationConfigError, duration_mode, sample_duration, sample_intensity, sample_schedule, triangular_pdf,
+from carl_lib.perturbation.sampler import (
+    PerturbationConfigError,
+    duration_mode,
+    sample_duration,
+    sample_intensity,
+    sample_schedule,
+    triangular_pdf,
 )
 
 HV = np.arange(21)

@@ -3,12 +3,19 @@
 import numpy as np
 import pytest
 
-from carl_lib.classifier import StageClassifier
 from carl_lib.config import load_profile
-from carl_lib.congestion import CONGESTED, FORMING, FREE_FLOW, LEAVING
+from carl_lib.congestion.classifier import StageClassifier
+from carl_lib.congestion.zones import CONGESTED, FORMING, FREE_FLOW, LEAVING
 from carl_lib.rl import settings as S
-from carl_lib.rl.envs import (AgentsVecEnv, EfficiencyLeaderEnv, FollowerEnv, SafetyLeaderEnv, TwinVecEnv, WuEnv,
-                              WuSharedEnv)
+from carl_lib.rl.envs import (
+    AgentsVecEnv,
+    EfficiencyLeaderEnv,
+    FollowerEnv,
+    SafetyLeaderEnv,
+    TwinVecEnv,
+    WuEnv,
+    WuSharedEnv,
+)
 
 CFG = load_profile("smoke").replace(ring={"warmup_steps": 200}, rl={"horizon_steps": 60, "n_rings": 3})
 
@@ -25,7 +32,10 @@ def test_efficiency_reward_matches_the_papers_box():
     # 0.75 * 5 - 2 |a|, then min(-1, -10 |a|) if Congested and a > 0, -10 |a| if Leaving and a < 0
     np.testing.assert_allclose(r, [3.75 - 1 - 5, 3.75 - 1 - 5, 3.75 - 1, 3.75 - 0.1 - 1])
     original = CFG.replace(rl={"efficiency_speed": "mean", "efficiency_speed_weight": 1.0})
-    assert S.efficiency_reward(np.array([5.0]), np.array([4.0]), np.array([0.0]), np.array([FREE_FLOW]), original)[0] == 4.0
+    assert (
+        S.efficiency_reward(np.array([5.0]), np.array([4.0]), np.array([0.0]), np.array([FREE_FLOW]), original)[0]
+        == 4.0
+    )
 
 
 def test_safety_reward_matches_the_papers_box_and_the_original_variant():
@@ -78,13 +88,17 @@ def test_bad_settings_are_refused():
         TwinVecEnv(CFG, "safety", 0.05)
 
 
-@pytest.mark.parametrize("setting, penetration, agents_per_ring", [("safety", 0.05, 1), ("efficiency", 0.05, 1),
-                                                                   ("wu", 0.2, 4), ("follower", 0.4, 8)])
+@pytest.mark.parametrize(
+    "setting, penetration, agents_per_ring",
+    [("safety", 0.05, 1), ("efficiency", 0.05, 1), ("wu", 0.2, 4), ("follower", 0.4, 8)],
+)
 def test_twin_vec_env_api_and_episode_boundaries(setting, penetration, agents_per_ring):
     from stable_baselines3.common.vec_env import VecCheckNan
 
-    env = VecCheckNan(TwinVecEnv(CFG, setting, penetration, classifier=random_classifier(),
-                                 leader_policy=lambda o: np.zeros(len(o))), raise_exception=True)
+    env = VecCheckNan(
+        TwinVecEnv(CFG, setting, penetration, classifier=random_classifier(), leader_policy=lambda o: np.zeros(len(o))),
+        raise_exception=True,
+    )
     assert env.num_envs == 3 * agents_per_ring
     obs = env.reset()
     assert obs.shape == (env.num_envs, env.observation_space.shape[0]) and obs.dtype == np.float32
@@ -118,7 +132,10 @@ def test_sumo_followers_match_the_twin_entry_by_entry():
     from stable_baselines3.common.vec_env import DummyVecEnv  # one SUMO env in this process: allowed
 
     clf = random_classifier(1)
-    leader = lambda o: np.clip(o[:, 2] * 5.0, -1.0, 1.0)  # a fixed function of the leader's own observation
+
+    def leader(o):  # a fixed function of the leader's own observation
+        return np.clip(o[:, 2] * 5.0, -1.0, 1.0)
+
     sumo = AgentsVecEnv(DummyVecEnv([lambda: FollowerEnv(CFG, 0.2, leader, clf, seed=4)]))
     twin = TwinVecEnv(CFG, "follower", 0.2, seed=4, classifier=clf, leader_policy=leader, n_rings=1)
     assert sumo.num_envs == twin.num_envs == 3 and sumo.observation_space == twin.observation_space

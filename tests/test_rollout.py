@@ -7,13 +7,27 @@ import pyarrow.parquet as pq
 import pytest
 
 from carl_lib.config import load_profile
-from carl_lib.grid import Task, grid_tasks, parse_seeds, run_grid
-from carl_lib.rollout import run_rollout, simulate
+from carl_lib.evaluation.grid import Task, grid_tasks, parse_seeds, run_grid
+from carl_lib.evaluation.rollout import run_rollout, simulate
 
 pytestmark = pytest.mark.sumo
 
-COLUMNS = ["step", "time_s", "vehicle_id", "kind", "controller", "ring_pos_m", "odometer_m", "speed_mps",
-           "accel_mps2", "gap_m", "leader_id", "leader_speed_mps", "fuel_mg_per_s", "perturbed"]
+COLUMNS = [
+    "step",
+    "time_s",
+    "vehicle_id",
+    "kind",
+    "controller",
+    "ring_pos_m",
+    "odometer_m",
+    "speed_mps",
+    "accel_mps2",
+    "gap_m",
+    "leader_id",
+    "leader_speed_mps",
+    "fuel_mg_per_s",
+    "perturbed",
+]
 
 
 @pytest.fixture(scope="module")
@@ -39,8 +53,16 @@ def test_parquet_schema_and_no_collision_for_idm_baseline(tiny, tmp_path):
     s = frame[frame.step == 650].set_index("vehicle_id")
     assert s.loc["hv_3", "leader_id"] == "hv_4" and s.loc["hv_3", "leader_speed_mps"] == s.loc["hv_4", "speed_mps"]
     saved = json.loads((tmp_path / "r" / "metrics.json").read_text())
-    for key in ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph", "mean_speed_mps", "window", "seed",
-                "parameters"):
+    for key in (
+        "ttc_s",
+        "drac_mps2",
+        "fuel_economy_mpg",
+        "throughput_vph",
+        "mean_speed_mps",
+        "window",
+        "seed",
+        "parameters",
+    ):
         assert key in saved
 
 
@@ -83,8 +105,8 @@ def test_bc_model_is_called_exactly_at_close_headway(tiny):
 
 def test_hybrid_perturbations_come_from_the_notebook_artifacts(tiny, tmp_path, monkeypatch):
     from carl_lib.artifacts import write_json
-    from carl_lib.hybrid import bc_model_file, perturbation_model_file, with_hybrid_perturbations
-    from carl_lib.imitation import BCModel
+    from carl_lib.models.imitation import BCModel
+    from carl_lib.perturbation.hybrid import bc_model_file, perturbation_model_file, with_hybrid_perturbations
 
     monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path))
     cfg, note = with_hybrid_perturbations(tiny, "smoke")
@@ -95,8 +117,10 @@ def test_hybrid_perturbations_come_from_the_notebook_artifacts(tiny, tmp_path, m
     write_json(perturbation_model_file("smoke"), {**measured, "synthetic": True})
     cfg, note = with_hybrid_perturbations(tiny, "smoke")  # synthetic ranges: the profile's stay by default
     assert cfg.perturbation.bc_model_path == str(bc_model_file("smoke"))
-    assert (cfg.perturbation.tau_min_s, cfg.perturbation.frequency_range) == (tiny.perturbation.tau_min_s,
-                                                                              tiny.perturbation.frequency_range)
+    assert (cfg.perturbation.tau_min_s, cfg.perturbation.frequency_range) == (
+        tiny.perturbation.tau_min_s,
+        tiny.perturbation.frequency_range,
+    )
     assert note["perturbation_model"]["ranges_used"] is False
     cfg, _ = with_hybrid_perturbations(tiny.replace(perturbation={"data_ranges": "always"}), "smoke")
     assert cfg.perturbation.tau_max_s == 1.5
@@ -105,7 +129,11 @@ def test_hybrid_perturbations_come_from_the_notebook_artifacts(tiny, tmp_path, m
     write_json(perturbation_model_file("smoke"), {**measured, "synthetic": False})
     cfg, note = with_hybrid_perturbations(tiny, "smoke")
     assert cfg.perturbation.bc_model_path == str(bc_model_file("smoke"))
-    assert (cfg.perturbation.tau_min_s, cfg.perturbation.tau_max_s, cfg.perturbation.frequency_range) == (0.2, 1.5, (12, 28))
+    assert (cfg.perturbation.tau_min_s, cfg.perturbation.tau_max_s, cfg.perturbation.frequency_range) == (
+        0.2,
+        1.5,
+        (12, 28),
+    )
     rec = simulate(cfg, "idm", 0.0, 2)
     assert rec.info["bc_model"] and rec.bc_calls > 0
 
@@ -124,7 +152,7 @@ def test_interrupted_grid_resumes_without_redoing(tiny, tmp_path):
 
 
 def test_grid_redoes_rollouts_whose_model_was_retrained(tiny, tmp_path):
-    from carl_lib.imitation import BCModel
+    from carl_lib.models.imitation import BCModel
 
     model_path = tmp_path / "bc_model.npz"
     BCModel([np.zeros((3, 1))], [np.array([-0.7])], np.zeros(3), np.ones(3), {}).save(model_path)

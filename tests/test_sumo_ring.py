@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from carl_lib.config import RingConfig
-from carl_lib.control import FleetController
 from carl_lib.controllers import idm_equilibrium_speed
-from carl_lib.ring import RingSetupError, initial_positions, make_fleet, neighbourhood, rv_count
-from carl_lib.sumo_ring import SimulatorBusyError, SumoRing
+from carl_lib.sim.control import FleetController
+from carl_lib.sim.ring import RingSetupError, initial_positions, make_fleet, neighbourhood, rv_count
+from carl_lib.sim.sumo_ring import SimulatorBusyError, SumoRing
 
 pytestmark = pytest.mark.sumo
 

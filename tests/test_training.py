@@ -6,10 +6,13 @@ import numpy as np
 import pytest
 
 from carl_lib.config import load_profile
-from carl_lib.rl.training import PolicySpec, entropy_coefficient, frozen, latest_checkpoint, paper_policies, train
+from carl_lib.rl.policies import frozen
+from carl_lib.rl.training import PolicySpec, entropy_coefficient, paper_policies, train
 
-CFG = load_profile("smoke").replace(ring={"warmup_steps": 100}, rl={"horizon_steps": 40, "n_rings": 2, "n_steps": 32,
-                                                                     "batch_size": 32, "checkpoint_every": 64})
+CFG = load_profile("smoke").replace(
+    ring={"warmup_steps": 100},
+    rl={"horizon_steps": 40, "n_rings": 2, "n_steps": 32, "batch_size": 32, "checkpoint_every": 64},
+)
 
 
 def test_the_papers_twelve_policies():
@@ -83,25 +86,33 @@ def test_frozen_leader_is_frozen_while_followers_train(tmp_path):
         calls.append(len(obs))
         return frozen(leader_model)(obs[:, :3] * 0)  # any fixed function of the observation
 
-    train(CFG, PolicySpec("safety_follower_p20", "follower", 0.2, "wu_p05"), tmp_path, timesteps=64,
-          leader_policy=leader, progress=False)
+    train(
+        CFG,
+        PolicySpec("safety_follower_p20", "follower", 0.2, "wu_p05"),
+        tmp_path,
+        timesteps=64,
+        leader_policy=leader,
+        progress=False,
+    )
     after = list(leader_model.policy.parameters())
     assert calls and all((a == b).all() for a, b in zip(before, after))
 
 
 @pytest.mark.sumo
 def test_trained_policies_drive_sumo_rollouts(tmp_path):
-    from carl_lib.classifier import StageClassifier
-    from carl_lib.rollout import simulate
+    from carl_lib.congestion.classifier import StageClassifier
+    from carl_lib.evaluation.rollout import simulate
 
     rng = np.random.default_rng(0)
     clf = StageClassifier([rng.normal(size=(20, 6))], [np.zeros(6)], np.zeros(20), np.ones(20), {})
     clf.save(tmp_path / "classifier.npz")
     for spec in (PolicySpec("wu_p20", "wu", 0.2), PolicySpec("safety_leader", "safety", 0.05)):
         train(CFG, spec, tmp_path, timesteps=64, classifier=clf, progress=False)
-    cfg = CFG.replace(rl={"policy_dir": str(tmp_path), "classifier_path": str(tmp_path / "classifier.npz")},
-                      rollout={"total_steps": 300, "window_start_step": 150, "window_end_step": 300},
-                      perturbation={"start_step": 150, "end_step": 300})
+    cfg = CFG.replace(
+        rl={"policy_dir": str(tmp_path), "classifier_path": str(tmp_path / "classifier.npz")},
+        rollout={"total_steps": 300, "window_start_step": 150, "window_end_step": 300},
+        perturbation={"start_step": 150, "end_step": 300},
+    )
     for method, pen in (("wu", 0.2), ("ours_safety", 0.05)):
         rec = simulate(cfg, method, pen, 0)
         rv = rec.fleet.is_rv
@@ -117,21 +128,28 @@ def test_libsumo_backend_trains_one_agent_settings_in_subprocesses(tmp_path):
     record = train(cfg, PolicySpec("wu_p05", "wu", 0.05), tmp_path, timesteps=64, progress=False)
     assert record["backend"] == "libsumo" and record["timesteps"] >= 64
     with pytest.raises(FileNotFoundError, match="run training of wu_p05 first"):
-        train(cfg, PolicySpec("follower_p20", "follower", 0.2, "wu_p05"), tmp_path / "empty", timesteps=64,
-              progress=False)
+        train(
+            cfg, PolicySpec("follower_p20", "follower", 0.2, "wu_p05"), tmp_path / "empty", timesteps=64, progress=False
+        )
 
 
 @pytest.mark.sumo
 def test_libsumo_backend_trains_shared_policy_settings_in_subprocesses(tmp_path):
     """Followers behind a frozen leader, and Wu above 5 %, train on SUMO rings: every agent one VecEnv entry."""
-    from carl_lib.classifier import StageClassifier
+    from carl_lib.congestion.classifier import StageClassifier
 
     rng = np.random.default_rng(0)
     clf = StageClassifier([rng.normal(size=(20, 6))], [np.zeros(6)], np.zeros(20), np.ones(20), {})
     train(CFG, PolicySpec("safety_leader", "safety", 0.05), tmp_path, timesteps=64, classifier=clf, progress=False)
     cfg = CFG.replace(rl={"backend": "libsumo", "n_rings": 2})
-    follower = train(cfg, PolicySpec("safety_follower_p20", "follower", 0.2, "safety_leader"), tmp_path,
-                     timesteps=64, classifier=clf, progress=False)
+    follower = train(
+        cfg,
+        PolicySpec("safety_follower_p20", "follower", 0.2, "safety_leader"),
+        tmp_path,
+        timesteps=64,
+        classifier=clf,
+        progress=False,
+    )
     wu = train(cfg, PolicySpec("wu_p20", "wu", 0.2), tmp_path, timesteps=64, progress=False)
     assert follower["backend"] == wu["backend"] == "libsumo"
     assert follower["timesteps"] >= 64 and wu["timesteps"] >= 64

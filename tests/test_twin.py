@@ -5,7 +5,7 @@ import pytest
 
 from carl_lib.config import load_profile
 from carl_lib.controllers import CONTROLLERS, ControllerSpec
-from carl_lib.rollout import simulate
+from carl_lib.evaluation.rollout import simulate
 
 pytestmark = pytest.mark.sumo
 

@@ -1,15 +1,17 @@
 """Car-following controllers as pure vectorised functions, and the registry that names them.
 
 Every controller has the signature ``f(nb, params, memory, dt) -> (accel, memory)``: ``nb`` is the
-:class:`~carl_lib.ring.Neighbourhood` of the vehicles it drives, ``memory`` is whatever state it carries from step
+:class:`~carl_lib.sim.ring.Neighbourhood` of the vehicles it drives, ``memory`` is whatever state it carries from step
 to step (None for memoryless ones). To add an RV type, write one such function and add one entry to
-:data:`CONTROLLERS` (or call :func:`register`).
+:data:`CONTROLLERS` (or call :func:`register`); every controller is also a method of the same name for rollouts
+(:mod:`carl_lib.evaluation.methods`). RL policies are methods with a driver instead (:mod:`carl_lib.rl.methods`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from carl_lib.config import Config
 from carl_lib.controllers.bcm import bcm
@@ -31,23 +33,12 @@ class ControllerSpec:
     description: str = ""
 
 
-def external(nb, params, memory, dt):
-    """RL RVs: their accelerations come from a policy (FleetController's ``rv_accel``), never from here."""
-    raise RuntimeError("method 'rl' takes its RV accelerations from a policy: pass rv_accel to the FleetController")
-
-
 CONTROLLERS: dict[str, ControllerSpec] = {
     "idm": ControllerSpec(idm, lambda cfg: cfg.idm, description="IDM, the 100 % HV baseline (IDM*)"),
     "fs": ControllerSpec(follower_stopper, lambda cfg: cfg.follower_stopper, description="FollowerStopper"),
-    "piws": ControllerSpec(
-        piws, lambda cfg: cfg.piws, lambda n, p: piws_memory(n, p), "PI with saturation"
-    ),
+    "piws": ControllerSpec(piws, lambda cfg: cfg.piws, lambda n, p: piws_memory(n, p), "PI with saturation"),
     "bcm": ControllerSpec(bcm, lambda cfg: cfg.bcm, description="bilateral control module"),
     "lacc": ControllerSpec(lacc, lambda cfg: cfg.lacc, lambda n, p: lacc_memory(n), "linear adaptive cruise control"),
-    "rl": ControllerSpec(external, description="RL policy (accelerations passed in by the environment)"),
-    "wu": ControllerSpec(external, description="Wu et al.'s RL policy (carl_lib.rl.evaluation)"),
-    "ours_safety": ControllerSpec(external, description="CARL safety RV: leader and followers (carl_lib.rl.evaluation)"),
-    "ours_efficiency": ControllerSpec(external, description="CARL efficiency RV: leader and followers"),
 }
 
 
@@ -76,6 +67,16 @@ def register(name: str, spec: ControllerSpec) -> None:
 
 
 __all__ = [
-    "CONTROLLERS", "ControllerSpec", "UnknownControllerError", "bcm", "follower_stopper", "get_controller",
-    "idm", "idm_equilibrium_speed", "idm_noise", "lacc", "piws", "register",
+    "CONTROLLERS",
+    "ControllerSpec",
+    "UnknownControllerError",
+    "bcm",
+    "follower_stopper",
+    "get_controller",
+    "idm",
+    "idm_equilibrium_speed",
+    "idm_noise",
+    "lacc",
+    "piws",
+    "register",
 ]

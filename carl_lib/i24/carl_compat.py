@@ -33,8 +33,12 @@ def compat_filter(path: Path) -> tuple[pd.DataFrame, dict]:
     for docs in iter_chunks(Path(path)):
         synthetic += sum(bool(d.get("synthetic", False)) for d in docs)
         chunks.append(flatten(docs))
-    df = pd.DataFrame({k: np.concatenate([getattr(c, k) for c in chunks]) for k in
-                       ("vehicle_id", "timestamp", "x_ft", "y_ft", "direction", "vehicle_class")})
+    df = pd.DataFrame(
+        {
+            k: np.concatenate([getattr(c, k) for c in chunks])
+            for k in ("vehicle_id", "timestamp", "x_ft", "y_ft", "direction", "vehicle_class")
+        }
+    )
     counts = {"synthetic_documents": synthetic, "points": len(df)}
     df = df[df.vehicle_class.isin([0, 1])]
     counts["classes_0_1"] = len(df)
@@ -86,9 +90,17 @@ def compat_filter(path: Path) -> tuple[pd.DataFrame, dict]:
     total = df[df.dt > 0].groupby("leader_id").dt.sum()
     df = df[df.leader_id.isin(total.index[total >= MIN_LEADER_TOTAL_S])]
     counts["samples"] = len(df)
-    out = pd.DataFrame({
-        "vehicle_id": df.vehicle_id.astype(str), "leader_id": df.leader_id.astype(str), "time_s": df.timestamp,
-        "ego_speed_mps": df.v, "leader_speed_mps": df.leader_v, "space_headway_m": df.headway_m,
-        "accel_mps2": df.a, "lane": df.lane.astype(np.int8), "direction": df.direction.astype(np.int8),
-    }).reset_index(drop=True)
+    out = pd.DataFrame(
+        {
+            "vehicle_id": df.vehicle_id.astype(str),
+            "leader_id": df.leader_id.astype(str),
+            "time_s": df.timestamp,
+            "ego_speed_mps": df.v,
+            "leader_speed_mps": df.leader_v,
+            "space_headway_m": df.headway_m,
+            "accel_mps2": df.a,
+            "lane": df.lane.astype(np.int8),
+            "direction": df.direction.astype(np.int8),
+        }
+    ).reset_index(drop=True)
     return out, counts

@@ -26,8 +26,17 @@ from carl_lib.config import I24Config
 from carl_lib.i24 import FEET_TO_M, FRAME_S
 from carl_lib.i24.reader import I24FormatError, iter_documents
 
-OUTPUT_COLUMNS = ["vehicle_id", "leader_id", "time_s", "ego_speed_mps", "leader_speed_mps", "space_headway_m",
-                  "accel_mps2", "lane", "direction"]
+OUTPUT_COLUMNS = [
+    "vehicle_id",
+    "leader_id",
+    "time_s",
+    "ego_speed_mps",
+    "leader_speed_mps",
+    "space_headway_m",
+    "accel_mps2",
+    "lane",
+    "direction",
+]
 
 
 def lane_of(y_ft: np.ndarray, edges_ft: tuple[float, ...]) -> np.ndarray:
@@ -68,8 +77,13 @@ def kinematics(doc: dict, cfg: I24Config, kernels: tuple | None = None) -> dict 
     if not keep:
         return None
     idx = np.concatenate(keep)
-    return {"frame": frame[idx], "s_m": s[idx], "speed": np.concatenate(v), "accel": np.concatenate(a),
-            "lane": lane_of(np.asarray(doc["y_position"])[idx], cfg.lane_edges_ft)}
+    return {
+        "frame": frame[idx],
+        "s_m": s[idx],
+        "speed": np.concatenate(v),
+        "accel": np.concatenate(a),
+        "lane": lane_of(np.asarray(doc["y_position"])[idx], cfg.lane_edges_ft),
+    }
 
 
 def stage_points(path: Path, cfg: I24Config, folder: Path, counts: dict, ids: list[str]) -> list[Path]:
@@ -129,8 +143,11 @@ def match_leaders(points: pa.Table) -> dict[str, np.ndarray]:
     p = {k: v[order] for k, v in p.items()}
     same = np.zeros(len(order), dtype=bool)
     if len(order) > 1:
-        same[:-1] = (p["frame"][1:] == p["frame"][:-1]) & (p["lane"][1:] == p["lane"][:-1]) & (
-            p["direction"][1:] == p["direction"][:-1])
+        same[:-1] = (
+            (p["frame"][1:] == p["frame"][:-1])
+            & (p["lane"][1:] == p["lane"][:-1])
+            & (p["direction"][1:] == p["direction"][:-1])
+        )
     ego = np.flatnonzero(same)
     lead = ego + 1
     out = {k: v[ego] for k, v in p.items()}
@@ -145,8 +162,9 @@ def _runs(vehicle: np.ndarray, frame: np.ndarray, leader: np.ndarray, lane: np.n
     """Run index of each row (rows sorted by vehicle, frame): a new run wherever vehicle, leader or lane change or
     a frame is skipped."""
     new = np.ones(len(frame), dtype=bool)
-    new[1:] = (vehicle[1:] != vehicle[:-1]) | (leader[1:] != leader[:-1]) | (lane[1:] != lane[:-1]) | (
-        np.diff(frame) != 1)
+    new[1:] = (
+        (vehicle[1:] != vehicle[:-1]) | (leader[1:] != leader[:-1]) | (lane[1:] != lane[:-1]) | (np.diff(frame) != 1)
+    )
     return np.cumsum(new) - 1
 
 
@@ -157,8 +175,21 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
     """
     from tqdm.auto import tqdm
 
-    counts = dict.fromkeys(("documents", "synthetic_documents", "points", "points_with_kinematics", "in_lane", "with_leader",
-                            "ego_car", "above_min_speed", "below_max_headway", "samples"), 0)
+    counts = dict.fromkeys(
+        (
+            "documents",
+            "synthetic_documents",
+            "points",
+            "points_with_kinematics",
+            "in_lane",
+            "with_leader",
+            "ego_car",
+            "above_min_speed",
+            "below_max_headway",
+            "samples",
+        ),
+        0,
+    )
     min_speed = cfg.min_speed_fraction * cfg.speed_limit_mps
     min_frames = int(round(cfg.min_follow_s / FRAME_S))
     bucket = int(round(cfg.bucket_s / FRAME_S))
@@ -172,14 +203,24 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
             kept = out.with_name(out.name + ".partial")
             shutil.rmtree(kept, ignore_errors=True)
             shutil.move(str(work), kept)
-            raise I24FormatError(f"{err.reason}; the chunks read before it are kept in {kept}", err.document,
-                                 err.offset) from None
+            raise I24FormatError(
+                f"{err.reason}; the chunks read before it are kept in {kept}", err.document, err.offset
+            ) from None
         id_array = np.array(ids, dtype=object)
         tmp_out = work / "samples.parquet"
-        schema = pa.schema([("vehicle_id", pa.string()), ("leader_id", pa.string()), ("time_s", pa.float64()),
-                            ("ego_speed_mps", pa.float64()), ("leader_speed_mps", pa.float64()),
-                            ("space_headway_m", pa.float64()), ("accel_mps2", pa.float64()), ("lane", pa.int8()),
-                            ("direction", pa.int8())])
+        schema = pa.schema(
+            [
+                ("vehicle_id", pa.string()),
+                ("leader_id", pa.string()),
+                ("time_s", pa.float64()),
+                ("ego_speed_mps", pa.float64()),
+                ("leader_speed_mps", pa.float64()),
+                ("space_headway_m", pa.float64()),
+                ("accel_mps2", pa.float64()),
+                ("lane", pa.int8()),
+                ("direction", pa.int8()),
+            ]
+        )
         source = "SYNTHETIC stand-in, not I-24 MOTION data" if counts["synthetic_documents"] else "I-24 MOTION"
         schema = schema.with_metadata({"source": source, "counts": json.dumps(counts)})
         writer = pq.ParquetWriter(tmp_out, schema)
@@ -218,12 +259,22 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
                 if good.any():
                     g = {k: v[good] for k, v in rows.items()}
                     counts["samples"] += int(good.sum())
-                    writer.write_table(pa.table({
-                        "vehicle_id": id_array[g["vehicle"]], "leader_id": id_array[g["leader"]],
-                        "time_s": g["frame"] * FRAME_S, "ego_speed_mps": g["speed"],
-                        "leader_speed_mps": g["leader_speed"], "space_headway_m": g["headway"],
-                        "accel_mps2": g["accel"], "lane": g["lane"], "direction": g["direction"],
-                    }, schema=schema))
+                    writer.write_table(
+                        pa.table(
+                            {
+                                "vehicle_id": id_array[g["vehicle"]],
+                                "leader_id": id_array[g["leader"]],
+                                "time_s": g["frame"] * FRAME_S,
+                                "ego_speed_mps": g["speed"],
+                                "leader_speed_mps": g["leader_speed"],
+                                "space_headway_m": g["headway"],
+                                "accel_mps2": g["accel"],
+                                "lane": g["lane"],
+                                "direction": g["direction"],
+                            },
+                            schema=schema,
+                        )
+                    )
         writer.close()
         out.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(tmp_out), out)

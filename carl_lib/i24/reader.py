@@ -8,16 +8,25 @@ before that stay on disk.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
 REQUIRED = {
-    "_id": dict, "timestamp": list, "x_position": list, "y_position": list, "direction": int,
-    "coarse_vehicle_class": int, "length": (int, float), "width": (int, float), "height": (int, float),
-    "first_timestamp": (int, float), "last_timestamp": (int, float),
+    "_id": dict,
+    "timestamp": list,
+    "x_position": list,
+    "y_position": list,
+    "direction": int,
+    "coarse_vehicle_class": int,
+    "length": (int, float),
+    "width": (int, float),
+    "height": (int, float),
+    "first_timestamp": (int, float),
+    "last_timestamp": (int, float),
 }
 
 
@@ -45,7 +54,8 @@ def validate(doc: Any) -> str | None:
     if n == 0:
         return "empty trajectory"
     if len(doc["x_position"]) != n or len(doc["y_position"]) != n:
-        return f"timestamp, x_position and y_position differ in length ({n}, {len(doc['x_position'])}, {len(doc['y_position'])})"
+        lengths = f"{n}, {len(doc['x_position'])}, {len(doc['y_position'])}"
+        return f"timestamp, x_position and y_position differ in length ({lengths})"
     if doc["direction"] not in (-1, 1):
         return f"direction must be -1 or 1, got {doc['direction']}"
     try:
@@ -55,8 +65,11 @@ def validate(doc: Any) -> str | None:
         return f"field {key!r} holds something other than numbers"
     if not np.all(np.diff(doc["timestamp"]) > 0):
         return "timestamps are not strictly increasing"
-    if not (np.isfinite(doc["timestamp"]).all() and np.isfinite(doc["x_position"]).all()
-            and np.isfinite(doc["y_position"]).all()):
+    if not (
+        np.isfinite(doc["timestamp"]).all()
+        and np.isfinite(doc["x_position"]).all()
+        and np.isfinite(doc["y_position"]).all()
+    ):
         return "non-finite sample"
     return None
 

@@ -11,7 +11,6 @@ document carries ``"synthetic": true`` and ``compute_node_id: "synthetic"``.
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import tempfile
 from dataclasses import dataclass
@@ -32,10 +31,10 @@ FIRST_LANE_Y_FT = 18.0
 
 # coarse class: (share, length ft, width ft, height ft, accel range, decel range, tau range, speed factor)
 CLASSES = {
-    0: (0.42, 15.5, 6.0, 4.8, (1.2, 2.6), (2.5, 4.5), (0.8, 1.6), 1.05),   # sedan
-    1: (0.28, 16.5, 6.4, 5.8, (1.0, 2.4), (2.5, 4.5), (0.8, 1.6), 1.02),   # midsize
-    2: (0.10, 19.0, 6.8, 6.2, (1.0, 2.2), (2.5, 4.0), (0.9, 1.7), 1.00),   # pickup
-    3: (0.08, 17.5, 6.6, 7.0, (0.9, 2.0), (2.5, 4.0), (1.0, 1.8), 0.98),   # van
+    0: (0.42, 15.5, 6.0, 4.8, (1.2, 2.6), (2.5, 4.5), (0.8, 1.6), 1.05),  # sedan
+    1: (0.28, 16.5, 6.4, 5.8, (1.0, 2.4), (2.5, 4.5), (0.8, 1.6), 1.02),  # midsize
+    2: (0.10, 19.0, 6.8, 6.2, (1.0, 2.2), (2.5, 4.0), (0.9, 1.7), 1.00),  # pickup
+    3: (0.08, 17.5, 6.6, 7.0, (0.9, 2.0), (2.5, 4.0), (1.0, 1.8), 0.98),  # van
     4: (0.07, 65.0, 8.5, 13.5, (0.4, 1.0), (1.5, 3.0), (1.4, 2.2), 0.90),  # semi
     5: (0.05, 30.0, 8.0, 11.0, (0.5, 1.2), (1.5, 3.0), (1.2, 2.0), 0.92),  # truck
 }
@@ -64,7 +63,7 @@ class SyntheticDay:
 
 
 def _network(folder: Path, day: SyntheticDay) -> Path:
-    from carl_lib.sumo_ring import sumo_binary
+    from carl_lib.sim.sumo_ring import sumo_binary
 
     L, B = day.road_length_m, day.bottleneck_length_m
     (folder / "fw.nod.xml").write_text(
@@ -79,13 +78,29 @@ def _network(folder: Path, day: SyntheticDay) -> Path:
         f'  <edge id="eb" from="w_end" to="e_drop" numLanes="{day.lanes}" speed="{sp}"/>\n'
         f'  <edge id="eb_drop" from="e_drop" to="e_end" numLanes="{day.bottleneck_lanes}" speed="{sp}"/>\n'
         f'  <edge id="wb" from="e_end" to="w_drop" numLanes="{day.lanes}" speed="{sp}" shape="{L},40 {B},40"/>\n'
-        f'  <edge id="wb_drop" from="w_drop" to="w_end" numLanes="{day.bottleneck_lanes}" speed="{sp}" shape="{B},40 0,40"/>\n'
+        f'  <edge id="wb_drop" from="w_drop" to="w_end" numLanes="{day.bottleneck_lanes}" speed="{sp}" '
+        f'shape="{B},40 0,40"/>\n'
         "</edges>\n"
     )
     net = folder / "fw.net.xml"
-    subprocess.run([sumo_binary("netconvert"), "-n", str(folder / "fw.nod.xml"), "-e", str(folder / "fw.edg.xml"),
-                    "-o", str(net), "--no-turnarounds", "true", "--no-warnings", "true"],
-                   check=True, capture_output=True, text=True)
+    subprocess.run(
+        [
+            sumo_binary("netconvert"),
+            "-n",
+            str(folder / "fw.nod.xml"),
+            "-e",
+            str(folder / "fw.edg.xml"),
+            "-o",
+            str(net),
+            "--no-turnarounds",
+            "true",
+            "--no-warnings",
+            "true",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     return net
 
 
@@ -103,11 +118,12 @@ def _routes(folder: Path, day: SyntheticDay, rng: np.random.Generator) -> Path:
     end = day.warmup_s + day.minutes * 60.0
     flows = "".join(
         f'  <flow id="{d}" type="drivers" route="r_{d}" begin="0" end="{end}" vehsPerHour="{day.demand_vph}" '
-        f'departLane="random" departSpeed="desired"/>\n' for d in ("eb", "wb")
+        f'departLane="random" departSpeed="desired"/>\n'
+        for d in ("eb", "wb")
     )
     path = folder / "fw.rou.xml"
     path.write_text(
-        "<routes>\n  <vTypeDistribution id=\"drivers\">\n" + "\n".join(types) + "\n  </vTypeDistribution>\n"
+        '<routes>\n  <vTypeDistribution id="drivers">\n' + "\n".join(types) + "\n  </vTypeDistribution>\n"
         '  <route id="r_eb" edges="eb eb_drop"/>\n  <route id="r_wb" edges="wb wb_drop"/>\n' + flows + "</routes>\n"
     )
     return path
@@ -132,8 +148,25 @@ def simulate_tracks(day: SyntheticDay, seed: int) -> list[dict]:
     with tempfile.TemporaryDirectory(prefix="carl_i24_") as tmp:
         folder = Path(tmp)
         net, routes = _network(folder, day), _routes(folder, day, rng)
-        sim.start(["sumo", "-n", str(net), "-r", str(routes), "--step-length", repr(FRAME_S), "--no-step-log", "true",
-                   "--no-warnings", "true", "--seed", str(seed % 2**31), "--time-to-teleport", "-1"])
+        sim.start(
+            [
+                "sumo",
+                "-n",
+                str(net),
+                "-r",
+                str(routes),
+                "--step-length",
+                repr(FRAME_S),
+                "--no-step-log",
+                "true",
+                "--no-warnings",
+                "true",
+                "--seed",
+                str(seed % 2**31),
+                "--time-to-teleport",
+                "-1",
+            ]
+        )
         try:
             tc = sim.constants
             warm = int(round(day.warmup_s / FRAME_S))
@@ -149,8 +182,14 @@ def simulate_tracks(day: SyntheticDay, seed: int) -> list[dict]:
                     tr = tracks.get(vid)
                     if tr is None:
                         vtype = sim.vehicle.getTypeID(vid)
-                        tr = tracks[vid] = {"cls": int(vtype[1]), "dir": 1 if vid.startswith("eb") else -1,
-                                            "frames": [], "x": [], "lane": [], "lanes_here": []}
+                        tr = tracks[vid] = {
+                            "cls": int(vtype[1]),
+                            "dir": 1 if vid.startswith("eb") else -1,
+                            "frames": [],
+                            "x": [],
+                            "lane": [],
+                            "lanes_here": [],
+                        }
                     road = res[tc.VAR_ROAD_ID]
                     tr["frames"].append(frame)
                     tr["x"].append(res[tc.VAR_POSITION][0])
@@ -189,19 +228,34 @@ def to_documents(tracks: list[dict], day: SyntheticDay, seed: int) -> list[dict]
         for k, piece in enumerate(pieces):
             t = T0_UNIX + frames[piece] * FRAME_S
             x = back_ft[piece]
-            docs.append({
-                "_id": {"$oid": ids[k]}, "timestamp": [round(v, 7) for v in t.tolist()],
-                "x_position": [round(v, 4) for v in x.tolist()], "y_position": [round(v, 4) for v in y_ft[piece].tolist()],
-                "first_timestamp": round(float(t[0]), 7), "last_timestamp": round(float(t[-1]), 7),
-                "starting_x": round(float(x[0]), 4), "ending_x": round(float(x[-1]), 4),
-                "length": length_ft, "width": width_ft, "height": height_ft, "direction": d,
-                "coarse_vehicle_class": cls, "fine_vehicle_class": -1, "configuration_id": -1,
-                "road_segment_ids": [-1], "flags": ["Lost"] if k < len(pieces) - 1 else ["Exit FOV"],
-                "merged_ids": [[{"$oid": i} for i in ids]], "fragment_ids": [{"$oid": i} for i in ids],
-                "local_fragment_id": [[int(rng.integers(1, 10**6))]], "compute_node_id": "synthetic",
-                "x_score": round(float(rng.uniform(1, 4)), 3), "y_score": round(float(rng.uniform(0.1, 1)), 3),
-                "synthetic": True,
-            })
+            docs.append(
+                {
+                    "_id": {"$oid": ids[k]},
+                    "timestamp": [round(v, 7) for v in t.tolist()],
+                    "x_position": [round(v, 4) for v in x.tolist()],
+                    "y_position": [round(v, 4) for v in y_ft[piece].tolist()],
+                    "first_timestamp": round(float(t[0]), 7),
+                    "last_timestamp": round(float(t[-1]), 7),
+                    "starting_x": round(float(x[0]), 4),
+                    "ending_x": round(float(x[-1]), 4),
+                    "length": length_ft,
+                    "width": width_ft,
+                    "height": height_ft,
+                    "direction": d,
+                    "coarse_vehicle_class": cls,
+                    "fine_vehicle_class": -1,
+                    "configuration_id": -1,
+                    "road_segment_ids": [-1],
+                    "flags": ["Lost"] if k < len(pieces) - 1 else ["Exit FOV"],
+                    "merged_ids": [[{"$oid": i} for i in ids]],
+                    "fragment_ids": [{"$oid": i} for i in ids],
+                    "local_fragment_id": [[int(rng.integers(1, 10**6))]],
+                    "compute_node_id": "synthetic",
+                    "x_score": round(float(rng.uniform(1, 4)), 3),
+                    "y_score": round(float(rng.uniform(0.1, 1)), 3),
+                    "synthetic": True,
+                }
+            )
     docs.sort(key=lambda doc: doc["_id"]["$oid"])  # day files come in ObjectId order
     return docs
 

@@ -1,1 +1,7 @@
-"""RL robot vehicles: the paper's settings as pure functions, a task that steps rings of them, and environments."""
+"""RL robot vehicles: the settings as objects, a task stepping rings of them, environments, training, policies.
+
+Importing the package registers the RL methods (``wu``, ``ours_safety``, ``ours_efficiency``) with the rollout
+engine (:mod:`carl_lib.rl.methods`).
+"""
+
+from carl_lib.rl import methods as _methods  # noqa: F401  (registers the RL methods)

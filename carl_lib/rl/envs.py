@@ -20,7 +20,10 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from carl_lib.config import Config
-from carl_lib.rl.ring_task import Policy, RingTask
+from carl_lib.rl.policies import Policy, load_policy
+from carl_lib.rl.ring_task import RingTask
+from carl_lib.rl.settings import get_setting
+from carl_lib.sim.ring import rv_count
 
 
 def spaces(bound: float, obs_dim: int, n_agents: int | None = None) -> tuple[gym.spaces.Box, gym.spaces.Box]:
@@ -65,8 +68,13 @@ class _AgentEntries(VecEnv):
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if done:
             for i, info in enumerate(infos):
-                info.update({"terminal_observation": terminal[i].astype(np.float32), "TimeLimit.truncated": True,
-                             "episode": {"r": float(self._returns[i]), "l": self._length, "t": 0.0}})
+                info.update(
+                    {
+                        "terminal_observation": terminal[i].astype(np.float32),
+                        "TimeLimit.truncated": True,
+                        "episode": {"r": float(self._returns[i]), "l": self._length, "t": 0.0},
+                    }
+                )
             self._returns[:] = 0.0
             self._length = 0
         return obs.astype(np.float32), rewards, np.full(self.num_envs, done), infos
@@ -87,10 +95,19 @@ class _AgentEntries(VecEnv):
 class TwinVecEnv(_AgentEntries):
     """All agents of ``cfg.rl.n_rings`` twin rings of one setting as one SB3 VecEnv."""
 
-    def __init__(self, cfg: Config, setting: str, penetration: float, seed: int = 0, classifier=None,
-                 leader_policy: Policy | None = None, n_rings: int | None = None) -> None:
-        self.task = RingTask(cfg, setting, penetration, n_rings or cfg.rl.n_rings, "twin", seed, classifier,
-                             leader_policy)
+    def __init__(
+        self,
+        cfg: Config,
+        setting: str,
+        penetration: float,
+        seed: int = 0,
+        classifier=None,
+        leader_policy: Policy | None = None,
+        n_rings: int | None = None,
+    ) -> None:
+        self.task = RingTask(
+            cfg, setting, penetration, n_rings or cfg.rl.n_rings, "twin", seed, classifier, leader_policy
+        )
         super().__init__(self.task.n_agents, *spaces(cfg.rv.accel_bound_mps2, self.task.obs_dim))
 
     def _reset_all(self) -> np.ndarray:
@@ -150,8 +167,9 @@ class _SumoRingEnv(gym.Env):
     setting = ""
     shared = False
 
-    def __init__(self, cfg: Config, penetration: float, seed: int = 0, classifier=None,
-                 leader_policy: Policy | None = None) -> None:
+    def __init__(
+        self, cfg: Config, penetration: float, seed: int = 0, classifier=None, leader_policy: Policy | None = None
+    ) -> None:
         super().__init__()
         self.task = RingTask(cfg, self.setting, penetration, 1, "libsumo", seed, classifier, leader_policy)
         if not self.shared and self.task.n_agents != 1:
@@ -227,24 +245,33 @@ class WuSharedEnv(_SumoRingEnv):
 SUMO_ENVS = {"safety": SafetyLeaderEnv, "efficiency": EfficiencyLeaderEnv, "wu": WuEnv}
 
 
-def _make_sumo_env(cfg_dict: dict, setting: str, penetration: float, classifier_path: str | None,
-                   leader_path: str | None, seed: int):
-    from carl_lib.classifier import StageClassifier
+def _make_sumo_env(
+    cfg_dict: dict, setting: str, penetration: float, classifier_path: str | None, leader_path: str | None, seed: int
+):
     from carl_lib.config import from_dict
+    from carl_lib.congestion.classifier import StageClassifier
 
     cfg = from_dict(cfg_dict)
     classifier = StageClassifier.load(classifier_path) if classifier_path else None
-    if setting == "follower":
-        from carl_lib.rl.training import load_policy
-
+    if get_setting(setting).needs_leader:
         return FollowerEnv(cfg, penetration, load_policy(leader_path), classifier, seed)
-    if setting == "wu" and penetration > 0.05:
+    if _shared(cfg, setting, penetration):
         return WuSharedEnv(cfg, penetration, seed)
     return SUMO_ENVS[setting](cfg, classifier, seed)
 
 
-def sumo_vec_env(cfg: Config, setting: str, penetration: float, seed: int = 0, classifier_path: str | None = None,
-                 leader_path: str | None = None) -> VecEnv:
+def _shared(cfg: Config, setting: str, penetration: float) -> bool:
+    return get_setting(setting).shared(rv_count(cfg.ring.n_vehicles, penetration))
+
+
+def sumo_vec_env(
+    cfg: Config,
+    setting: str,
+    penetration: float,
+    seed: int = 0,
+    classifier_path: str | None = None,
+    leader_path: str | None = None,
+) -> VecEnv:
     """``cfg.rl.n_rings`` SUMO rings of a setting in subprocesses (one libsumo each), every agent one entry.
 
     The one-agent settings (leaders, Wu at 5 %) give a ``SubprocVecEnv`` of their gymnasium envs; the shared-policy
@@ -254,10 +281,11 @@ def sumo_vec_env(cfg: Config, setting: str, penetration: float, seed: int = 0, c
 
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    if setting == "follower" and not leader_path:
+    if get_setting(setting).needs_leader and not leader_path:
         raise ValueError("the follower setting needs the frozen leader's policy file (leader_path)")
-    make = [functools.partial(_make_sumo_env, cfg.to_dict(), setting, penetration, classifier_path, leader_path,
-                              seed + k) for k in range(cfg.rl.n_rings)]
+    make = [
+        functools.partial(_make_sumo_env, cfg.to_dict(), setting, penetration, classifier_path, leader_path, seed + k)
+        for k in range(cfg.rl.n_rings)
+    ]
     venv = SubprocVecEnv(make, start_method="spawn")
-    shared = setting == "follower" or (setting == "wu" and penetration > 0.05)
-    return AgentsVecEnv(venv) if shared else venv
+    return AgentsVecEnv(venv) if _shared(cfg, setting, penetration) else venv

@@ -12,10 +12,11 @@ import numpy as np
 import pandas as pd
 
 from carl_lib.config import Config
-from carl_lib.congestion import LABELS
+from carl_lib.congestion.zones import LABELS
 from carl_lib.controllers.idm import idm
-from carl_lib.ring import Neighbourhood
-from carl_lib.rl.ring_task import Policy, RingTask
+from carl_lib.rl.policies import Policy
+from carl_lib.rl.ring_task import RingTask
+from carl_lib.sim.ring import Neighbourhood
 
 
 def idm_policy(cfg: Config) -> Policy:
@@ -54,12 +55,16 @@ def hold_speed(obs: np.ndarray) -> np.ndarray:
 def reference_policies(cfg: Config) -> dict[str, Policy]:
     """IDM, no acceleration at all, and a smooth cruise at FollowerStopper's desired speed U."""
     u = cfg.follower_stopper.desired_speed_mps
-    return {"RV drives IDM": idm_policy(cfg), "RV holds its speed": hold_speed,
-            f"RV cruises at U = {u:g} m/s": cruise_policy(cfg, u)}
+    return {
+        "RV drives IDM": idm_policy(cfg),
+        "RV holds its speed": hold_speed,
+        f"RV cruises at U = {u:g} m/s": cruise_policy(cfg, u),
+    }
 
 
-def audit(cfg: Config, setting: str, policies: dict[str, Policy], classifier, n_rings: int = 8,
-          seed: int = 0) -> pd.DataFrame:
+def audit(
+    cfg: Config, setting: str, policies: dict[str, Policy], classifier, n_rings: int = 8, seed: int = 0
+) -> pd.DataFrame:
     """One training episode per policy on ``n_rings`` twin rings (the same seed for all): mean return, speeds,
     the RV's mean gap, and the share of steps in each congestion stage."""
     rows = []
@@ -77,8 +82,15 @@ def audit(cfg: Config, setting: str, policies: dict[str, Policy], classifier, n_
             gaps.append((obs[:, 1] * cfg.rl.position_norm_m - cfg.ring.vehicle_length_m).mean())
             stages.append(task.stage)
         share = np.bincount(np.concatenate(stages), minlength=len(LABELS)) / (len(stages) * n_rings)
-        rows.append({"policy": name, "return": float(total.mean()), "mean_speed_mps": float(np.mean(speeds)),
-                     "rv_speed_mps": float(np.mean(rv_speeds)), "rv_gap_m": float(np.mean(gaps)),
-                     **{f"share_{label}": float(s) for label, s in zip(LABELS, share)}})
+        rows.append(
+            {
+                "policy": name,
+                "return": float(total.mean()),
+                "mean_speed_mps": float(np.mean(speeds)),
+                "rv_speed_mps": float(np.mean(rv_speeds)),
+                "rv_gap_m": float(np.mean(gaps)),
+                **{f"share_{label}": float(s) for label, s in zip(LABELS, share)},
+            }
+        )
         task.close()
     return pd.DataFrame(rows).set_index("policy")

@@ -3,23 +3,19 @@
 An episode runs the ring's warm-up inside :meth:`RingTask.reset` (RVs drive IDM, as in the original), then
 ``rl.horizon_steps`` agent steps; training runs without perturbations (as the original). Observations and
 rewards come from :mod:`carl_lib.rl.settings`; vehicle dynamics from the same
-:class:`~carl_lib.control.FleetController` every other ring run uses.
+:class:`~carl_lib.sim.control.FleetController` every other ring run uses.
 """
 
 from __future__ import annotations
 
-from typing import Callable
-
 import numpy as np
 
 from carl_lib.config import Config
-from carl_lib.control import FleetController
 from carl_lib.rl import settings as S
-from carl_lib.ring import make_fleet, neighbourhood, rv_count
-from carl_lib.twin_ring import TwinRing, stack_fleets
-
-Policy = Callable[[np.ndarray], np.ndarray]
-"""Observations (n, obs_dim) -> accelerations (n,): a frozen policy, e.g. the leader in front of followers."""
+from carl_lib.rl.policies import Policy
+from carl_lib.sim.control import FleetController
+from carl_lib.sim.ring import make_fleet, neighbourhood, rv_count
+from carl_lib.sim.twin_ring import TwinRing, stack_fleets
 
 
 class RingTask:
@@ -28,7 +24,8 @@ class RingTask:
     Parameters
     ----------
     cfg : Config
-    setting : {"safety", "efficiency", "follower", "wu"}
+    setting : str
+        A name in :data:`carl_lib.rl.settings.SETTINGS`.
     penetration : float
         RV share (safety and efficiency: 5 %, one RV).
     n_rings : int
@@ -41,15 +38,25 @@ class RingTask:
         Drives the platoon's front RV in the follower setting (frozen); required there.
     """
 
-    def __init__(self, cfg: Config, setting: str, penetration: float, n_rings: int = 1, backend: str = "twin",
-                 seed: int = 0, classifier=None, leader_policy: Policy | None = None) -> None:
+    def __init__(
+        self,
+        cfg: Config,
+        setting: str,
+        penetration: float,
+        n_rings: int = 1,
+        backend: str = "twin",
+        seed: int = 0,
+        classifier=None,
+        leader_policy: Policy | None = None,
+    ) -> None:
         n = cfg.ring.n_vehicles
         self.n_rv = rv_count(n, penetration)
         self.columns = S.agent_columns(setting, n, self.n_rv)
-        if setting in ("safety", "efficiency") and classifier is None:
+        self.spec = S.get_setting(setting)
+        if self.spec.observes_stage and classifier is None:
             raise ValueError(f"the {setting} setting needs the congestion classifier (run notebook 05)")
-        if setting == "follower" and leader_policy is None:
-            raise ValueError("the follower setting needs the frozen leader's policy")
+        if self.spec.needs_leader and leader_policy is None:
+            raise ValueError(f"the {setting} setting needs the frozen leader's policy")
         if cfg.rl.reward_accel not in ("action", "applied"):
             raise ValueError(f"rl.reward_accel must be 'action' or 'applied', got {cfg.rl.reward_accel!r}")
         if backend != "twin" and n_rings != 1:
@@ -57,7 +64,7 @@ class RingTask:
         self.cfg, self.setting, self.n_rings, self.backend = cfg, setting, n_rings, backend
         self.classifier, self.leader_policy = classifier, leader_policy
         self.n_agents = n_rings * len(self.columns)
-        self.obs_dim = S.obs_size(setting, self.n_rv)
+        self.obs_dim = self.spec.obs_size(self.n_rv)
         self.seed = seed
         self.episode = 0
         self.sim = None
@@ -72,7 +79,7 @@ class RingTask:
         fleet = make_fleet(self.cfg.ring.n_vehicles, self.n_rv / self.cfg.ring.n_vehicles, "rl")
         if self.backend == "twin":
             return TwinRing(self.cfg.ring, self.n_rings), stack_fleets(fleet, self.n_rings)
-        from carl_lib.sumo_ring import SumoRing
+        from carl_lib.sim.sumo_ring import SumoRing
 
         total = self.cfg.ring.warmup_steps + self.cfg.rl.horizon_steps + 1
         return SumoRing(self.cfg.ring, fleet, backend=self.backend, max_steps=total), fleet
@@ -99,18 +106,17 @@ class RingTask:
         return self.observe()
 
     def _stage(self) -> np.ndarray | None:
-        if self.setting not in ("safety", "efficiency"):
+        if not self.spec.observes_stage:
             return None
         return S.leader_stage(*self.arrays(), self.classifier, self.cfg)
 
+    def view(self) -> S.RingView:
+        """The rings now, as the setting's observation and reward read them."""
+        return S.RingView(*self.arrays(), self.n_rv, self.columns, self.stage, self.cfg)
+
     def observe(self) -> np.ndarray:
         """Observations of every agent, (n_agents, obs_dim), ring by ring."""
-        x, v = self.arrays()
-        if self.setting in ("safety", "efficiency"):
-            return S.leader_observation(x, v, self.stage, self.cfg)
-        if self.setting == "follower":
-            return S.follower_observation(x, v, self.n_rv, self.cfg).reshape(-1, self.obs_dim)
-        return S.wu_observation(x, v, self.columns, self.cfg).reshape(-1, self.obs_dim)
+        return self.spec.observe(self.view()).reshape(-1, self.obs_dim)
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         """Apply one acceleration per agent; returns observations, rewards and whether the episode ended."""
@@ -119,28 +125,21 @@ class RingTask:
         rv_accel = np.zeros((self.n_rings, self.n_rv))
         cols = self.columns - (n - self.n_rv)
         rv_accel[:, cols] = np.asarray(actions, dtype=float).reshape(self.n_rings, len(self.columns))
-        if self.setting == "follower":
+        if self.spec.needs_leader:
             stage = S.leader_stage(x, v, self.classifier, self.cfg)
             rv_accel[:, -1] = np.asarray(self.leader_policy(S.leader_observation(x, v, stage, self.cfg))).reshape(-1)
         rv_accel = np.clip(rv_accel, -bound, bound)
         step = self.cfg.ring.warmup_steps + self.t
-        accel, _ = self.controller.accelerations(step, neighbourhood(self.state, self.cfg.ring, self.n_rings),
-                                                 rv_accel=rv_accel.ravel())
+        accel, _ = self.controller.accelerations(
+            step, neighbourhood(self.state, self.cfg.ring, self.n_rings), rv_accel=rv_accel.ravel()
+        )
         self.state = self.sim.step(accel)
         self.t += 1
         self.stage = self._stage()
-        x, v = self.arrays()
         if self.cfg.rl.reward_accel == "applied":
             charged = accel.reshape(self.n_rings, n)
         else:  # the action a_t itself (clipped to the bound), as the paper's R(s_t, a_t)
             charged = np.zeros((self.n_rings, n))
-            charged[:, n - self.n_rv:] = rv_accel
-        if self.setting == "efficiency":
-            reward = S.efficiency_reward(v[:, -1], v.mean(axis=1), charged[:, -1], self.stage, self.cfg)
-        elif self.setting == "safety":
-            reward = S.safety_reward(v.mean(axis=1), charged[:, -1], self.stage, self.cfg)
-        elif self.setting == "follower":
-            reward = S.follower_reward(x, v, charged[:, self.columns], self.n_rv, self.cfg).ravel()
-        else:
-            reward = np.repeat(S.wu_reward(v, charged[:, self.columns], self.cfg), len(self.columns))
+            charged[:, n - self.n_rv :] = rv_accel
+        reward = self.spec.reward(self.view(), charged).ravel()
         return self.observe(), reward.astype(np.float32), self.t >= self.cfg.rl.horizon_steps

@@ -12,41 +12,24 @@ stage (paper order; dp centre to centre). Rewards of the paper's algorithm box.
 platoon (relative positions / L and relative speeds / 10 of the leader and every follower) and earns
 lambda4 dp + lambda5 dv + lambda6 |a| + lambda7 with respect to its immediate leader.
 ``wu``: Wu et al.'s RVs, each an agent with local observation [v, dv, gap]; all share 0.2 mean speed - 4 mean |a|.
+
+Each setting is a :class:`Setting` in :data:`SETTINGS`: who its agents are, what they observe and earn, and what
+it needs (the classifier, a frozen leader). Adding a setting is one entry there plus its functions.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import numpy as np
 
 from carl_lib.config import Config
-from carl_lib.congestion import CONGESTED, FORMING, LEAVING, UNDEFINED, zone_inputs
-
-SETTINGS = ("safety", "efficiency", "follower", "wu")
+from carl_lib.congestion.zones import CONGESTED, FORMING, LEAVING, UNDEFINED, zone_inputs
 
 
 class SettingError(ValueError):
     """A setting name or penetration that does not fit."""
-
-
-def agent_columns(setting: str, n_vehicles: int, n_rv: int) -> np.ndarray:
-    """Ring-local indices of the vehicles a policy drives."""
-    if setting not in SETTINGS:
-        raise SettingError(f"unknown RL setting {setting!r}; settings: {list(SETTINGS)}")
-    if n_rv < 1:
-        raise SettingError("an RL setting needs at least one RV")
-    if setting in ("safety", "efficiency"):
-        if n_rv != 1:
-            raise SettingError(f"the {setting} leader is trained alone (5 %, one RV); got {n_rv} RVs")
-        return np.array([n_vehicles - 1])
-    if setting == "follower":
-        if n_rv < 2:
-            raise SettingError("the follower setting needs a platoon of at least two RVs")
-        return np.arange(n_vehicles - n_rv, n_vehicles - 1)
-    return np.arange(n_vehicles - n_rv, n_vehicles)
-
-
-def obs_size(setting: str, n_rv: int) -> int:
-    return {"safety": 9, "efficiency": 9, "wu": 3}.get(setting, 2 * n_rv)
 
 
 def centre_distance(x: np.ndarray, i: np.ndarray | int, j: np.ndarray | int, length: float) -> np.ndarray:
@@ -137,10 +120,147 @@ def wu_observation(x: np.ndarray, v: np.ndarray, columns: np.ndarray, cfg: Confi
     L = cfg.ring.length_m
     lead = (columns + 1) % x.shape[1]
     gap = centre_distance(x, columns, lead, L) - cfg.ring.vehicle_length_m
-    return np.stack([v[:, columns] / cfg.rl.speed_norm_mps, (v[:, lead] - v[:, columns]) / cfg.rl.speed_norm_mps,
-                     gap / L], axis=-1)
+    return np.stack(
+        [v[:, columns] / cfg.rl.speed_norm_mps, (v[:, lead] - v[:, columns]) / cfg.rl.speed_norm_mps, gap / L], axis=-1
+    )
 
 
 def wu_reward(v: np.ndarray, accel: np.ndarray, cfg: Config) -> np.ndarray:
     """0.2 mean speed of all vehicles - 4 mean |a| of the RVs, shared by a ring's RVs, (B,)."""
     return cfg.rl.wu_speed_weight * v.mean(axis=1) - cfg.rl.wu_accel_weight * np.abs(accel).mean(axis=1)
+
+
+# -- the settings as objects ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RingView:
+    """What a setting's observation and reward read of B rings at one step."""
+
+    x: np.ndarray
+    """Unwrapped positions (B, N)."""
+    v: np.ndarray
+    """Speeds (B, N)."""
+    n_rv: int
+    columns: np.ndarray
+    """Ring columns of the agents."""
+    stage: np.ndarray | None
+    """Congestion stage of the leader RV (B,), for the settings that observe it."""
+    cfg: Config
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One RL setting of the paper (or of Wu et al.)."""
+
+    name: str
+    agents: Callable[[int, int], np.ndarray]
+    """(n_vehicles, n_rv) -> ring columns of the agents; raises :class:`SettingError` when the fleet does not fit."""
+    obs_size: Callable[[int], int]
+    """n_rv -> observation size of one agent."""
+    observe: Callable[[RingView], np.ndarray]
+    """Observations (B, n_agents, obs_size)."""
+    reward: Callable[[RingView, np.ndarray], np.ndarray]
+    """(view after the step, the charged accelerations (B, N)) -> rewards (B, n_agents)."""
+    family: str
+    """"ours" or "wu": which network and budget it trains with."""
+    observes_stage: bool = False
+    """Observes the leader's congestion stage, so needs the classifier."""
+    needs_leader: bool = False
+    """Trains behind a frozen leader policy (which observes the stage: the classifier too)."""
+    shared: Callable[[int], bool] = lambda n_rv: False
+    """n_rv -> several agents per ring sharing one policy."""
+
+    @property
+    def needs_classifier(self) -> bool:
+        return self.observes_stage or self.needs_leader
+
+
+def _leader_only(name: str) -> Callable[[int, int], np.ndarray]:
+    def agents(n_vehicles: int, n_rv: int) -> np.ndarray:
+        if n_rv != 1:
+            raise SettingError(f"the {name} leader is trained alone (5 %, one RV); got {n_rv} RVs")
+        return np.array([n_vehicles - 1])
+
+    return agents
+
+
+def _followers(n_vehicles: int, n_rv: int) -> np.ndarray:
+    if n_rv < 2:
+        raise SettingError("the follower setting needs a platoon of at least two RVs")
+    return np.arange(n_vehicles - n_rv, n_vehicles - 1)
+
+
+def _every_rv(n_vehicles: int, n_rv: int) -> np.ndarray:
+    return np.arange(n_vehicles - n_rv, n_vehicles)
+
+
+def _observe_leader(view: RingView) -> np.ndarray:
+    return leader_observation(view.x, view.v, view.stage, view.cfg)[:, None, :]
+
+
+def _efficiency(view: RingView, charged: np.ndarray) -> np.ndarray:
+    v = view.v
+    return efficiency_reward(v[:, -1], v.mean(axis=1), charged[:, -1], view.stage, view.cfg)[:, None]
+
+
+def _safety(view: RingView, charged: np.ndarray) -> np.ndarray:
+    return safety_reward(view.v.mean(axis=1), charged[:, -1], view.stage, view.cfg)[:, None]
+
+
+def _follower(view: RingView, charged: np.ndarray) -> np.ndarray:
+    return follower_reward(view.x, view.v, charged[:, view.columns], view.n_rv, view.cfg)
+
+
+def _wu(view: RingView, charged: np.ndarray) -> np.ndarray:
+    shared = wu_reward(view.v, charged[:, view.columns], view.cfg)
+    return np.repeat(shared[:, None], len(view.columns), axis=1)
+
+
+SETTINGS: dict[str, Setting] = {
+    "safety": Setting(
+        "safety", _leader_only("safety"), lambda n_rv: 9, _observe_leader, _safety, "ours", observes_stage=True
+    ),
+    "efficiency": Setting(
+        "efficiency",
+        _leader_only("efficiency"),
+        lambda n_rv: 9,
+        _observe_leader,
+        _efficiency,
+        "ours",
+        observes_stage=True,
+    ),
+    "follower": Setting(
+        "follower",
+        _followers,
+        lambda n_rv: 2 * n_rv,
+        lambda view: follower_observation(view.x, view.v, view.n_rv, view.cfg),
+        _follower,
+        "ours",
+        needs_leader=True,
+        shared=lambda n_rv: True,
+    ),
+    "wu": Setting(
+        "wu",
+        _every_rv,
+        lambda n_rv: 3,
+        lambda view: wu_observation(view.x, view.v, view.columns, view.cfg),
+        _wu,
+        "wu",
+        shared=lambda n_rv: n_rv > 1,
+    ),
+}
+
+
+def get_setting(name: str) -> Setting:
+    """The setting ``name``, or an error listing the settings."""
+    try:
+        return SETTINGS[name]
+    except KeyError:
+        raise SettingError(f"unknown RL setting {name!r}; settings: {list(SETTINGS)}") from None
+
+
+def agent_columns(setting: str, n_vehicles: int, n_rv: int) -> np.ndarray:
+    """Ring-local indices of the vehicles a policy of ``setting`` drives."""
+    spec = get_setting(setting)
+    if n_rv < 1:
+        raise SettingError("an RL setting needs at least one RV")
+    return spec.agents(n_vehicles, n_rv)

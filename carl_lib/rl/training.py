@@ -1,10 +1,10 @@
 """PPO training of the RL robot vehicles with stable-baselines3 (Table I's hyperparameters), on the twin VecEnv or
 SUMO rings in subprocesses (``rl.backend``).
 
-Every policy is named after its role (``safety_leader``, ``efficiency_leader``, ``safety_follower_p20``, ...,
-``wu_p05``, ...). Training writes TensorBoard logs and checkpoints under ``<out>/<name>/``; a run that was
-interrupted resumes from its latest checkpoint (a run with another budget, seed or leader starts afresh); the
-finished policy is ``<out>/<name>.zip``. A policy trained to the budget (behind the same leader) is loaded.
+Every policy is named after its role (:mod:`carl_lib.rl.policies`). Training writes TensorBoard logs and checkpoints
+under ``<out>/<name>/``; a run that was interrupted resumes from its latest checkpoint (a run with another budget,
+seed or leader starts afresh); the finished policy is ``<out>/<name>.zip``. A policy trained to the budget (behind
+the same leader) is loaded.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from carl_lib.config import Config
-
-PENETRATIONS = (0.05, 0.2, 0.4, 0.6)
+from carl_lib.rl.policies import follower_name, leader_name, load_policy, wu_name
+from carl_lib.rl.settings import get_setting
 
 
 @dataclass(frozen=True)
@@ -33,33 +33,41 @@ class PolicySpec:
 
     @property
     def family(self) -> str:
-        return "wu" if self.setting == "wu" else "ours"
+        return get_setting(self.setting).family
 
 
-def pct(p: float) -> str:
-    return f"p{round(p * 100):02d}"
-
-
-def paper_policies() -> list[PolicySpec]:
+def paper_policies(penetrations=(0.05, 0.2, 0.4, 0.6)) -> list[PolicySpec]:
     """The paper's policies: Wu at each penetration, both leaders, followers behind each leader above 5 %."""
-    specs = [PolicySpec(f"wu_{pct(p)}", "wu", p) for p in PENETRATIONS]
-    specs += [PolicySpec(f"{kind}_leader", kind, 0.05) for kind in ("safety", "efficiency")]
-    specs += [PolicySpec(f"{kind}_follower_{pct(p)}", "follower", p, f"{kind}_leader")
-              for kind in ("safety", "efficiency") for p in PENETRATIONS[1:]]
+    specs = [PolicySpec(wu_name(p), "wu", p) for p in penetrations]
+    specs += [PolicySpec(leader_name(kind), kind, 0.05) for kind in ("safety", "efficiency")]
+    specs += [
+        PolicySpec(follower_name(kind, p), "follower", p, leader_name(kind))
+        for kind in ("safety", "efficiency")
+        for p in penetrations
+        if p > 0.05
+    ]
     return specs
 
 
-def frozen(model) -> "callable":
-    """A trained model as a deterministic policy function (observations -> accelerations)."""
-    return lambda obs: model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)[0].reshape(-1)
+def budgets(cfg: Config) -> dict[str, int]:
+    """Training timesteps of each setting: ``rl.timesteps_leader``, ``_follower`` and ``_wu``."""
+    rl = cfg.rl
+    return {
+        "wu": rl.timesteps_wu,
+        "safety": rl.timesteps_leader,
+        "efficiency": rl.timesteps_leader,
+        "follower": rl.timesteps_follower,
+    }
 
 
 def entropy_coefficient(cfg: Config, timestep: int) -> float:
     """``rl.ent_coef_schedule`` at ``timestep``: linear between its knots, held after the last."""
     knots = np.asarray(cfg.rl.ent_coef_schedule, dtype=float)
     if knots.ndim != 2 or knots.shape[1] != 2 or (np.diff(knots[:, 0]) <= 0).any():
-        raise ValueError(f"rl.ent_coef_schedule must be [[timestep, value], ...] with rising timesteps, "
-                         f"got {cfg.rl.ent_coef_schedule!r}")
+        raise ValueError(
+            f"rl.ent_coef_schedule must be [[timestep, value], ...] with rising timesteps, "
+            f"got {cfg.rl.ent_coef_schedule!r}"
+        )
     return float(np.interp(timestep, knots[:, 0], knots[:, 1]))
 
 
@@ -107,13 +115,23 @@ def _callbacks(cfg: Config, total: int, folder: Path, progress: bool):
 
 
 def latest_checkpoint(folder: Path) -> Path | None:
-    found = sorted(folder.glob("checkpoints/ckpt_*_steps.zip"),
-                   key=lambda p: int(re.search(r"_(\d+)_steps", p.name).group(1)))
+    found = sorted(
+        folder.glob("checkpoints/ckpt_*_steps.zip"), key=lambda p: int(re.search(r"_(\d+)_steps", p.name).group(1))
+    )
     return found[-1] if found else None
 
 
-def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int = 0, classifier=None,
-          leader_policy=None, progress: bool = True) -> dict:
+def train(
+    cfg: Config,
+    spec: PolicySpec,
+    out: Path,
+    *,
+    timesteps: int,
+    seed: int = 0,
+    classifier=None,
+    leader_policy=None,
+    progress: bool = True,
+) -> dict:
     """Train (or resume) one policy; returns its record (timesteps, wall seconds, backend, curve)."""
     import torch
     from stable_baselines3 import PPO
@@ -127,15 +145,18 @@ def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int
     folder.mkdir(parents=True, exist_ok=True)
     record_path = folder / "record.json"
     # followers learn behind one particular leader: a retrained leader makes them stale
-    leader_digest = file_digest(require(out / f"{spec.leader}.zip", f"training of {spec.leader}")) if spec.leader else None
+    leader_digest = (
+        file_digest(require(out / f"{spec.leader}.zip", f"training of {spec.leader}")) if spec.leader else None
+    )
     if record_path.is_file() and (out / f"{spec.name}.zip").is_file():
         record = json.loads(record_path.read_text())
         if record["timesteps"] >= timesteps and record.get("leader_sha256") == leader_digest:
             return dict(record, loaded=True)  # trained already to this budget (behind this leader): load
     rl = cfg.rl
     if rl.backend == "twin":
-        env = TwinVecEnv(cfg, spec.setting, spec.penetration, seed=seed, classifier=classifier,
-                         leader_policy=leader_policy)
+        env = TwinVecEnv(
+            cfg, spec.setting, spec.penetration, seed=seed, classifier=classifier, leader_policy=leader_policy
+        )
     elif rl.backend == "libsumo":
         from carl_lib.rl.envs import sumo_vec_env
 
@@ -145,11 +166,22 @@ def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int
     else:
         raise ValueError(f"rl.backend must be 'twin' or 'libsumo', got {rl.backend!r}")
     net = list(rl.net_wu if spec.family == "wu" else rl.net_ours)
-    kwargs = dict(learning_rate=rl.learning_rate, n_steps=rl.n_steps, batch_size=rl.batch_size, n_epochs=rl.n_epochs,
-                  gamma=rl.gamma, gae_lambda=rl.gae_lambda, clip_range=rl.clip_range, clip_range_vf=rl.clip_range_vf,
-                  ent_coef=entropy_coefficient(cfg, 0), target_kl=rl.target_kl, seed=seed, device="cpu",
-                  tensorboard_log=str(folder / "tb"),
-                  policy_kwargs=dict(net_arch=dict(pi=net, vf=net), activation_fn=torch.nn.Tanh))
+    kwargs = dict(
+        learning_rate=rl.learning_rate,
+        n_steps=rl.n_steps,
+        batch_size=rl.batch_size,
+        n_epochs=rl.n_epochs,
+        gamma=rl.gamma,
+        gae_lambda=rl.gae_lambda,
+        clip_range=rl.clip_range,
+        clip_range_vf=rl.clip_range_vf,
+        ent_coef=entropy_coefficient(cfg, 0),
+        target_kl=rl.target_kl,
+        seed=seed,
+        device="cpu",
+        tensorboard_log=str(folder / "tb"),
+        policy_kwargs=dict(net_arch=dict(pi=net, vf=net), activation_fn=torch.nn.Tanh),
+    )
     # checkpoints resume only the run they belong to (same budget, seed and leader); others start afresh
     run = {"timesteps": timesteps, "seed": seed, "leader_sha256": leader_digest}
     run_path = folder / "run.json"
@@ -165,48 +197,71 @@ def train(cfg: Config, spec: PolicySpec, out: Path, *, timesteps: int, seed: int
     from stable_baselines3.common.callbacks import CheckpointCallback
 
     entropy, bar, curve = _callbacks(cfg, timesteps, folder, progress)
-    checkpoint = CheckpointCallback(save_freq=max(1, rl.checkpoint_every // env.num_envs),
-                                    save_path=str(folder / "checkpoints"), name_prefix="ckpt")
+    checkpoint = CheckpointCallback(
+        save_freq=max(1, rl.checkpoint_every // env.num_envs), save_path=str(folder / "checkpoints"), name_prefix="ckpt"
+    )
     start = time.perf_counter()
     remaining = timesteps - model.num_timesteps
     if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=[entropy, bar, curve, checkpoint],
-                    reset_num_timesteps=ckpt is None, tb_log_name="ppo")
+        model.learn(
+            total_timesteps=remaining,
+            callback=[entropy, bar, curve, checkpoint],
+            reset_num_timesteps=ckpt is None,
+            tb_log_name="ppo",
+        )
     wall = time.perf_counter() - start
     model.save(out / f"{spec.name}.zip")
     env.close()
     curve_path = folder / "curve.json"
     old = json.loads(curve_path.read_text())["curve"] if (ckpt is not None and curve_path.exists()) else []
-    record = {"name": spec.name, "setting": spec.setting, "penetration": spec.penetration, "leader": spec.leader,
-              "timesteps": int(model.num_timesteps), "wall_s": wall, "backend": rl.backend, "seed": seed,
-              "leader_sha256": leader_digest, "resumed_from": str(ckpt) if ckpt else None, "curve": old + getattr(curve, "points", [])}
+    record = {
+        "name": spec.name,
+        "setting": spec.setting,
+        "penetration": spec.penetration,
+        "leader": spec.leader,
+        "timesteps": int(model.num_timesteps),
+        "wall_s": wall,
+        "backend": rl.backend,
+        "seed": seed,
+        "leader_sha256": leader_digest,
+        "resumed_from": str(ckpt) if ckpt else None,
+        "curve": old + getattr(curve, "points", []),
+    }
     curve_path.write_text(json.dumps({"curve": record["curve"]}))
     record_path.write_text(json.dumps(record))
     return dict(record, loaded=False)
 
 
-def load_policy(path: Path):
-    """A saved SB3 policy (zip) as a deterministic policy function."""
-    from stable_baselines3 import PPO
-
-    from carl_lib.artifacts import require
-
-    return frozen(PPO.load(require(Path(path), "notebook 06_rv_training"), device="cpu"))
-
-
-def _train_in_worker(cfg_dict: dict, spec: PolicySpec, out: str, timesteps: int, seed: int,
-                     classifier_path: str | None) -> dict:
-    from carl_lib.classifier import StageClassifier
+def _train_in_worker(
+    cfg_dict: dict, spec: PolicySpec, out: str, timesteps: int, seed: int, classifier_path: str | None
+) -> dict:
     from carl_lib.config import from_dict
+    from carl_lib.congestion.classifier import StageClassifier
 
     classifier = StageClassifier.load(classifier_path) if classifier_path else None
     leader = load_policy(Path(out) / f"{spec.leader}.zip") if spec.leader else None
-    return train(from_dict(cfg_dict), spec, Path(out), timesteps=timesteps, seed=seed, classifier=classifier,
-                 leader_policy=leader, progress=False)
+    return train(
+        from_dict(cfg_dict),
+        spec,
+        Path(out),
+        timesteps=timesteps,
+        seed=seed,
+        classifier=classifier,
+        leader_policy=leader,
+        progress=False,
+    )
 
 
-def train_all(cfg: Config, specs: list[PolicySpec], out: Path, budgets: dict[str, int], *, seed: int = 0,
-              classifier_path: str | None = None, workers: int = 1) -> dict[str, dict]:
+def train_all(
+    cfg: Config,
+    specs: list[PolicySpec],
+    out: Path,
+    budgets: dict[str, int],
+    *,
+    seed: int = 0,
+    classifier_path: str | None = None,
+    workers: int = 1,
+) -> dict[str, dict]:
     """Train (or load) every policy, ``workers`` at a time in separate processes: the policies without a leader
     first, then the followers behind them. Each policy trains as :func:`train` would alone (same seed, same
     result); returns the records by name, in ``specs`` order."""
@@ -220,8 +275,12 @@ def train_all(cfg: Config, specs: list[PolicySpec], out: Path, budgets: dict[str
     ctx = multiprocessing.get_context("spawn")  # fresh processes: one torch thread each, no forked state
     with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx) as pool:
         for stage in ([s for s in specs if not s.leader], [s for s in specs if s.leader]):
-            futures = {s.name: pool.submit(_train_in_worker, cfg.to_dict(), s, str(out), budgets[s.setting], seed,
-                                           classifier_path) for s in stage}
+            futures = {
+                s.name: pool.submit(
+                    _train_in_worker, cfg.to_dict(), s, str(out), budgets[s.setting], seed, classifier_path
+                )
+                for s in stage
+            }
             for name, fut in futures.items():
                 records[name] = fut.result()
                 bar.update()

@@ -13,14 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from carl_lib import metrics as m
 from carl_lib.artifacts import file_digest, provenance, publish_dir, write_json
 from carl_lib.config import Config
-from carl_lib.control import FleetController
-from carl_lib.controllers import get_controller
-from carl_lib.perturbations import BCModel, PerturbationSchedule, sample_schedule
-from carl_lib.ring import Fleet, make_fleet, neighbourhood
-from carl_lib.sumo_ring import SumoRing
+from carl_lib.evaluation import metrics as m
+from carl_lib.evaluation.methods import get_method
+from carl_lib.perturbation.sampler import BCModel, PerturbationSchedule, sample_schedule
+from carl_lib.sim.control import FleetController
+from carl_lib.sim.ring import Fleet, make_fleet, neighbourhood
+from carl_lib.sim.sumo_ring import SumoRing
 
 TRAJECTORY_SCOPES = ("full", "window", "none")
 
@@ -62,7 +62,9 @@ def check_rollout(cfg: Config, perturb: bool = True) -> None:
             f"metric window [{r.window_start_step}, {r.window_end_step}) must lie inside (0, {r.total_steps}]"
         )
     if perturb and not 0 <= p.start_step < p.end_step <= r.total_steps:
-        raise RolloutConfigError(f"perturbation window [{p.start_step}, {p.end_step}) must lie inside [0, {r.total_steps}]")
+        raise RolloutConfigError(
+            f"perturbation window [{p.start_step}, {p.end_step}) must lie inside [0, {r.total_steps}]"
+        )
     if r.trajectory not in TRAJECTORY_SCOPES:
         raise RolloutConfigError(f"rollout.trajectory must be one of {TRAJECTORY_SCOPES}, got {r.trajectory!r}")
 
@@ -85,22 +87,21 @@ def simulate(
 ) -> Recording:
     """Run one rollout of ``cfg.rollout.total_steps`` steps and record every step from ``record_from``."""
     check_rollout(cfg, perturb)
-    get_controller(method)
+    spec = get_method(method)
     if bc_model is None and perturb and cfg.perturbation.bc_model_path:
-        from carl_lib.imitation import BCModel
+        from carl_lib.models.imitation import BCModel
 
         bc_model = BCModel.load(Path(cfg.perturbation.bc_model_path))
     ring = cfg.ring
-    fleet = make_fleet(ring.n_vehicles, penetration, method)
+    fleet = make_fleet(ring.n_vehicles, penetration, method, spec.controller)
     noise_rng, schedule_rng = rollout_rngs(cfg, seed)
     schedule = (
         sample_schedule(cfg.perturbation, np.flatnonzero(~fleet.is_rv), ring.n_vehicles, ring.step_s, schedule_rng)
-        if perturb else None
+        if perturb
+        else None
     )
     controller = FleetController(cfg, fleet, noise_rng, schedule, bc_model)
-    from carl_lib.rl.evaluation import RL_METHODS, PolicyDriver
-
-    driver = PolicyDriver(cfg, method, penetration) if method in RL_METHODS else None
+    driver = spec.driver(cfg, penetration) if spec.driver else None
     total = cfg.rollout.total_steps
     n_rows = total + 1 - record_from
     shape = (n_rows, ring.n_vehicles)
@@ -127,16 +128,21 @@ def simulate(
             if step < total:
                 state = sim.step(accel)
     return Recording(
-        steps=np.arange(record_from, total + 1), perturbed=perturbed, fleet=fleet, schedule=schedule,
-        collisions=collisions, bc_calls=controller.bc_calls,
-        info={"bc_model": bc_model is not None, "backend": backend}, **rec,
+        steps=np.arange(record_from, total + 1),
+        perturbed=perturbed,
+        fleet=fleet,
+        schedule=schedule,
+        collisions=collisions,
+        bc_calls=controller.bc_calls,
+        info={"bc_model": bc_model is not None, "backend": backend},
+        **rec,
     )
 
 
 def make_backend(ring, fleet: Fleet, backend: str, max_steps: int):
     """SUMO through libsumo or TraCI, or the NumPy twin (one ring)."""
     if backend == "twin":
-        from carl_lib.twin_ring import TwinRing
+        from carl_lib.sim.twin_ring import TwinRing
 
         return TwinRing(ring)
     return SumoRing(ring, fleet, backend=backend, max_steps=max_steps)
@@ -169,9 +175,12 @@ def rollout_metrics(cfg: Config, rec: Recording) -> dict[str, Any]:
         "fuel_economy_vehicle_std_mpg": float(np.nanstd(mpg)),
         "throughput_vph": m.throughput_vph(rec.travelled[w], ring.length_m, ring.step_s),
         "mean_speed_mps": m.mean_speed(speed),
-        "window": {"start_step": cfg.rollout.window_start_step, "end_step": cfg.rollout.window_end_step,
-                   "start_s": cfg.rollout.window_start_step * ring.step_s,
-                   "end_s": cfg.rollout.window_end_step * ring.step_s},
+        "window": {
+            "start_step": cfg.rollout.window_start_step,
+            "end_step": cfg.rollout.window_end_step,
+            "start_s": cfg.rollout.window_start_step * ring.step_s,
+            "end_s": cfg.rollout.window_end_step * ring.step_s,
+        },
         "safety_vehicles": [rec.fleet.ids[i] for i in who],
         "collisions": rec.collisions,
         "n_rv": rec.fleet.n_rv,
@@ -185,8 +194,11 @@ def rollout_metrics(cfg: Config, rec: Recording) -> dict[str, Any]:
 def speed_series(rec: Recording, every: int = 10) -> dict:
     """Mean and std across vehicles of the speed, every ``every`` recorded steps (1 s at 0.1 s steps)."""
     rows = slice(None, None, every)
-    return {"step": rec.steps[rows].tolist(), "mean_mps": rec.speed[rows].mean(axis=1).round(4).tolist(),
-            "std_mps": rec.speed[rows].std(axis=1, ddof=1).round(4).tolist()}
+    return {
+        "step": rec.steps[rows].tolist(),
+        "mean_mps": rec.speed[rows].mean(axis=1).round(4).tolist(),
+        "std_mps": rec.speed[rows].std(axis=1, ddof=1).round(4).tolist(),
+    }
 
 
 def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
@@ -198,7 +210,9 @@ def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
     n_t, n_v = len(steps), len(rec.fleet.ids)
     ring = cfg.ring
     speed = rec.speed[rows]
-    prev_speed = np.vstack([speed[:1], speed[:-1]]) if rows.start in (None, 0) else rec.speed[rows.start - 1: rows.stop - 1]
+    prev_speed = (
+        np.vstack([speed[:1], speed[:-1]]) if rows.start in (None, 0) else rec.speed[rows.start - 1 : rows.stop - 1]
+    )
     accel = (speed - prev_speed) / ring.step_s
     ids = np.array(rec.fleet.ids)
     is_rv = np.broadcast_to(rec.fleet.is_rv, (n_t, n_v))
@@ -206,32 +220,31 @@ def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
     controller = np.where(rv_on, rec.fleet.method, "idm")
     leader = np.roll(np.arange(n_v), -1)
     dictionary = lambda values: pa.array(values.ravel()).dictionary_encode()  # noqa: E731 - small repeated strings
-    return pa.table({
-        "step": pa.array(np.repeat(steps, n_v).astype(np.int32)),
-        "time_s": pa.array(np.repeat(steps * ring.step_s, n_v)),
-        "vehicle_id": dictionary(np.tile(ids, n_t)),
-        "kind": dictionary(np.where(is_rv, "rv", "hv")),
-        "controller": dictionary(controller),
-        "ring_pos_m": pa.array(np.mod(rec.travelled[rows], ring.length_m).ravel()),
-        "odometer_m": pa.array((rec.travelled[rows] - rec.travelled[0]).ravel()),
-        "speed_mps": pa.array(speed.ravel()),
-        "accel_mps2": pa.array(accel.ravel()),
-        "gap_m": pa.array(rec.gap[rows].ravel()),
-        "leader_id": dictionary(np.tile(ids[leader], n_t)),
-        "leader_speed_mps": pa.array(rec.leader_speed[rows].ravel()),
-        "fuel_mg_per_s": pa.array(rec.fuel_mg_per_s[rows].ravel()),
-        "perturbed": pa.array(rec.perturbed[rows].ravel()),
-    })
+    return pa.table(
+        {
+            "step": pa.array(np.repeat(steps, n_v).astype(np.int32)),
+            "time_s": pa.array(np.repeat(steps * ring.step_s, n_v)),
+            "vehicle_id": dictionary(np.tile(ids, n_t)),
+            "kind": dictionary(np.where(is_rv, "rv", "hv")),
+            "controller": dictionary(controller),
+            "ring_pos_m": pa.array(np.mod(rec.travelled[rows], ring.length_m).ravel()),
+            "odometer_m": pa.array((rec.travelled[rows] - rec.travelled[0]).ravel()),
+            "speed_mps": pa.array(speed.ravel()),
+            "accel_mps2": pa.array(accel.ravel()),
+            "gap_m": pa.array(rec.gap[rows].ravel()),
+            "leader_id": dictionary(np.tile(ids[leader], n_t)),
+            "leader_speed_mps": pa.array(rec.leader_speed[rows].ravel()),
+            "fuel_mg_per_s": pa.array(rec.fuel_mg_per_s[rows].ravel()),
+            "perturbed": pa.array(rec.perturbed[rows].ravel()),
+        }
+    )
 
 
 def input_digests(cfg: Config, method: str, penetration: float) -> dict[str, str]:
     """SHA-256 of the files a rollout reads besides its parameters (the BC model; an RL method's policies and
     classifier), by path: a retrained model makes the rollouts made with the old one stale."""
-    from carl_lib.rl.evaluation import RL_METHODS, policy_files
-
     paths = [Path(cfg.perturbation.bc_model_path)] if cfg.perturbation.bc_model_path else []
-    if method in RL_METHODS:
-        paths += list(policy_files(cfg, method, penetration).values())
+    paths += list(get_method(method).files(cfg, penetration).values())
     return {str(p): file_digest(p) for p in paths if p.is_file()}
 
 
@@ -242,8 +255,16 @@ def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, 
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     result = rollout_metrics(cfg, rec)
-    result.update({"method": method, "penetration": penetration, "seed": seed, "parameters": cfg.to_dict(),
-                   "inputs": input_digests(cfg, method, penetration), "provenance": provenance()})
+    result.update(
+        {
+            "method": method,
+            "penetration": penetration,
+            "seed": seed,
+            "parameters": cfg.to_dict(),
+            "inputs": input_digests(cfg, method, penetration),
+            "provenance": provenance(),
+        }
+    )
     with tempfile.TemporaryDirectory(dir=out_dir.parent, prefix=f".{out_dir.name}.") as tmp:
         tmp_dir = Path(tmp) / "rollout"
         tmp_dir.mkdir()

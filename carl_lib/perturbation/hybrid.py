@@ -56,6 +56,10 @@ def with_hybrid_perturbations(cfg: Config, profile: str) -> tuple[Config, dict]:
         m = json.loads(model_path.read_text())
         used = _data_ranges(m) if _ranges_apply(rule, m) else {}
         updates.update(used)
-        note["perturbation_model"] = {"path": str(model_path), "source": m.get("source", "data"),
-                                     "ranges_used": bool(used), "used": used}
+        note["perturbation_model"] = {
+            "path": str(model_path),
+            "source": m.get("source", "data"),
+            "ranges_used": bool(used),
+            "used": used,
+        }
     return (cfg.replace(perturbation=updates) if updates else cfg), note

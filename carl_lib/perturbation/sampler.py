@@ -9,8 +9,8 @@ distribution on [tau_min, tau_max] whose mode is mapped linearly from the intens
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -69,7 +69,9 @@ def check_config(cfg: PerturbationConfig) -> None:
     if not 0 < cfg.tau_min_s < cfg.tau_max_s:
         raise PerturbationConfigError(f"need 0 < tau_min_s < tau_max_s, got {cfg.tau_min_s}, {cfg.tau_max_s}")
     if not 0 <= cfg.frequency_range[0] <= cfg.frequency_range[1]:
-        raise PerturbationConfigError(f"frequency_range must be [low, high] with 0 <= low <= high, got {cfg.frequency_range}")
+        raise PerturbationConfigError(
+            f"frequency_range must be [low, high] with 0 <= low <= high, got {cfg.frequency_range}"
+        )
     if cfg.end_step <= cfg.start_step:
         raise PerturbationConfigError(f"end_step {cfg.end_step} must exceed start_step {cfg.start_step}")
 
@@ -139,7 +141,9 @@ def sample_schedule(
     total = int(counts.sum())
     intensity = sample_intensity(rng, total, cfg)
     mode = duration_mode(intensity, cfg)
-    n_steps = np.maximum(1, np.rint(sample_duration(rng, mode, cfg) / step_s).astype(int)) if total else np.zeros(0, int)
+    n_steps = (
+        np.maximum(1, np.rint(sample_duration(rng, mode, cfg) / step_s).astype(int)) if total else np.zeros(0, int)
+    )
     if cfg.frequency_scope == "per_hv":
         vehicle = np.repeat(hv_index, counts)
         offset = rng.integers(0, n_window, size=total) if total else np.zeros(0, dtype=int)

@@ -8,13 +8,11 @@ evaluates it in numpy, fast enough to call every environment step.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from carl_lib.config import CongestionConfig
-from carl_lib.mlp_file import SavedMLP
-from carl_lib.torch_fit import FitResult, fit
+from carl_lib.models.mlp_file import SavedMLP
+from carl_lib.models.torch_fit import FitResult, fit
 
 
 def stratified_split(y: np.ndarray, fraction: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -48,8 +46,12 @@ class StageClassifier(SavedMLP):
 
 
 def layout_of(c: CongestionConfig) -> dict:
-    return {"zone_m": c.zone_m, "max_rows": c.max_rows, "speed_scale_mps": c.speed_scale_mps,
-            "offset_steps": c.offset_steps}
+    return {
+        "zone_m": c.zone_m,
+        "max_rows": c.max_rows,
+        "speed_scale_mps": c.speed_scale_mps,
+        "offset_steps": c.offset_steps,
+    }
 
 
 def train(
@@ -77,9 +79,21 @@ def train(
     model = torch.nn.Sequential(*layers)
     opt = torch.optim.Adam(model.parameters(), lr=c.learning_rate)
     loss_fn = torch.nn.CrossEntropyLoss()
-    fitted = fit(model, loss_fn, opt, Xt, yt, Xv, yv, epochs=c.epochs, batch_size=c.batch_size, seed=seed,
-                 desc="CSC epochs", progress=progress,
-                 val_metric=lambda logits, target: (logits.argmax(1) == target).float().mean())
+    fitted = fit(
+        model,
+        loss_fn,
+        opt,
+        Xt,
+        yt,
+        Xv,
+        yv,
+        epochs=c.epochs,
+        batch_size=c.batch_size,
+        seed=seed,
+        desc="CSC epochs",
+        progress=progress,
+        val_metric=lambda logits, target: (logits.argmax(1) == target).float().mean(),
+    )
     weights = [W.T for W in fitted.best_parameters[0::2]]
     biases = list(fitted.best_parameters[1::2])
     return StageClassifier(weights, biases, mean, std, layout_of(c)), fitted, val_idx

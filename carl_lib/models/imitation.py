@@ -10,12 +10,11 @@ callable with the perturbation hook's signature ``model(gap, speed, leader_speed
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from carl_lib.mlp_file import SavedMLP
-from carl_lib.torch_fit import fit
+from carl_lib.models.mlp_file import SavedMLP
+from carl_lib.models.torch_fit import fit
 
 HIDDEN = (32, 16, 8)
 INPUTS = ("space_headway_m", "ego_speed_mps", "leader_speed_mps")
@@ -54,9 +53,14 @@ def network(dropout: float = 0.1):
 
     a, b, c = HIDDEN
     return torch.nn.Sequential(
-        torch.nn.Linear(3, a), torch.nn.Tanh(), torch.nn.Dropout(dropout),
-        torch.nn.Linear(a, b), torch.nn.Tanh(), torch.nn.Dropout(dropout),
-        torch.nn.Linear(b, c), torch.nn.Tanh(),
+        torch.nn.Linear(3, a),
+        torch.nn.Tanh(),
+        torch.nn.Dropout(dropout),
+        torch.nn.Linear(a, b),
+        torch.nn.Tanh(),
+        torch.nn.Dropout(dropout),
+        torch.nn.Linear(b, c),
+        torch.nn.Tanh(),
         torch.nn.Linear(c, 1),
     )
 
@@ -69,8 +73,17 @@ def split(n: int, val_fraction: float, rng: np.random.Generator) -> tuple[np.nda
 
 
 def train_bc(
-    X: np.ndarray, y: np.ndarray, *, epochs: int, seed: int, lr: float = 1e-3, weight_decay: float = 1e-5,
-    batch_size: int = 128, val_fraction: float = 0.15, dropout: float = 0.1, progress: bool = True,
+    X: np.ndarray,
+    y: np.ndarray,
+    *,
+    epochs: int,
+    seed: int,
+    lr: float = 1e-3,
+    weight_decay: float = 1e-5,
+    batch_size: int = 128,
+    val_fraction: float = 0.15,
+    dropout: float = 0.1,
+    progress: bool = True,
 ) -> tuple[BCModel, BCLog]:
     """MSE training with Adam; keeps the weights of the epoch with the lowest validation loss."""
     import torch
@@ -85,11 +98,65 @@ def train_bc(
     model = network(dropout)
     opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=weight_decay)
     loss_fn = torch.nn.MSELoss()
-    fitted = fit(model, loss_fn, opt, Xt, yt, Xv, yv, epochs=epochs, batch_size=batch_size, seed=seed,
-                 desc="BC epochs", progress=progress)
+    fitted = fit(
+        model,
+        loss_fn,
+        opt,
+        Xt,
+        yt,
+        Xv,
+        yv,
+        epochs=epochs,
+        batch_size=batch_size,
+        seed=seed,
+        desc="BC epochs",
+        progress=progress,
+    )
     log = BCLog(fitted.train_loss, fitted.val_loss, fitted.best_epoch, float(y[val_idx].var()))
     best, best_loss = fitted.best_parameters, fitted.best_loss
     weights = [W.T for W in best[0::2]]
-    info = {"inputs": list(INPUTS), "hidden": list(HIDDEN), "val_mse": best_loss, "best_epoch": log.best_epoch + 1,
-            "target_variance": log.target_variance, "n_train": int(len(train_idx)), "n_val": int(len(val_idx))}
+    info = {
+        "inputs": list(INPUTS),
+        "hidden": list(HIDDEN),
+        "val_mse": best_loss,
+        "best_epoch": log.best_epoch + 1,
+        "target_variance": log.target_variance,
+        "n_train": int(len(train_idx)),
+        "n_val": int(len(val_idx)),
+    }
     return BCModel(weights, list(best[1::2]), mean, std, info), log
+
+
+def training_sets(samples, im) -> dict:
+    """The two training sets of notebook 03: every headway ("all") and close following only ("close", space
+    headway up to ``imitation.training_headway_m``, as the original's 10 m)."""
+    return {"all": samples, "close": samples[samples.space_headway_m <= im.training_headway_m]}
+
+
+def fit_models(samples, im, seed: int, progress: bool = True) -> tuple[dict, dict, dict]:
+    """Train one model per :func:`training_sets` set, each on a seeded random subset of at most
+    ``imitation.max_training_samples`` samples, targets clipped to +-``imitation.target_clip_mps2``.
+
+    Returns (models, training logs, the sets), each by set name.
+    """
+    rng = np.random.default_rng(seed)
+    sets = training_sets(samples, im)
+    models, logs = {}, {}
+    for name, data in sets.items():
+        if len(data) > im.max_training_samples:
+            data = data.iloc[np.sort(rng.choice(len(data), im.max_training_samples, replace=False))]
+        X = data[list(INPUTS)].to_numpy()
+        y = np.clip(data.accel_mps2.to_numpy(), -im.target_clip_mps2, im.target_clip_mps2)
+        models[name], logs[name] = train_bc(
+            X,
+            y,
+            epochs=im.epochs,
+            seed=seed,
+            lr=im.learning_rate,
+            weight_decay=im.weight_decay,
+            batch_size=im.batch_size,
+            val_fraction=im.val_fraction,
+            dropout=im.dropout,
+            progress=progress,
+        )
+    return models, logs, sets

@@ -27,22 +27,6 @@ STYLE = {
 }
 
 
-PUBLISHED_RESULTS = {"paper": "", "original": "original"}
-"""Profiles whose Table II and Fig. 4 are committed, and their folder under ``figures/``."""
-
-
-def results_dirs(profile: str) -> list[Path]:
-    """Where notebook 07 also exports: ``figures/`` for the paper profile, ``figures/original/`` for the original
-    code's; nowhere else for other profiles (smoke runs must not overwrite committed results)."""
-    from carl_lib.config import REPO_ROOT
-
-    if profile not in PUBLISHED_RESULTS:
-        return []
-    folder = REPO_ROOT / "figures" / PUBLISHED_RESULTS[profile]
-    folder.mkdir(parents=True, exist_ok=True)
-    return [folder]
-
-
 def use_style() -> None:
     """Apply the suite's matplotlib style."""
     matplotlib.rcParams.update(STYLE)
@@ -65,3 +49,8 @@ def save(fig, folder: Path, stem: str) -> list[Path]:
     fig.savefig(pdf, metadata={"CreationDate": None, "ModDate": None, "Producer": None, "Creator": None})
     fig.savefig(png, metadata={"Software": None})
     return [pdf, png]
+
+
+def save_all(fig, folders: list[Path], stem: str) -> list[Path]:
+    """:func:`save` into each of ``folders`` (e.g. :func:`carl_lib.products.figure_dirs`)."""
+    return [path for folder in folders for path in save(fig, folder, stem)]

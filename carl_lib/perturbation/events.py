@@ -61,9 +61,15 @@ def event_table(samples: pd.DataFrame, rule: EventRule) -> tuple[pd.DataFrame, p
         for seg in np.split(np.arange(len(t)), breaks):
             for first, last, sign in segment_events(a[seg], rule):
                 piece = a[seg][first : last + 1]
-                rows.append({"vehicle_id": vid, "sign": sign, "intensity_mps2": float(np.abs(piece).mean()),
-                             "peak_mps2": float(np.abs(piece).max()),
-                             "duration_s": (last - first + 1) * rule.step_s})
+                rows.append(
+                    {
+                        "vehicle_id": vid,
+                        "sign": sign,
+                        "intensity_mps2": float(np.abs(piece).mean()),
+                        "peak_mps2": float(np.abs(piece).max()),
+                        "duration_s": (last - first + 1) * rule.step_s,
+                    }
+                )
                 n_events += 1
         per_vehicle.append({"vehicle_id": vid, "following_s": len(t) * rule.step_s, "n_events": n_events})
     events = pd.DataFrame(rows, columns=["vehicle_id", "sign", "intensity_mps2", "peak_mps2", "duration_s"])
@@ -77,23 +83,36 @@ def frequency_per_6min(vehicles: pd.DataFrame, min_following_s: float = 60.0) ->
     return (v.n_events / v.following_s * 360.0).rename("per_6min")
 
 
-def perturbation_model(events: pd.DataFrame, frequency: pd.Series, quantiles: tuple[float, float]) -> dict:
-    """tau_min, tau_max and the frequency range from the observed quantiles, and the correlations."""
+def perturbation_model(
+    events: pd.DataFrame, frequency: pd.Series, quantiles: tuple[float, float], *, synthetic: bool
+) -> dict:
+    """tau_min, tau_max and the frequency range from the observed quantiles, and the correlations.
+
+    ``synthetic`` says whether the events come from the synthetic stand-in day: ring runs use the ranges of
+    stand-in data only when ``perturbation.data_ranges`` says "always" (:mod:`carl_lib.perturbation.hybrid`)."""
     lo, hi = quantiles
     per_vehicle = events.groupby("vehicle_id").intensity_mps2.mean()
     joined = pd.concat([per_vehicle, frequency], axis=1, join="inner")
     return {
-        "tau_min_s": float(events.duration_s.quantile(lo)), "tau_max_s": float(events.duration_s.quantile(hi)),
+        "tau_min_s": float(events.duration_s.quantile(lo)),
+        "tau_max_s": float(events.duration_s.quantile(hi)),
         "frequency_min_per_6min": float(frequency.quantile(lo)),
         "frequency_max_per_6min": float(frequency.quantile(hi)),
         "corr_intensity_duration": float(events.intensity_mps2.corr(events.duration_s, method="spearman")),
         "corr_intensity_frequency": float(joined.intensity_mps2.corr(joined.per_6min, method="spearman")),
-        "n_events": int(len(events)), "n_vehicles": int(len(frequency)),
+        "n_events": int(len(events)),
+        "n_vehicles": int(len(frequency)),
+        "source": "SYNTHETIC stand-in data" if synthetic else "I-24 MOTION data",
+        "synthetic": bool(synthetic),
     }
 
 
 def default_model(cfg: PerturbationConfig) -> dict:
     """The model ring runs use when no data were analysed: the profile's values (facts §3)."""
-    return {"tau_min_s": cfg.tau_min_s, "tau_max_s": cfg.tau_max_s,
-            "frequency_min_per_6min": float(cfg.frequency_range[0]),
-            "frequency_max_per_6min": float(cfg.frequency_range[1]), "source": "profile defaults (facts §3)"}
+    return {
+        "tau_min_s": cfg.tau_min_s,
+        "tau_max_s": cfg.tau_max_s,
+        "frequency_min_per_6min": float(cfg.frequency_range[0]),
+        "frequency_max_per_6min": float(cfg.frequency_range[1]),
+        "source": "profile defaults (facts §3)",
+    }

@@ -15,9 +15,8 @@ import numpy as np
 
 from carl_lib.config import Config
 from carl_lib.controllers import get_controller, idm, idm_noise
-from carl_lib.perturbations import BCModel, PerturbationSchedule
-from carl_lib.ring import Fleet, Neighbourhood
-
+from carl_lib.perturbation.sampler import BCModel, PerturbationSchedule
+from carl_lib.sim.ring import Fleet, Neighbourhood
 
 FAILSAFE_SCOPES = ("all", "hv", "none")
 
@@ -37,7 +36,8 @@ class FleetController:
     cfg : Config
         The profile.
     fleet : Fleet
-        Vehicle roles; ``fleet.method`` names the RV controller in the registry.
+        Vehicle roles; ``fleet.controller`` names the RV controller in the registry (None: the RV accelerations
+        are passed to :meth:`accelerations`, e.g. a policy's actions).
     rng : numpy.random.Generator
         Source of the IDM noise, drawn for all vehicles at every step, whatever the method.
     schedule : PerturbationSchedule, optional
@@ -62,8 +62,8 @@ class FleetController:
         self.bc_model = bc_model
         if cfg.failsafe.scope not in FAILSAFE_SCOPES:
             raise ValueError(f"failsafe.scope must be one of {FAILSAFE_SCOPES}, got {cfg.failsafe.scope!r}")
-        self.spec = get_controller(fleet.method)
-        self.params = self.spec.params(cfg)
+        self.spec = get_controller(fleet.controller) if fleet.controller else None
+        self.params = self.spec.params(cfg) if self.spec else None
         self.rv_index = np.flatnonzero(fleet.is_rv)
         self.memory = None
         self.rv_active = False
@@ -94,6 +94,8 @@ class FleetController:
 
         if len(self.rv_index) and step >= self.cfg.ring.warmup_steps:
             if rv_accel is None:
+                if self.spec is None:
+                    raise RuntimeError(f"method {self.fleet.method!r} has no controller: pass its RV accelerations")
                 if not self.rv_active:
                     self.memory = self.spec.init_memory(len(self.rv_index), self.params)
                     self.rv_active = True

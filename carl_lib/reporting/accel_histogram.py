@@ -24,7 +24,7 @@ def ring_idm_accelerations(cfg: Config, progress: bool = True) -> dict[float, np
     """Realised accelerations of 22 IDM vehicles with noise, no perturbations, per density (veh/km)."""
     from tqdm.auto import tqdm
 
-    from carl_lib.rollout import simulate
+    from carl_lib.evaluation.rollout import simulate
 
     c = cfg.i24
     lo, hi = c.idm_window_steps
@@ -32,8 +32,9 @@ def ring_idm_accelerations(cfg: Config, progress: bool = True) -> dict[float, np
     jobs = [(d, s) for d in c.idm_densities_veh_per_km for s in range(c.idm_seeds)]
     for density, seed in tqdm(jobs, desc="IDM rings", disable=not progress):
         length = cfg.ring.n_vehicles / density * 1000.0
-        run_cfg = cfg.replace(ring={"length_m": length}, rollout={"total_steps": hi, "window_start_step": lo,
-                                                                   "window_end_step": hi})
+        run_cfg = cfg.replace(
+            ring={"length_m": length}, rollout={"total_steps": hi, "window_start_step": lo, "window_end_step": hi}
+        )
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             rec = simulate(run_cfg, "idm", 0.0, seed, perturb=False, record_from=lo)

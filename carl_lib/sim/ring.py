@@ -25,6 +25,8 @@ class Fleet:
     ids: tuple[str, ...]
     is_rv: np.ndarray
     method: str
+    controller: str | None = None
+    """Registered controller that drives the RVs after warm-up; None: their accelerations are passed in (policies)."""
 
     @property
     def n_rv(self) -> int:
@@ -38,7 +40,7 @@ def rv_count(n_vehicles: int, penetration: float) -> int:
     return int(np.floor(n_vehicles * penetration + 0.5))
 
 
-def make_fleet(n_vehicles: int, penetration: float, method: str) -> Fleet:
+def make_fleet(n_vehicles: int, penetration: float, method: str, controller: str | None = None) -> Fleet:
     """HVs first, then the RVs as one consecutive platoon at the end (the original's order).
 
     The platoon's front RV (index N-1) follows HV 0; with one RV it is the only RV.
@@ -49,7 +51,7 @@ def make_fleet(n_vehicles: int, penetration: float, method: str) -> Fleet:
     is_rv = np.zeros(n_vehicles, dtype=bool)
     is_rv[n_vehicles - n_rv :] = True
     ids = tuple(f"rv_{i}" if rv else f"hv_{i}" for i, rv in enumerate(is_rv))
-    return Fleet(ids=ids, is_rv=is_rv, method=method)
+    return Fleet(ids=ids, is_rv=is_rv, method=method, controller=controller)
 
 
 def check_ring(ring: RingConfig) -> None:
@@ -98,10 +100,13 @@ class Neighbourhood:
     """The follower's gap to this vehicle (m)."""
     follower_speed: np.ndarray
 
-    def subset(self, index: np.ndarray) -> "Neighbourhood":
+    def subset(self, index: np.ndarray) -> Neighbourhood:
         return Neighbourhood(
-            self.speed[index], self.gap[index], self.leader_speed[index],
-            self.follower_gap[index], self.follower_speed[index],
+            self.speed[index],
+            self.gap[index],
+            self.leader_speed[index],
+            self.follower_gap[index],
+            self.follower_speed[index],
         )
 
 

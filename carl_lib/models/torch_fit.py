@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -19,8 +19,22 @@ class FitResult:
     """Parameters (float64, torch layout) of the epoch with the lowest validation loss."""
 
 
-def fit(model, loss_fn, opt, Xt, yt, Xv, yv, *, epochs: int, batch_size: int, seed: int, desc: str,
-        progress: bool = True, val_metric: Callable | None = None) -> FitResult:
+def fit(
+    model,
+    loss_fn,
+    opt,
+    Xt,
+    yt,
+    Xv,
+    yv,
+    *,
+    epochs: int,
+    batch_size: int,
+    seed: int,
+    desc: str,
+    progress: bool = True,
+    val_metric: Callable | None = None,
+) -> FitResult:
     """Shuffled minibatches (seeded), a validation pass per epoch, and the best epoch's parameters kept."""
     import torch
     from tqdm.auto import tqdm

@@ -23,8 +23,13 @@ def load_mlp(path: Path, meta_key: str, made_by: str):
     """(weights, biases, mean, std, meta) of a saved MLP; a missing file names ``made_by``."""
     with np.load(require(Path(path), made_by)) as data:
         n = sum(1 for k in data.files if k.startswith("W"))
-        return ([data[f"W{i}"] for i in range(n)], [data[f"b{i}"] for i in range(n)], data["mean"], data["std"],
-                json.loads(str(data[meta_key])))
+        return (
+            [data[f"W{i}"] for i in range(n)],
+            [data[f"b{i}"] for i in range(n)],
+            data["mean"],
+            data["std"],
+            json.loads(str(data[meta_key])),
+        )
 
 
 class SavedMLP:

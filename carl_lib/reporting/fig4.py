@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 
 from carl_lib.config import Config
 
@@ -15,13 +16,19 @@ def fig4_config(cfg: Config) -> Config:
     return cfg.replace(
         ring={"warmup_steps": f.warmup_steps},
         perturbation={"start_step": f.perturbation_start_step, "end_step": f.perturbation_end_step},
-        rollout={"total_steps": f.total_steps, "window_start_step": f.perturbation_start_step,
-                 "window_end_step": f.perturbation_end_step, "n_seeds": f.n_seeds, "trajectory": "none"},
+        rollout={
+            "total_steps": f.total_steps,
+            "window_start_step": f.perturbation_start_step,
+            "window_end_step": f.perturbation_end_step,
+            "n_seeds": f.n_seeds,
+            "trajectory": "none",
+        },
     )
 
 
-def stabilisation_step(steps: np.ndarray, spread: np.ndarray, after_step: int, threshold: float,
-                       hold_steps: int) -> int | None:
+def stabilisation_step(
+    steps: np.ndarray, spread: np.ndarray, after_step: int, threshold: float, hold_steps: int
+) -> int | None:
     """First step after ``after_step`` from which the speed spread across vehicles stays below ``threshold`` for
     ``hold_steps``; None if it never does."""
     steps, spread = np.asarray(steps), np.asarray(spread)
@@ -49,3 +56,17 @@ def summarise_run(result: dict, cfg: Config) -> dict:
         "speed_perturbed_mps": float(mean[perturbed].mean()),
         "std_perturbed_mps": float(mean[perturbed].std()),
     }
+
+
+def aggregate(results: list[dict], cfg: Config, methods=METHODS) -> tuple[dict[str, dict], pd.DataFrame]:
+    """Fig. 4 from the long rollouts' ``metrics.json``: per method the time axis (s) and the mean and std across
+    rollouts of the ring's mean speed, and a table of the per-run stabilisation numbers averaged over runs."""
+    curves, rows = {}, []
+    for method in methods:
+        runs = [r for r in results if r["method"] == method]
+        t = np.array(runs[0]["speed_series"]["step"]) * cfg.ring.step_s
+        speeds = np.array([r["speed_series"]["mean_mps"] for r in runs])
+        curves[method] = {"t_s": t, "mean_mps": speeds.mean(axis=0), "std_mps": speeds.std(axis=0)}
+        per_run = pd.DataFrame([summarise_run(r, cfg) for r in runs])
+        rows.append({"method": method, **per_run.mean().to_dict()})
+    return curves, pd.DataFrame(rows).set_index("method")

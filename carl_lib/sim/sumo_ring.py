@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from carl_lib.config import RingConfig
-from carl_lib.ring import Fleet, RingState, initial_positions, next_speed
+from carl_lib.sim.ring import Fleet, RingState, initial_positions, next_speed
 
 EDGES = ("bottom", "right", "top", "left")
 EMISSION_CLASS = "HBEFA3/PC_G_EU4"
 """Set explicitly: SUMO 1.28 defaults to HBEFA4, the paper used HBEFA3 Euro 4 petrol cars."""
 
-_live_libsumo: "SumoRing | None" = None
+_live_libsumo: SumoRing | None = None
 
 
 class SimulatorBusyError(RuntimeError):
@@ -57,9 +57,26 @@ def write_network(ring: RingConfig, folder: Path) -> Path:
     (folder / "ring.edg.xml").write_text(f"<edges>\n{''.join(edges)}</edges>\n")
     net = folder / "ring.net.xml"
     subprocess.run(
-        [sumo_binary("netconvert"), "-n", str(folder / "ring.nod.xml"), "-e", str(folder / "ring.edg.xml"),
-         "-o", str(net), "--precision", "6", "--no-internal-links", "true", "--no-turnarounds", "true", "--no-warnings", "true"],
-        check=True, capture_output=True, text=True,
+        [
+            sumo_binary("netconvert"),
+            "-n",
+            str(folder / "ring.nod.xml"),
+            "-e",
+            str(folder / "ring.edg.xml"),
+            "-o",
+            str(net),
+            "--precision",
+            "6",
+            "--no-internal-links",
+            "true",
+            "--no-turnarounds",
+            "true",
+            "--no-warnings",
+            "true",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
     )
     return net
 
@@ -67,9 +84,23 @@ def write_network(ring: RingConfig, folder: Path) -> Path:
 def sumo_command(net: Path, ring: RingConfig, binary: str = "sumo") -> list[str]:
     """SUMO's options: Euler steps of step_s, no teleports, collisions detected but only counted."""
     return [
-        sumo_binary(binary), "-n", str(net), "--step-length", repr(ring.step_s), "--no-step-log", "true",
-        "--time-to-teleport", "-1", "--collision.action", "warn", "--collision.check-junctions", "true",
-        "--no-warnings", "true", "--seed", "0",
+        sumo_binary(binary),
+        "-n",
+        str(net),
+        "--step-length",
+        repr(ring.step_s),
+        "--no-step-log",
+        "true",
+        "--time-to-teleport",
+        "-1",
+        "--collision.action",
+        "warn",
+        "--collision.check-junctions",
+        "true",
+        "--no-warnings",
+        "true",
+        "--seed",
+        "0",
     ]
 
 
@@ -113,7 +144,7 @@ class SumoRing:
         self.sumo_collisions = 0
 
     # -- life cycle ---------------------------------------------------------------------------------------------
-    def __enter__(self) -> "SumoRing":
+    def __enter__(self) -> SumoRing:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -155,8 +186,10 @@ class SumoRing:
         sim, ring = self._sim, self.ring
         sim.vehicletype.copy("DEFAULT_VEHTYPE", "car")
         for setter, value in (
-            (sim.vehicletype.setLength, ring.vehicle_length_m), (sim.vehicletype.setMinGap, 0.0),
-            (sim.vehicletype.setMaxSpeed, ring.speed_limit_mps), (sim.vehicletype.setSpeedFactor, 1.0),
+            (sim.vehicletype.setLength, ring.vehicle_length_m),
+            (sim.vehicletype.setMinGap, 0.0),
+            (sim.vehicletype.setMaxSpeed, ring.speed_limit_mps),
+            (sim.vehicletype.setSpeedFactor, 1.0),
             (sim.vehicletype.setSpeedDeviation, 0.0),
         ):
             setter("car", value)
@@ -167,8 +200,14 @@ class SumoRing:
         quarter = ring.length_m / 4.0
         for vid, x in zip(self.fleet.ids, self.x0):
             edge = min(int(x // quarter), 3)
-            sim.vehicle.add(vid, f"from_{EDGES[edge]}", "car", depart="now", departPos=repr(float(x - edge * quarter)),
-                            departSpeed=repr(float(ring.initial_speed_mps)))
+            sim.vehicle.add(
+                vid,
+                f"from_{EDGES[edge]}",
+                "car",
+                depart="now",
+                departPos=repr(float(x - edge * quarter)),
+                departSpeed=repr(float(ring.initial_speed_mps)),
+            )
             sim.vehicle.setSpeedMode(vid, 0)
         sim.simulationStep()
         if sim.vehicle.getIDCount() != ring.n_vehicles:

@@ -13,12 +13,21 @@ import yaml
 
 from carl_lib.artifacts import write_text_atomic
 from carl_lib.config import PARAMS_DIR
-from carl_lib.metrics import summarise
+from carl_lib.evaluation.metrics import summarise
 
 METRICS = ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph")
 LABELS = {"ttc_s": "TTC", "drac_mps2": "DRAC", "fuel_economy_mpg": "FE", "throughput_vph": "Throughput"}
-METHOD_NAMES = {"idm": "IDM*", "fs": "FS", "piws": "PIwS", "bcm": "BCM", "lacc": "LACC", "wu": "Wu", "ours": "Ours",
-                "ours_safety": "Ours (safety RV)", "ours_efficiency": "Ours (efficiency RV)"}
+METHOD_NAMES = {
+    "idm": "IDM*",
+    "fs": "FS",
+    "piws": "PIwS",
+    "bcm": "BCM",
+    "lacc": "LACC",
+    "wu": "Wu",
+    "ours": "Ours",
+    "ours_safety": "Ours (safety RV)",
+    "ours_efficiency": "Ours (efficiency RV)",
+}
 ORDER = list(METHOD_NAMES)
 SAFETY_METRICS = ("ttc_s", "drac_mps2")
 
@@ -59,8 +68,12 @@ def merge_ours(table: pd.DataFrame) -> pd.DataFrame:
         for metric in SAFETY_METRICS:
             for suffix in ("_mean", "_std", "_n_finite"):
                 row[metric + suffix] = safety.loc[pen, metric + suffix]
-        row.update(method="ours", penetration=pen, n_rollouts=int(min(safety.loc[pen, "n_rollouts"], row["n_rollouts"])),
-                   collisions=int(safety.loc[pen, "collisions"] + row["collisions"]))
+        row.update(
+            method="ours",
+            penetration=pen,
+            n_rollouts=int(min(safety.loc[pen, "n_rollouts"], row["n_rollouts"])),
+            collisions=int(safety.loc[pen, "collisions"] + row["collisions"]),
+        )
         rows.append(row)
     out = pd.concat([table, pd.DataFrame(rows)], ignore_index=True) if rows else table.copy()
     out["_order"] = out.method.map({m: i for i, m in enumerate(ORDER)}).fillna(len(ORDER))
@@ -90,7 +103,10 @@ def display_table(table: pd.DataFrame) -> pd.DataFrame:
     """The paper's layout: RV%, RV type, then "mean ± std (paper X, +d %)" per metric."""
     rows = []
     for _, r in table.iterrows():
-        row = {"RV%": "0" if r.method == "idm" else f"{round(r.penetration * 100)}", "RV type": METHOD_NAMES.get(r.method, r.method)}
+        row = {
+            "RV%": "0" if r.method == "idm" else f"{round(r.penetration * 100)}",
+            "RV type": METHOD_NAMES.get(r.method, r.method),
+        }
         for metric in METRICS:
             text = _cell(r[f"{metric}_mean"], r[f"{metric}_std"], metric)
             paper = r.get(f"{metric}_paper", np.nan)
@@ -112,9 +128,13 @@ def to_markdown(frame: pd.DataFrame) -> str:
 
 def to_latex(table: pd.DataFrame) -> str:
     """booktabs LaTeX of mean ± std in the paper's layout (no paper columns)."""
-    lines = [r"\begin{tabular}{llcccc}", r"\toprule",
-             r"RV\% & RV type & TTC (s) $\uparrow$ & DRAC (m/s$^2$) $\downarrow$ & FE (mpg) $\uparrow$ & "
-             r"Throughput (veh/h) $\uparrow$ \\", r"\midrule"]
+    lines = [
+        r"\begin{tabular}{llcccc}",
+        r"\toprule",
+        r"RV\% & RV type & TTC (s) $\uparrow$ & DRAC (m/s$^2$) $\downarrow$ & FE (mpg) $\uparrow$ & "
+        r"Throughput (veh/h) $\uparrow$ \\",
+        r"\midrule",
+    ]
     for _, r in table.iterrows():
         cells = [_cell(r[f"{m}_mean"], r[f"{m}_std"], m).replace("±", r"$\pm$") for m in METRICS]
         pct = "0" if r.method == "idm" else f"{round(r.penetration * 100)}"

@@ -27,17 +27,25 @@ def rv_headways(tasks, rollout_dir: Path, window: tuple[int, int]) -> pd.DataFra
         path = task.folder(rollout_dir) / "trajectory.parquet"
         if task.penetration == 0 or not path.is_file():
             continue
-        t = pq.read_table(path, columns=["step", "kind", "gap_m", "speed_mps"],
-                          filters=[("kind", "=", "rv"), ("step", ">=", window[0]), ("step", "<", window[1])])
+        t = pq.read_table(
+            path,
+            columns=["step", "kind", "gap_m", "speed_mps"],
+            filters=[("kind", "=", "rv"), ("step", ">=", window[0]), ("step", "<", window[1])],
+        )
         gap, speed = t["gap_m"].to_numpy(), t["speed_mps"].to_numpy()
         moving = speed > 0.5
         gaps, headways = pooled.setdefault((task.method, task.penetration), ([], []))
         gaps.append(gap)
         headways.append(gap[moving] / speed[moving])
-    rows = {key: {"median_gap_m": float(np.median(np.concatenate(gaps))),
-                  "median_time_headway_s": float(np.median(np.concatenate(headways))) if sum(map(len, headways))
-                  else float("nan")}
-            for key, (gaps, headways) in pooled.items()}
+    rows = {
+        key: {
+            "median_gap_m": float(np.median(np.concatenate(gaps))),
+            "median_time_headway_s": float(np.median(np.concatenate(headways)))
+            if sum(map(len, headways))
+            else float("nan"),
+        }
+        for key, (gaps, headways) in pooled.items()
+    }
     columns = ["median_gap_m", "median_time_headway_s"]
     if not rows:
         return pd.DataFrame(columns=columns)
@@ -60,9 +68,11 @@ def driving_flags(mean_speed: pd.Series, headways: pd.DataFrame, idm_speed: floa
             flags.setdefault(key, []).append(f"ring nearly stands still ({v:.2f} m/s)")
     for key, row in headways.iterrows():
         if row.median_gap_m > zone_m:
-            flags.setdefault(key, []).append(f"RVs hang back beyond the {zone_m:g} m sensing zone "
-                                             f"(median gap {row.median_gap_m:.0f} m)")
+            flags.setdefault(key, []).append(
+                f"RVs hang back beyond the {zone_m:g} m sensing zone (median gap {row.median_gap_m:.0f} m)"
+            )
         if row.median_time_headway_s < SHORT_TIME_HEADWAY_S:
-            flags.setdefault(key, []).append(f"RVs platoon bumper to bumper (median time headway "
-                                             f"{row.median_time_headway_s:.2f} s)")
+            flags.setdefault(key, []).append(
+                f"RVs platoon bumper to bumper (median time headway {row.median_time_headway_s:.2f} s)"
+            )
     return flags

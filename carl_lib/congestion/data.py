@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from carl_lib.config import Config
-from carl_lib.congestion import NO_VEHICLE, zone_features
-from carl_lib.control import FleetController
-from carl_lib.ring import make_fleet, neighbourhood
+from carl_lib.congestion.zones import NO_VEHICLE, zone_features
+from carl_lib.sim.control import FleetController
+from carl_lib.sim.ring import make_fleet, neighbourhood
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,7 @@ class Run:
 
 def collect_run(cfg: Config, length_m: float, seed: int) -> Run:
     """Simulate one data-collection run in SUMO and return its zone inputs and labels."""
-    from carl_lib.sumo_ring import SumoRing
+    from carl_lib.sim.sumo_ring import SumoRing
 
     c = cfg.congestion
     run_cfg = cfg.replace(ring={"length_m": length_m})
@@ -138,6 +138,10 @@ def balance(pairs: Pairs, cfg: Config, rng: np.random.Generator) -> tuple[np.nda
     idx = np.concatenate(chosen)
     X = np.concatenate([kept.X[idx], synthetic_no_vehicle(rng, synthetic, cfg)])
     y = np.concatenate([kept.future[idx], np.full(synthetic, NO_VEHICLE)])
-    info = {"per_cell": per_cell, "synthetic_no_vehicle": synthetic, "dropped_no_vehicle_transitions": int((~keep).sum()),
-            "counts_before": table.tolist()}
+    info = {
+        "per_cell": per_cell,
+        "synthetic_no_vehicle": synthetic,
+        "dropped_no_vehicle_transitions": int((~keep).sum()),
+        "counts_before": table.tolist(),
+    }
     return X, y, info

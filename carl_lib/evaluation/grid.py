@@ -11,13 +11,14 @@ from __future__ import annotations
 import json
 import multiprocessing
 import time
+from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
 
 from carl_lib.config import Config
-from carl_lib.controllers import get_controller
+from carl_lib.evaluation.methods import get_method, registering_modules
+from carl_lib.products import pct
 
 
 @dataclass(frozen=True)
@@ -27,11 +28,11 @@ class Task:
     seed: int
 
     def folder(self, out: Path) -> Path:
-        return Path(out) / self.method / f"p{round(self.penetration * 100):02d}" / f"seed_{self.seed}"
+        return Path(out) / self.method / pct(self.penetration) / f"seed_{self.seed}"
 
 
 def parse_seeds(text: str) -> list[int]:
-    """"0-9" -> 0..9, "3" -> [3], "0,2,5-6" -> [0, 2, 5, 6]; an empty range is an error."""
+    """ "0-9" -> 0..9, "3" -> [3], "0,2,5-6" -> [0, 2, 5, 6]; an empty range is an error."""
     seeds: list[int] = []
     for part in str(text).split(","):
         part = part.strip()
@@ -57,7 +58,7 @@ def grid_tasks(methods: Iterable[str], penetrations: Iterable[float], seeds: Ite
     seeds, penetrations = list(seeds), list(penetrations)
     tasks = []
     for method in methods:
-        get_controller(method)
+        get_method(method)
         for p in [0.0] if method == "idm" else penetrations:
             if not 0.0 <= p <= 1.0:
                 raise ValueError(f"penetration must lie in [0, 1], got {p}")
@@ -67,7 +68,7 @@ def grid_tasks(methods: Iterable[str], penetrations: Iterable[float], seeds: Ite
 
 def is_done(task: Task, out: Path, parameters: dict | None = None, inputs: dict | None = None) -> bool:
     """The rollout exists and, when ``parameters`` (as metrics.json stores them) and ``inputs``
-    (:func:`~carl_lib.rollout.input_digests`) are given, was made with them; else it is redone."""
+    (:func:`~carl_lib.evaluation.rollout.input_digests`) are given, was made with them; else it is redone."""
     path = task.folder(out) / "metrics.json"
     if not path.is_file():
         return False
@@ -77,12 +78,15 @@ def is_done(task: Task, out: Path, parameters: dict | None = None, inputs: dict 
     return made.get("parameters") == parameters and made.get("inputs") == inputs
 
 
-def _run_task(cfg_dict: dict, task: Task, out: str) -> tuple[Task, float]:
+def _run_task(cfg_dict: dict, task: Task, out: str, modules: list[str]) -> tuple[Task, float]:
+    import importlib
     import warnings
 
     from carl_lib.config import from_dict
-    from carl_lib.rollout import run_rollout
+    from carl_lib.evaluation.rollout import run_rollout
 
+    for module in modules:  # register the methods the parent process had registered (e.g. carl_lib.rl's)
+        importlib.import_module(module)
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
     start = time.perf_counter()
     run_rollout(from_dict(cfg_dict), task.method, task.penetration, task.seed, task.folder(Path(out)))
@@ -106,7 +110,7 @@ def run_grid(cfg: Config, tasks: list[Task], out: Path, workers: int | None = No
     Returns timing: wall seconds, rollouts run and skipped, simulated steps per second of wall time.
     """
     check_writable(out)
-    from carl_lib.rollout import input_digests
+    from carl_lib.evaluation.rollout import input_digests
 
     params = json.loads(json.dumps(cfg.to_dict()))  # as metrics.json stores them
     inputs = {key: input_digests(cfg, *key) for key in {(t.method, t.penetration) for t in tasks}}
@@ -120,7 +124,8 @@ def run_grid(cfg: Config, tasks: list[Task], out: Path, workers: int | None = No
         bar = tqdm(total=len(todo), desc="rollouts", disable=not progress)
         ctx = multiprocessing.get_context("spawn")  # a fresh process per worker: one libsumo each, no forked state
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = [pool.submit(_run_task, cfg.to_dict(), t, str(out)) for t in todo]
+            modules = registering_modules({t.method for t in todo})
+            futures = [pool.submit(_run_task, cfg.to_dict(), t, str(out), modules) for t in todo]
             for fut in as_completed(futures):
                 _, seconds = fut.result()
                 durations.append(seconds)
@@ -128,9 +133,14 @@ def run_grid(cfg: Config, tasks: list[Task], out: Path, workers: int | None = No
         bar.close()
     wall = time.perf_counter() - start
     steps = len(todo) * (cfg.rollout.total_steps + 1)
-    return {"wall_s": wall, "rollouts_run": len(todo), "rollouts_skipped": len(tasks) - len(todo),
-            "workers": workers, "steps_per_s": steps / wall if todo else float("nan"),
-            "rollout_mean_s": sum(durations) / len(durations) if durations else float("nan")}
+    return {
+        "wall_s": wall,
+        "rollouts_run": len(todo),
+        "rollouts_skipped": len(tasks) - len(todo),
+        "workers": workers,
+        "steps_per_s": steps / wall if todo else float("nan"),
+        "rollout_mean_s": sum(durations) / len(durations) if durations else float("nan"),
+    }
 
 
 def load_metrics(tasks: list[Task], out: Path) -> list[dict]:

@@ -2,7 +2,7 @@
 
 It integrates exactly as SUMO does with the suite's settings (Euler: v' = clip(v + a dt, 0, v_max), then
 x' = x + v' dt; exact lap length; leaders by ring order; the same collision rule, a negative gap) and is driven
-by the same :class:`~carl_lib.control.FleetController` and controller functions. With B = 1 and the same seed it
+by the same :class:`~carl_lib.sim.control.FleetController` and controller functions. With B = 1 and the same seed it
 reproduces a SUMO run to round-off; it has no emission model, so fuel is NaN. All reported evaluation runs in
 SUMO.
 
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from carl_lib.config import RingConfig
-from carl_lib.ring import Fleet, Neighbourhood, RingState, initial_positions, neighbourhood, next_speed
+from carl_lib.sim.ring import Fleet, Neighbourhood, RingState, initial_positions, neighbourhood, next_speed
 
 
 def stack_fleets(fleet: Fleet, n_rings: int) -> Fleet:
@@ -25,7 +25,7 @@ def stack_fleets(fleet: Fleet, n_rings: int) -> Fleet:
 
 
 class TwinRing:
-    """B rings of ``ring.n_vehicles`` each, with the same interface as :class:`~carl_lib.sumo_ring.SumoRing`.
+    """B rings of ``ring.n_vehicles`` each, with the same interface as :class:`~carl_lib.sim.sumo_ring.SumoRing`.
 
     States are flat arrays of B x N entries; :meth:`neighbourhood` computes gaps within each ring.
     """
@@ -36,7 +36,7 @@ class TwinRing:
         self.n_rings = n_rings
         self.state: RingState | None = None
 
-    def __enter__(self) -> "TwinRing":
+    def __enter__(self) -> TwinRing:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -48,7 +48,9 @@ class TwinRing:
     def reset(self) -> RingState:
         n = self.n_rings * self.ring.n_vehicles
         self.state = RingState(
-            step=0, travelled=np.tile(self.x0, self.n_rings), speed=np.full(n, self.ring.initial_speed_mps),
+            step=0,
+            travelled=np.tile(self.x0, self.n_rings),
+            speed=np.full(n, self.ring.initial_speed_mps),
             fuel_mg_per_s=np.full(n, np.nan),
         )
         return self.state
@@ -57,8 +59,12 @@ class TwinRing:
         if self.state is None:
             raise RuntimeError("call reset() before step()")
         v_next = next_speed(self.state.speed, accel, self.ring)
-        self.state = RingState(step=self.state.step + 1, travelled=self.state.travelled + v_next * self.ring.step_s,
-                               speed=v_next, fuel_mg_per_s=self.state.fuel_mg_per_s)
+        self.state = RingState(
+            step=self.state.step + 1,
+            travelled=self.state.travelled + v_next * self.ring.step_s,
+            speed=v_next,
+            fuel_mg_per_s=self.state.fuel_mg_per_s,
+        )
         return self.state
 
     def neighbourhood(self, state: RingState) -> Neighbourhood:

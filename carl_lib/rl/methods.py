@@ -1,0 +1,86 @@
+"""The RL methods of the rollout engine: trained policies driving RVs in evaluation rollouts (in SUMO).
+
+Methods: ``wu`` (Wu et al.'s policy of that penetration on every RV), ``ours_safety`` and ``ours_efficiency``
+(the leader of that kind at the platoon's front; above 5 %, the follower policy trained behind it on the others).
+Table II's "Ours" row takes TTC and DRAC from ``ours_safety`` and fuel economy and throughput from
+``ours_efficiency``, as the paper's table does. Importing :mod:`carl_lib.rl` registers them in
+:mod:`carl_lib.evaluation.methods`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from carl_lib import products
+from carl_lib.artifacts import require
+from carl_lib.config import Config
+from carl_lib.congestion.classifier import StageClassifier
+from carl_lib.evaluation.methods import METHODS, MethodSpec, register
+from carl_lib.rl import settings as S
+from carl_lib.rl.policies import load_policy, policy_files
+from carl_lib.sim.ring import RingState, rv_count
+
+
+class WuDriver:
+    """Wu et al.'s policy of the penetration on every RV."""
+
+    def __init__(self, cfg: Config, penetration: float) -> None:
+        self.cfg = cfg
+        self.columns = S.agent_columns("wu", cfg.ring.n_vehicles, rv_count(cfg.ring.n_vehicles, penetration))
+        self.policy = load_policy(policy_files(cfg, "wu", penetration)["policy"])
+
+    def __call__(self, state: RingState) -> np.ndarray:
+        x, v = state.travelled[None, :], state.speed[None, :]
+        return self.policy(S.wu_observation(x, v, self.columns, self.cfg)[0])
+
+
+class CarlDriver:
+    """A CARL leader of ``kind`` ("safety" or "efficiency") at the platoon's front, its followers behind it."""
+
+    def __init__(self, cfg: Config, kind: str, penetration: float) -> None:
+        files = policy_files(cfg, kind, penetration)
+        self.cfg = cfg
+        self.n_rv = rv_count(cfg.ring.n_vehicles, penetration)
+        self.classifier = StageClassifier.load(require(files["classifier"], f"notebook {products.CLASSIFIER}"))
+        self.leader = load_policy(files["leader"])
+        self.followers = load_policy(files["followers"]) if "followers" in files else None
+
+    def __call__(self, state: RingState) -> np.ndarray:
+        x, v = state.travelled[None, :], state.speed[None, :]
+        stage = S.leader_stage(x, v, self.classifier, self.cfg)
+        accel = np.zeros(self.n_rv)
+        accel[-1] = self.leader(S.leader_observation(x, v, stage, self.cfg))[0]
+        if self.followers is not None:
+            accel[:-1] = self.followers(S.follower_observation(x, v, self.n_rv, self.cfg)[0])
+        return accel
+
+
+def _safety(cfg: Config, penetration: float) -> CarlDriver:
+    return CarlDriver(cfg, "safety", penetration)
+
+
+def _efficiency(cfg: Config, penetration: float) -> CarlDriver:
+    return CarlDriver(cfg, "efficiency", penetration)
+
+
+RL_METHODS = {
+    "wu": MethodSpec(
+        "Wu et al.'s RL policy", driver=WuDriver, family="rl", input_files=lambda cfg, p: policy_files(cfg, "wu", p)
+    ),
+    "ours_safety": MethodSpec(
+        "CARL safety RV: leader and followers",
+        driver=_safety,
+        family="rl",
+        input_files=lambda cfg, p: policy_files(cfg, "safety", p),
+    ),
+    "ours_efficiency": MethodSpec(
+        "CARL efficiency RV: leader and followers",
+        driver=_efficiency,
+        family="rl",
+        input_files=lambda cfg, p: policy_files(cfg, "efficiency", p),
+    ),
+}
+
+for _name, _spec in RL_METHODS.items():
+    if _name not in METHODS:  # importing twice (e.g. a reload) must not fail
+        register(_name, _spec, module=__name__)

@@ -1,0 +1,89 @@
+"""Trained policies: their names, their files, and loading one as a function from observations to actions.
+
+Every policy is named after its role (``safety_leader``, ``efficiency_leader``, ``safety_follower_p20``, ...,
+``wu_p05``, ...). Training (:mod:`carl_lib.rl.training`), the SUMO environments (:mod:`carl_lib.rl.envs`) and the
+RL methods of the rollout engine (:mod:`carl_lib.rl.methods`) all load and name policies through this module.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from carl_lib import products
+from carl_lib.artifacts import provenance, require, write_json
+from carl_lib.config import Config
+from carl_lib.products import PRETRAINED_DIR, pct
+from carl_lib.sim.ring import rv_count
+
+Policy = Callable[[np.ndarray], np.ndarray]
+"""Observations (n, obs_dim) -> accelerations (n,): a frozen policy, e.g. the leader in front of followers."""
+
+
+def frozen(model) -> Policy:
+    """A trained SB3 model as a deterministic policy function (observations -> accelerations)."""
+    return lambda obs: model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)[0].reshape(-1)
+
+
+def load_policy(path: Path) -> Policy:
+    """A saved SB3 policy (zip) as a deterministic policy function."""
+    from stable_baselines3 import PPO
+
+    return frozen(PPO.load(require(Path(path), f"notebook {products.TRAINING}"), device="cpu"))
+
+
+def wu_name(penetration: float) -> str:
+    return f"wu_{pct(penetration)}"
+
+
+def leader_name(kind: str) -> str:
+    return f"{kind}_leader"
+
+
+def follower_name(kind: str, penetration: float) -> str:
+    return f"{kind}_follower_{pct(penetration)}"
+
+
+def policy_files(cfg: Config, method_kind: str, penetration: float) -> dict[str, Path]:
+    """The files of the CARL policies of ``method_kind`` ("wu", "safety" or "efficiency") at ``penetration``, by
+    role, from where the profile points (``rl.policy_dir``, ``rl.classifier_path``; empty: the pretrained ones)."""
+    policy_dir = Path(cfg.rl.policy_dir or PRETRAINED_DIR)
+    if method_kind == "wu":
+        return {"policy": policy_dir / f"{wu_name(penetration)}.zip"}
+    files = {
+        "classifier": Path(cfg.rl.classifier_path or PRETRAINED_DIR / "classifier.npz"),
+        "leader": policy_dir / f"{leader_name(method_kind)}.zip",
+    }
+    if rv_count(cfg.ring.n_vehicles, penetration) > 1:
+        files["followers"] = policy_dir / f"{follower_name(method_kind, penetration)}.zip"
+    return files
+
+
+def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
+    """``cfg`` pointing at notebook 06's policies and notebook 05's classifier of ``profile`` when they exist,
+    else at the pretrained ones shipped in ``carl_lib/pretrained``."""
+    policies = products.path(profile, "policies")
+    classifier = products.path(profile, "classifier")
+    use_policies = policies if policies.is_dir() and any(policies.glob("*.zip")) else PRETRAINED_DIR
+    use_classifier = classifier if classifier.is_file() else PRETRAINED_DIR / "classifier.npz"
+    note = {
+        "policies": str(use_policies),
+        "classifier": str(use_classifier),
+        "pretrained": use_policies == PRETRAINED_DIR,
+    }
+    return cfg.replace(rl={"policy_dir": str(use_policies), "classifier_path": str(use_classifier)}), note
+
+
+def publish_pretrained(
+    names: list[str], policy_dir: Path, classifier_path: Path, records: dict, profile: str, out: Path = PRETRAINED_DIR
+) -> Path:
+    """Copy trained policies and the classifier to ``out`` (``carl_lib/pretrained``) with ``provenance.json``, so
+    that notebook 07 runs without retraining; returns the provenance file."""
+    out.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        shutil.copy(Path(policy_dir) / f"{name}.zip", out / f"{name}.zip")
+    shutil.copy(classifier_path, out / "classifier.npz")
+    return write_json(out / "provenance.json", {"profile": profile, "policies": records, **provenance()})

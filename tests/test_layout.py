@@ -1,0 +1,98 @@
+"""The library's layout: no import cycle (imports inside functions included), and the layers import downwards."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+LIB = Path(__file__).resolve().parents[1] / "carl_lib"
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(LIB.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = {module_name(p): p for p in LIB.rglob("*.py")}
+
+
+def imports_of(path: Path) -> set[str]:
+    """Every carl_lib module a file imports, at the top or inside functions."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [
+                f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in MODULES else node.module for a in node.names
+            ]
+        else:
+            continue
+        found.update(n for n in names if n.split(".")[0] == "carl_lib")
+    return found
+
+
+GRAPH = {name: imports_of(path) & set(MODULES) for name, path in MODULES.items()}
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module, or a module importing itself."""
+    index, low, stack, on_stack, out = {}, {}, [], set(), []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1 or v in graph[v]:
+                out.append(sorted(component))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_cycle_finder_finds_a_cycle():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_no_import_cycle():
+    assert cycles(GRAPH) == []
+
+
+@pytest.mark.parametrize(
+    "lower",
+    [
+        "carl_lib.sim",
+        "carl_lib.controllers",
+        "carl_lib.evaluation",
+        "carl_lib.congestion",
+        "carl_lib.perturbation",
+        "carl_lib.models",
+    ],
+)
+def test_lower_layers_never_import_rl(lower):
+    offenders = {
+        m: sorted(i for i in deps if i.startswith(("carl_lib.rl", "carl_lib.authors")))
+        for m, deps in GRAPH.items()
+        if m.startswith(lower)
+    }
+    assert {m: d for m, d in offenders.items() if d} == {}
+
+
+def test_config_imports_nothing_of_the_library():
+    assert GRAPH["carl_lib.config"] == set()
