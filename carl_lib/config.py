@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 import yaml
 
@@ -74,7 +74,7 @@ class RVConfig:
 class FailsafeConfig:
     """A safe-speed cap on the commanded speed, standing in for SUMO's speed mode 25 of the original runs."""
 
-    scope: str = "all"
+    scope: Literal["all", "hv", "none"] = "all"
     """Vehicles whose next speed is capped: "all", "hv" (human vehicles only) or "none"."""
     decel_mps2: float = 4.5
     """Braking the cap assumes for the vehicle and its leader (the original vType's decel)."""
@@ -148,7 +148,7 @@ class LACCParams:
 class PerturbationConfig:
     """Acceleration perturbations of the human vehicles (CARL's hybrid model)."""
 
-    frequency_scope: str = "per_hv"
+    frequency_scope: Literal["per_hv", "shared_total"] = "per_hv"
     """"per_hv": each HV draws its own count per period; "shared_total": one count for all HVs (original)."""
     frequency_range: tuple[int, int] = (10, 30)
     """Inclusive range of the uniformly drawn count per frequency period."""
@@ -162,14 +162,14 @@ class PerturbationConfig:
     """At or below this gap a perturbed HV takes the behavioural-cloning model's acceleration."""
     bc_model_path: str = ""
     """The behavioural-cloning model (notebook 03); empty: none, the sampled intensity applies at every gap."""
-    data_ranges: str = "real_only"
+    data_ranges: Literal["real_only", "always", "never"] = "real_only"
     """Whether ring runs take tau and frequency ranges from notebook 04: "real_only" (only when derived from real
     I-24 MOTION data, not the synthetic stand-in), "always" or "never"."""
     tau_min_s: float = 0.1
     """Shortest perturbation duration."""
     tau_max_s: float = 2.5
     """Longest perturbation duration."""
-    duration_mode_trend: str = "negative"
+    duration_mode_trend: Literal["negative", "positive"] = "negative"
     """"negative": stronger perturbations have shorter modal durations (paper); "positive": the original."""
     start_step: int = 8000
     """First step of the perturbation window."""
@@ -179,11 +179,11 @@ class PerturbationConfig:
 
 @dataclass(frozen=True)
 class ImitationConfig:
-    """The behavioural-cloning model (notebook 03) and the perturbation statistics (notebook 04)."""
+    """The behavioural-cloning model (notebook 03)."""
 
     training_headway_m: float = 10.0
     """The deployed model trains on samples with space headway up to this (the original: 10 m)."""
-    deployed: str = "close"
+    deployed: Literal["close", "all"] = "close"
     """Which model the ring uses: "close" (headway <= training_headway_m) or "all" headways."""
     target_clip_mps2: float = 10.0
     """Training targets are clipped to +-this (facts §6)."""
@@ -195,11 +195,18 @@ class ImitationConfig:
     val_fraction: float = 0.15
     max_training_samples: int = 200000
     """A seeded random subset of at most this many samples trains each model."""
-    event_threshold_mps2: float = 0.5
+
+
+@dataclass(frozen=True)
+class EventsConfig:
+    """Acceleration events of the car-following samples, and the perturbation statistics taken from them
+    (notebook 04)."""
+
+    threshold_mps2: float = 0.5
     """Acceleration events: |a| at least this."""
-    event_merge_gap_s: float = 0.2
+    merge_gap_s: float = 0.2
     """Same-sign events this close are one event."""
-    event_min_following_s: float = 60.0
+    min_following_s: float = 60.0
     """Vehicles followed for less than this do not enter the frequency statistics."""
     quantiles: tuple[float, float] = (0.05, 0.95)
     """tau_min, tau_max and the frequency range are these quantiles of the observed values."""
@@ -217,7 +224,7 @@ class RLConfig:
     """Observed relative positions (centre to centre) are divided by this."""
     follower_speed_norm_mps: float = 10.0
     """Followers' relative speeds are divided by this."""
-    efficiency_speed: str = "own"
+    efficiency_speed: Literal["own", "mean"] = "own"
     """Speed term of the efficiency reward: "own" RV speed (paper) or "mean" of all vehicles (original)."""
     efficiency_speed_weight: float = 0.75
     efficiency_accel_weight: float = 2.0
@@ -237,14 +244,14 @@ class RLConfig:
     lambda7: float = 10.0
     follower_abs_relative_speed: bool = False
     """The original used -4 |dv| where the paper writes lambda5 dv."""
-    reward_accel: str = "action"
+    reward_accel: Literal["action", "applied"] = "action"
     """The a_t of the rewards: "action" (the agent's acceleration, clipped to the bound) or "applied" (after the
     safe-speed cap and the stop at v = 0, which an agent can lean on: full throttle behind its leader costs nothing)."""
     wu_speed_weight: float = 0.2
     wu_accel_weight: float = 4.0
     n_rings: int = 8
     """Rings of the twin VecEnv stepped together (with the libsumo backend: SUMO processes)."""
-    backend: str = "twin"
+    backend: Literal["twin", "libsumo"] = "twin"
     """Training backend: "twin" (NumPy, every setting) or "libsumo" (SUMO rings in SubprocVecEnv)."""
     learning_rate: float = 5e-5
     gamma: float = 0.999
@@ -271,6 +278,8 @@ class RLConfig:
     """Trained policies for evaluation; empty: notebook 06's artifacts, else the pretrained ones shipped."""
     classifier_path: str = ""
     """The congestion classifier for evaluation; empty: notebook 05's artifact."""
+    evaluation_actions: Literal["mean", "sample"] = "mean"
+    """Evaluation actions of the authors' policies: the Gaussian's mean, or a draw from it (RLlib 0.8 sampled)."""
 
 
 @dataclass(frozen=True)
@@ -291,7 +300,7 @@ class RolloutConfig:
     """RV shares of the fleet; rounded to whole vehicles."""
     workers: int = 2
     """Parallel worker processes of the grid (one SUMO each)."""
-    trajectory: str = "full"
+    trajectory: Literal["full", "window", "none"] = "full"
     """What trajectory.parquet holds: "full" (every step), "window" (the metric window) or "none"."""
 
 
@@ -316,7 +325,7 @@ class MetricsConfig:
 
     drac_gap_factor: float = 1.0
     """DRAC = v_rel^2 / (factor * gap): 1 as the original code, 2 as the textbook."""
-    baseline_safety_scope: str = "all"
+    baseline_safety_scope: Literal["all", "first"] = "all"
     """Vehicles of the 100 % HV baseline's TTC and DRAC: "all" (paper) or "first" (original)."""
     petrol_density_g_per_l: float = 737.0
     """Converts SUMO's fuel mass (mg/s) to volume."""
@@ -373,7 +382,7 @@ class I24Config:
 
     day_file: str = ""
     """Path of a real day file; empty: generate the synthetic stand-in."""
-    mode: str = "corrected"
+    mode: Literal["corrected", "carl_compat"] = "corrected"
     """"corrected" (physics: leader ahead, speeds along travel) or "carl_compat" (the original notebook)."""
     speed_limit_mps: float = 31.29
     """70 mph."""
@@ -397,11 +406,29 @@ class I24Config:
     synthetic_minutes: float = 10.0
     """Length of the synthetic stand-in day."""
     synthetic_seed: int = 0
-    idm_densities_veh_per_km: tuple[float, ...] = (70.0, 90.0, 110.0, 130.0, 150.0)
-    """Fig. 1 bottom: IDM rings of 22 vehicles at these densities."""
-    idm_window_steps: tuple[int, int] = (800, 1600)
+
+
+@dataclass(frozen=True)
+class AuthorsConfig:
+    """The original authors' trained models in our ring (methods ``wu_authors``, ``ours_authors_*``)."""
+
+    models_dir: str = ""
+    """Their converted models; empty: the copies shipped in ``carl_lib/pretrained/authors``."""
+    zone_m: float = 50.0
+    """Zone of their classifier's input and of the leader's "zone holds only the RV" test."""
+    wu_gap_norm_m: float = 260.0
+    """Divisor of Wu's observed distance (260 at test; their training used 270)."""
+
+
+@dataclass(frozen=True)
+class HistogramConfig:
+    """Fig. 1 bottom: accelerations of IDM rings beside the real (or stand-in) ones (notebook 02)."""
+
+    densities_veh_per_km: tuple[float, ...] = (70.0, 90.0, 110.0, 130.0, 150.0)
+    """IDM rings of 22 vehicles at these densities."""
+    window_steps: tuple[int, int] = (800, 1600)
     """Steps whose accelerations enter the IDM histogram (80-160 s, as the original)."""
-    idm_seeds: int = 2
+    seeds: int = 2
     """Rings per density."""
 
 
@@ -423,8 +450,11 @@ class Config:
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     congestion: CongestionConfig = field(default_factory=CongestionConfig)
     i24: I24Config = field(default_factory=I24Config)
+    histogram: HistogramConfig = field(default_factory=HistogramConfig)
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
+    events: EventsConfig = field(default_factory=EventsConfig)
     rl: RLConfig = field(default_factory=RLConfig)
+    authors: AuthorsConfig = field(default_factory=AuthorsConfig)
     fig4: Fig4Config = field(default_factory=Fig4Config)
 
     def to_dict(self) -> dict[str, Any]:
@@ -458,6 +488,7 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
     if not isinstance(values, dict):
         raise ConfigError(f"{where} must be a mapping of keys to values, got {values!r}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
+    hints = get_type_hints(cls)
     unknown = sorted(set(values) - set(fields))
     if unknown:
         raise ConfigError(f"unknown key(s) {unknown} in {where}; valid keys: {sorted(fields)}")
@@ -465,7 +496,12 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
     for name, value in values.items():
         f = fields[name]
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        if dataclasses.is_dataclass(default):
+        if get_origin(hints[name]) is Literal:
+            allowed = get_args(hints[name])
+            if value not in allowed:
+                raise ConfigError(f"{where}.{name} must be one of {list(allowed)}, got {value!r}")
+            kwargs[name] = value
+        elif dataclasses.is_dataclass(default):
             kwargs[name] = _build(type(default), value, f"{where}.{name}")
         elif isinstance(default, tuple):
             if not isinstance(value, (list, tuple)):

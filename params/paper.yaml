@@ -113,9 +113,6 @@ config:
     chunk_points: 2000000
     synthetic_minutes: 20.0
     synthetic_seed: 0
-    idm_densities_veh_per_km: [70.0, 90.0, 110.0, 130.0, 150.0]   # paper Fig. 1: [70, 150] veh/km
-    idm_window_steps: [800, 1600]   # facts §7: IDM accelerations for 80 <= t <= 160 s
-    idm_seeds: 4
   imitation:                   # paper §Perturbations via imitation learning and sampling; facts §6
     training_headway_m: 10.0   # facts §6: the original kept headway <= 10 m
     deployed: close            # close | all
@@ -127,10 +124,15 @@ config:
     dropout: 0.1               # facts §6
     val_fraction: 0.15         # facts §6
     max_training_samples: 200000
-    event_threshold_mps2: 0.5  # ours: the paper does not define its acceleration events
-    event_merge_gap_s: 0.2
-    event_min_following_s: 60.0
+  events:                      # notebook 04: acceleration events of the samples
+    threshold_mps2: 0.5        # ours: the paper does not define its acceleration events
+    merge_gap_s: 0.2
+    min_following_s: 60.0
     quantiles: [0.05, 0.95]    # ours: "minimum and maximum observed", made robust to single outliers
+  histogram:                   # notebook 02: Fig. 1 bottom
+    densities_veh_per_km: [70.0, 90.0, 110.0, 130.0, 150.0]   # paper Fig. 1: [70, 150] veh/km
+    window_steps: [800, 1600]  # facts §7: IDM accelerations for 80 <= t <= 160 s
+    seeds: 4
   rl:                          # paper §RL-based Robot Vehicles, Table I; facts §2.6-2.8
     horizon_steps: 4500        # paper Table I
     speed_norm_mps: 15.0       # facts §2.7

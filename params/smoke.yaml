@@ -22,11 +22,13 @@ config:
     tsne_per_class: 40
   i24:
     synthetic_minutes: 1.0     # paper profile: 20
-    idm_seeds: 1
+  histogram:
+    seeds: 1                   # paper: 4
   imitation:
     epochs: 5                  # paper: 400
     max_training_samples: 20000
-    event_min_following_s: 10.0  # the smoke day is one minute long (paper: 60)
+  events:
+    min_following_s: 10.0      # the smoke day is one minute long (paper: 60)
   rl:
     horizon_steps: 300         # paper: 4500
     n_rings: 2

@@ -1,7 +1,7 @@
 """RV methods by name: what drives a rollout's RVs after warm-up.
 
 A method is either a registered controller (every entry of :mod:`carl_lib.controllers`: IDM, FollowerStopper, PIwS,
-BCM, LACC and any added there is a method of the same name) or a *driver factory*: ``factory(cfg, penetration)``
+BCM, LACC and any added there is a method of the same name) or a *driver factory*: ``factory(cfg, penetration, rng)``
 returns a callable from the ring state to one acceleration per RV (trained policies; see :mod:`carl_lib.rl.methods`,
 which registers the RL methods when :mod:`carl_lib.rl` is imported). The rollout engine and the grid look methods up
 here and never import the RL package; the grid's worker processes import the modules that registered the methods
@@ -31,8 +31,9 @@ class MethodSpec:
     description: str
     controller: str | None = None
     """Name of the registered controller that drives the RVs; None when ``driver`` does."""
-    driver: Callable[[Config, float], RVDriver] | None = None
-    """``driver(cfg, penetration)`` -> the per-step driver of one rollout (e.g. trained policies)."""
+    driver: Callable[[Config, float, np.random.Generator], RVDriver] | None = None
+    """``driver(cfg, penetration, rng)`` -> the per-step driver of one rollout (e.g. trained policies); ``rng`` is
+    the rollout's own generator for anything it draws (sampled actions)."""
     input_files: Callable[[Config, float], dict[str, Path]] | None = None
     """Files the method reads, by role: their digests make rollouts made with older files stale."""
     family: str = "classic"

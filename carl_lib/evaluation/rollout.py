@@ -17,7 +17,7 @@ from carl_lib.artifacts import file_digest, provenance, publish_dir, write_json
 from carl_lib.config import Config
 from carl_lib.evaluation import metrics as m
 from carl_lib.evaluation.methods import get_method
-from carl_lib.perturbation.sampler import BCModel, PerturbationSchedule, sample_schedule
+from carl_lib.perturbation.sampler import CloseHeadwayModel, PerturbationSchedule, sample_schedule
 from carl_lib.sim.control import FleetController
 from carl_lib.sim.ring import Fleet, make_fleet, neighbourhood
 from carl_lib.sim.sumo_ring import SumoRing
@@ -69,10 +69,11 @@ def check_rollout(cfg: Config, perturb: bool = True) -> None:
         raise RolloutConfigError(f"rollout.trajectory must be one of {TRAJECTORY_SCOPES}, got {r.trajectory!r}")
 
 
-def rollout_rngs(cfg: Config, seed: int) -> tuple[np.random.Generator, np.random.Generator]:
-    """Independent generators for the IDM noise and for the perturbation schedule of rollout ``seed``."""
-    noise, schedule = np.random.SeedSequence([cfg.seed, seed]).spawn(2)
-    return np.random.default_rng(noise), np.random.default_rng(schedule)
+def rollout_rngs(cfg: Config, seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
+    """Independent generators for the IDM noise, the perturbation schedule and the RV driver (e.g. sampled policy
+    actions) of rollout ``seed``. Spawned children do not depend on how many are spawned, so adding one leaves the
+    others' streams unchanged."""
+    return tuple(np.random.default_rng(s) for s in np.random.SeedSequence([cfg.seed, seed]).spawn(3))
 
 
 def simulate(
@@ -80,7 +81,7 @@ def simulate(
     method: str,
     penetration: float,
     seed: int,
-    bc_model: BCModel | None = None,
+    bc_model: CloseHeadwayModel | None = None,
     perturb: bool = True,
     record_from: int = 0,
     backend: str = "libsumo",
@@ -94,14 +95,14 @@ def simulate(
         bc_model = BCModel.load(Path(cfg.perturbation.bc_model_path))
     ring = cfg.ring
     fleet = make_fleet(ring.n_vehicles, penetration, method, spec.controller)
-    noise_rng, schedule_rng = rollout_rngs(cfg, seed)
+    noise_rng, schedule_rng, driver_rng = rollout_rngs(cfg, seed)
     schedule = (
         sample_schedule(cfg.perturbation, np.flatnonzero(~fleet.is_rv), ring.n_vehicles, ring.step_s, schedule_rng)
         if perturb
         else None
     )
     controller = FleetController(cfg, fleet, noise_rng, schedule, bc_model)
-    driver = spec.driver(cfg, penetration) if spec.driver else None
+    driver = spec.driver(cfg, penetration, driver_rng) if spec.driver else None
     total = cfg.rollout.total_steps
     n_rows = total + 1 - record_from
     shape = (n_rows, ring.n_vehicles)
@@ -278,7 +279,7 @@ def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, 
 
 
 def run_rollout(
-    cfg: Config, method: str, penetration: float, seed: int, out_dir: Path, bc_model: BCModel | None = None
+    cfg: Config, method: str, penetration: float, seed: int, out_dir: Path, bc_model: CloseHeadwayModel | None = None
 ) -> dict:
     """Simulate and write one rollout; returns its metrics."""
     record_from = cfg.rollout.window_start_step if cfg.rollout.trajectory != "full" else 0

@@ -16,7 +16,7 @@ import numpy as np
 
 from carl_lib.config import PerturbationConfig
 
-BCModel = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+CloseHeadwayModel = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """Acceleration of a perturbed HV at close headway from (gap, own speed, leader speed) arrays."""
 
 SCOPES = ("per_hv", "shared_total")

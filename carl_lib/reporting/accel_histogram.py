@@ -26,10 +26,10 @@ def ring_idm_accelerations(cfg: Config, progress: bool = True) -> dict[float, np
 
     from carl_lib.evaluation.rollout import simulate
 
-    c = cfg.i24
-    lo, hi = c.idm_window_steps
+    c = cfg.histogram
+    lo, hi = c.window_steps
     out = {}
-    jobs = [(d, s) for d in c.idm_densities_veh_per_km for s in range(c.idm_seeds)]
+    jobs = [(d, s) for d in c.densities_veh_per_km for s in range(c.seeds)]
     for density, seed in tqdm(jobs, desc="IDM rings", disable=not progress):
         length = cfg.ring.n_vehicles / density * 1000.0
         run_cfg = cfg.replace(

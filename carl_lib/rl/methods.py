@@ -24,7 +24,7 @@ from carl_lib.sim.ring import RingState, rv_count
 class WuDriver:
     """Wu et al.'s policy of the penetration on every RV."""
 
-    def __init__(self, cfg: Config, penetration: float) -> None:
+    def __init__(self, cfg: Config, penetration: float, rng: np.random.Generator | None = None) -> None:
         self.cfg = cfg
         self.columns = S.agent_columns("wu", cfg.ring.n_vehicles, rv_count(cfg.ring.n_vehicles, penetration))
         self.policy = load_policy(policy_files(cfg, "wu", penetration)["policy"])
@@ -55,11 +55,11 @@ class CarlDriver:
         return accel
 
 
-def _safety(cfg: Config, penetration: float) -> CarlDriver:
+def _safety(cfg: Config, penetration: float, rng: np.random.Generator) -> CarlDriver:
     return CarlDriver(cfg, "safety", penetration)
 
 
-def _efficiency(cfg: Config, penetration: float) -> CarlDriver:
+def _efficiency(cfg: Config, penetration: float, rng: np.random.Generator) -> CarlDriver:
     return CarlDriver(cfg, "efficiency", penetration)
 
 

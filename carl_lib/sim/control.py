@@ -15,7 +15,7 @@ import numpy as np
 
 from carl_lib.config import Config
 from carl_lib.controllers import get_controller, idm, idm_noise
-from carl_lib.perturbation.sampler import BCModel, PerturbationSchedule
+from carl_lib.perturbation.sampler import CloseHeadwayModel, PerturbationSchedule
 from carl_lib.sim.ring import Fleet, Neighbourhood
 
 FAILSAFE_SCOPES = ("all", "hv", "none")
@@ -53,7 +53,7 @@ class FleetController:
         fleet: Fleet,
         rng: np.random.Generator,
         schedule: PerturbationSchedule | None = None,
-        bc_model: BCModel | None = None,
+        bc_model: CloseHeadwayModel | None = None,
     ) -> None:
         self.cfg = cfg
         self.fleet = fleet

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from carl_lib.config import RingConfig
-from carl_lib.sim.ring import Fleet, Neighbourhood, RingState, initial_positions, neighbourhood, next_speed
+from carl_lib.sim.ring import Fleet, RingState, initial_positions, next_speed
 
 
 def stack_fleets(fleet: Fleet, n_rings: int) -> Fleet:
@@ -66,6 +66,3 @@ class TwinRing:
             fuel_mg_per_s=self.state.fuel_mg_per_s,
         )
         return self.state
-
-    def neighbourhood(self, state: RingState) -> Neighbourhood:
-        return neighbourhood(state, self.ring, self.n_rings)
