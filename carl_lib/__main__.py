@@ -1,4 +1,4 @@
-"""Command line: ``python -m carl_lib {run,rollout,bench} ...``."""
+"""Command line: ``python -m carl_lib {run,rollout,synth-i24,filter,import-authors,bench} ...``."""
 
 from __future__ import annotations
 
@@ -64,6 +64,18 @@ def _filter(args: argparse.Namespace) -> int:
     return 0
 
 
+def _import_authors(args: argparse.Namespace) -> int:
+    from carl_lib.authors.convert import convert_all
+    from carl_lib.authors.drivers import AUTHORS_DIR
+
+    out = Path(args.out) if args.out else AUTHORS_DIR
+    provenance = convert_all(Path(args.source), out)
+    for name, record in sorted(provenance["files"].items()):
+        print(f"{name:>34}: {record.get('network', '')} {record.get('timesteps_total', '')}".rstrip())
+    print(f"the authors' models (commit {provenance['source_commit'][:7]}, MIT licence) -> {out}")
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from carl_lib.bench import main as bench_main
 
@@ -102,6 +114,11 @@ def main(argv: list[str] | None = None) -> int:
     fi.add_argument("--profile", default="paper")
     fi.set_defaults(func=_filter)
 
+    ia = sub.add_parser("import-authors", help="convert the original authors' trained models to the suite's files")
+    ia.add_argument("source", help="a copy of shared/data/carl_original (checkpoints, torch files, LICENSE)")
+    ia.add_argument("--out", help="output folder; default: carl_lib/pretrained/authors")
+    ia.set_defaults(func=_import_authors)
+
     be = sub.add_parser("bench", help="speed benchmarks (ratios measured in one run)")
     be.add_argument("--steps", type=int, default=3000)
     be.add_argument("--profile", default="paper")
@@ -113,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
     try:
         return args.func(args)
-    except (ValueError, KeyError, FileNotFoundError, PermissionError, RuntimeError) as err:
+    except (ValueError, KeyError, OSError, RuntimeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
 

@@ -68,7 +68,8 @@ config:
     window_start_step: 8000    # metric window, 6 min
     window_end_step: 11600
     n_seeds: 10                # paper Table II caption ("10 random rollouts")
-    methods: [idm, fs, piws, bcm, lacc, wu, ours_safety, ours_efficiency]
+    methods: [idm, fs, piws, bcm, lacc, wu, ours_safety, ours_efficiency, wu_authors, ours_authors_safety,
+              ours_authors_efficiency]  # *_authors: the original authors' own trained policies
     penetrations: [0.05, 0.2, 0.4, 0.6]   # paper §Experiments
     workers: 2
     trajectory: full           # full | window | none: what trajectory.parquet holds
@@ -177,6 +178,11 @@ config:
     workers: 2                 # policies trained at once (2 cores)
     policy_dir: ""
     classifier_path: ""
+    evaluation_actions: mean   # mean | sample: the authors' policies' actions (RLlib 0.8 sampled; facts §2)
+  authors:                     # the original authors' trained models (carl_lib/pretrained/authors, MIT licence)
+    models_dir: ""             # empty: the converted copies shipped with the suite
+    zone_m: 50.0               # facts §5: their classifier was trained on Z = 50 m inputs
+    wu_gap_norm_m: 260.0       # facts §2.6: Wu's distance divisor at test (270 in training)
   fig4:                         # paper Fig. 4 and §Experiments; facts §9 ("Long term velocity plot")
     warmup_steps: 4000         # paper: 400 s of IDM warm-up
     total_steps: 36000

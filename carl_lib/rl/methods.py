@@ -3,7 +3,9 @@
 Methods: ``wu`` (Wu et al.'s policy of that penetration on every RV), ``ours_safety`` and ``ours_efficiency``
 (the leader of that kind at the platoon's front; above 5 %, the follower policy trained behind it on the others).
 Table II's "Ours" row takes TTC and DRAC from ``ours_safety`` and fuel economy and throughput from
-``ours_efficiency``, as the paper's table does. Importing :mod:`carl_lib.rl` registers them in
+``ours_efficiency``, as the paper's table does. ``wu_authors``, ``ours_authors_safety`` and
+``ours_authors_efficiency`` are the same methods driven by the original authors' own trained policies
+(:mod:`carl_lib.authors.drivers`). Importing :mod:`carl_lib.rl` registers them in
 :mod:`carl_lib.evaluation.methods`.
 """
 
@@ -13,6 +15,7 @@ import numpy as np
 
 from carl_lib import products
 from carl_lib.artifacts import require
+from carl_lib.authors import drivers as authors
 from carl_lib.config import Config
 from carl_lib.congestion.classifier import StageClassifier
 from carl_lib.evaluation.methods import METHODS, MethodSpec, register
@@ -78,6 +81,24 @@ RL_METHODS = {
         driver=_efficiency,
         family="rl",
         input_files=lambda cfg, p: policy_files(cfg, "efficiency", p),
+    ),
+    "wu_authors": MethodSpec(
+        "the authors' Wu et al. policy",
+        driver=authors.wu,
+        family="rl",
+        input_files=lambda cfg, p: authors.policy_files(cfg, "wu", p),
+    ),
+    "ours_authors_safety": MethodSpec(
+        "the authors' CARL safety leader and followers",
+        driver=authors.safety,
+        family="rl",
+        input_files=lambda cfg, p: authors.policy_files(cfg, "safety", p),
+    ),
+    "ours_authors_efficiency": MethodSpec(
+        "the authors' CARL efficiency leader and followers",
+        driver=authors.efficiency,
+        family="rl",
+        input_files=lambda cfg, p: authors.policy_files(cfg, "efficiency", p),
     ),
 }
 

@@ -1,0 +1,144 @@
+"""The authors' trained policies driving RVs in our ring, in their own observation conventions.
+
+Methods (registered by :mod:`carl_lib.rl.methods`): ``wu_authors`` (their Wu et al. policy of the penetration on
+every RV), ``ours_authors_safety`` and ``ours_authors_efficiency`` (their leader of that kind at the platoon's
+front and, above 5 %, their follower policy trained behind it). The leader sees their own classifier on its own
+input layout (absolute speeds / 10, zone ``authors.zone_m``); followers see the platoon in the original's
+lexicographic id order. Actions are the Gaussian's mean or a draw from it (``rl.evaluation_actions``), clipped to
+[-1, 1] as RLlib did; the fleet then clips to the profile's ``rv.accel_bound_mps2``.
+
+Not reproduced: the original's test-time "free-flow hold" of the efficiency leader and its followers, and Wu's
+dispersed RV placement above 5 % (here the RVs form one platoon, as for every method of this suite).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from carl_lib.authors import observations as O
+from carl_lib.authors.networks import AuthorsPolicy
+from carl_lib.config import Config
+from carl_lib.congestion.classifier import StageClassifier
+from carl_lib.products import PRETRAINED_DIR, pct
+from carl_lib.sim.ring import RingState, rv_count
+
+AUTHORS_DIR = PRETRAINED_DIR / "authors"
+"""The converted copies of the authors' models (``python -m carl_lib import-authors`` makes them)."""
+
+PENETRATIONS = (0.05, 0.2, 0.4, 0.6)
+"""The penetrations the authors trained policies for."""
+
+
+class AuthorsPolicyMissing(FileNotFoundError):
+    """No converted authors' policy for a method and penetration."""
+
+
+class AuthorsClassifier(StageClassifier):
+    """Their congestion classifier (ReLU MLP, argmax of the logits), as converted: its record is under ``meta``."""
+
+    meta_key = "meta"
+    made_by = "python -m carl_lib import-authors"
+
+
+def models_dir(cfg: Config) -> Path:
+    return Path(cfg.authors.models_dir or AUTHORS_DIR)
+
+
+def _tag(cfg: Config, penetration: float) -> str:
+    n = cfg.ring.n_vehicles
+    for p in PENETRATIONS:
+        if rv_count(n, p) == rv_count(n, penetration):
+            return pct(p)
+    raise AuthorsPolicyMissing(
+        f"no authors' policy for {rv_count(n, penetration)} RVs of {n}: they trained for penetrations "
+        f"{list(PENETRATIONS)} ({[rv_count(n, p) for p in PENETRATIONS]} RVs)"
+    )
+
+
+def policy_files(cfg: Config, kind: str, penetration: float) -> dict[str, Path]:
+    """The converted files of the authors' ``kind`` ("wu", "safety" or "efficiency") at ``penetration``."""
+    folder = models_dir(cfg)
+    tag = _tag(cfg, penetration)
+    if kind == "wu":
+        return {"policy": folder / f"wu_{tag}.npz"}
+    files = {"classifier": folder / "classifier.npz", "leader": folder / f"ours_{kind}_leader.npz"}
+    if rv_count(cfg.ring.n_vehicles, penetration) > 1:
+        files["followers"] = folder / f"ours_{kind}_followers_{tag}.npz"
+    return files
+
+
+def _load(path: Path) -> AuthorsPolicy:
+    if not path.is_file():
+        raise AuthorsPolicyMissing(f"{path} is missing: run python -m carl_lib import-authors <copy of carl_original>")
+    return AuthorsPolicy.load(path)
+
+
+class AuthorsWuDriver:
+    """The authors' Wu et al. policy on every RV: [v / 15, dv / 15, distance / 260]."""
+
+    def __init__(self, cfg: Config, penetration: float, rng: np.random.Generator) -> None:
+        n = cfg.ring.n_vehicles
+        self.cfg, self.rng = cfg, rng
+        self.columns = np.arange(n - rv_count(n, penetration), n)
+        self.policy = _load(policy_files(cfg, "wu", penetration)["policy"])
+        # the one-RV env observed the front-to-front distance, the multi-agent one the bumper gap (facts §2.6)
+        single = self.policy.meta.get("obs_layout") == "wu_single"
+        self.vehicle_length = 0.0 if single else cfg.ring.vehicle_length_m
+
+    def __call__(self, state: RingState) -> np.ndarray:
+        x, v = state.travelled[None, :], state.speed[None, :]
+        obs = O.wu_observation(
+            x,
+            v,
+            self.columns,
+            self.cfg.ring.length_m,
+            self.cfg.authors.wu_gap_norm_m,
+            vehicle_length_m=self.vehicle_length,
+        )[0]
+        return self.policy.act(obs, self.cfg.rl.evaluation_actions, self.rng)
+
+
+class AuthorsCarlDriver:
+    """The authors' CARL leader of ``kind`` with their classifier, and their followers behind it."""
+
+    def __init__(self, cfg: Config, kind: str, penetration: float, rng: np.random.Generator) -> None:
+        files = policy_files(cfg, kind, penetration)
+        self.cfg, self.rng = cfg, rng
+        self.n_rv = rv_count(cfg.ring.n_vehicles, penetration)
+        if not files["classifier"].is_file():
+            raise AuthorsPolicyMissing(f"{files['classifier']} is missing: run python -m carl_lib import-authors")
+        self.classifier = AuthorsClassifier.load(files["classifier"])
+        self.leader = _load(files["leader"])
+        self.followers = _load(files["followers"]) if "followers" in files else None
+        self.stages: list[int] = []
+        """The classifier's stage at every call, for diagnostics."""
+
+    def stage(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        a = self.cfg.authors
+        return self.classifier.predict(O.zone_matrix(x, v, x.shape[1] - 1, self.cfg.ring.length_m, a.zone_m))
+
+    def __call__(self, state: RingState) -> np.ndarray:
+        x, v = state.travelled[None, :], state.speed[None, :]
+        L, mode = self.cfg.ring.length_m, self.cfg.rl.evaluation_actions
+        stage = self.stage(x, v)
+        self.stages.append(int(stage[0]))
+        accel = np.zeros(self.n_rv)
+        leader_obs = O.leader_observation(x, v, stage, L, zone_m=self.cfg.authors.zone_m)
+        accel[-1] = self.leader.act(leader_obs, mode, self.rng)[0]
+        if self.followers is not None:
+            accel[:-1] = self.followers.act(O.follower_observation(x, v, self.n_rv, L)[0], mode, self.rng)
+        return accel
+
+
+def wu(cfg: Config, penetration: float, rng: np.random.Generator) -> AuthorsWuDriver:
+    return AuthorsWuDriver(cfg, penetration, rng)
+
+
+def safety(cfg: Config, penetration: float, rng: np.random.Generator) -> AuthorsCarlDriver:
+    return AuthorsCarlDriver(cfg, "safety", penetration, rng)
+
+
+def efficiency(cfg: Config, penetration: float, rng: np.random.Generator) -> AuthorsCarlDriver:
+    return AuthorsCarlDriver(cfg, "efficiency", penetration, rng)
