@@ -40,6 +40,12 @@ class RingConfig:
     """Speed of every vehicle at t = 0."""
     warmup_steps: int = 2500
     """Steps during which RVs drive as IDM HVs before their own controller takes over."""
+    bunching_m: float = 0.0
+    """Vehicles start evenly over L - bunching_m, leaving this much more room ahead of the last one (the RV platoon's
+    front); the original's RL runs started with FLOW's bunching 50 (facts §1)."""
+    bunching_scope: Literal["all", "rl"] = "all"
+    """Runs that start bunched: "all", or only RL runs, training included (the original; classic runs started
+    evenly over the whole ring)."""
 
 
 @dataclass(frozen=True)
@@ -158,6 +164,9 @@ class PerturbationConfig:
     """Uniform range of the sampled intensity."""
     intensity_min_abs_mps2: float = 0.0
     """Intensities with a smaller magnitude are redrawn (original: 1.0)."""
+    rl_intensity_range_mps2: tuple[float, ...] = ()
+    """Intensity range of runs of RL methods; empty: ``intensity_range_mps2`` (the original braked only there,
+    U(-3, -1))."""
     close_headway_m: float = 5.0
     """At or below this gap a perturbed HV takes the behavioural-cloning model's acceleration."""
     bc_model_path: str = ""
@@ -249,11 +258,19 @@ class RLConfig:
     safe-speed cap and the stop at v = 0, which an agent can lean on: full throttle behind its leader costs nothing)."""
     wu_speed_weight: float = 0.2
     wu_accel_weight: float = 4.0
+    wu_gap_norm_m: float = 0.0
+    """Divisor of Wu's observed gap; 0: the ring's length (the original trained with 270 on rings of 220-270 m)."""
     n_rings: int = 8
     """Rings of the twin VecEnv stepped together (with the libsumo backend: SUMO processes)."""
     backend: Literal["twin", "libsumo"] = "twin"
     """Training backend: "twin" (NumPy, every setting) or "libsumo" (SUMO rings in SubprocVecEnv)."""
     learning_rate: float = 5e-5
+    lr_schedule: tuple[tuple[float, float], ...] = ()
+    """Learning rate as (timestep, value) knots, linear between them (the original: 1e-4, 5e-5 from 100 k steps);
+    empty: ``learning_rate`` throughout."""
+    ring_length_range_m: tuple[float, ...] = ()
+    """(lo, hi): each training episode draws a whole ring length in [lo, hi] (Wu et al. trained on U{220..270});
+    empty: ``ring.length_m``."""
     gamma: float = 0.999
     gae_lambda: float = 0.97
     target_kl: float = 0.02
@@ -280,6 +297,39 @@ class RLConfig:
     """The congestion classifier for evaluation; empty: notebook 05's artifact."""
     evaluation_actions: Literal["mean", "sample"] = "mean"
     """Evaluation actions of the authors' policies: the Gaussian's mean, or a draw from it (RLlib 0.8 sampled)."""
+
+
+@dataclass(frozen=True)
+class WuPPOConfig:
+    """Wu et al.'s own PPO values (facts §2.6), used for the Wu policies when ``own_values`` is true; otherwise Wu
+    trains with the ``rl`` section's values, as the paper's Table I lists one set."""
+
+    own_values: bool = False
+    learning_rate: float = 5e-5
+    n_epochs: int = 10
+    clip_range: float = 0.3
+    clip_range_vf: float = 10.0
+    ent_coef: float = 0.0
+    batch_size: int = 128
+    horizon_steps: int = 6000
+    """Agent steps per episode (the 5 % run; 3000 at 20 %, 4500 at 40 and 60 %)."""
+    n_rings: int = 20
+    """Rings (episodes) per update: 20 rollouts of 6000 steps, the original's 120 000-step batch."""
+    ring_length_range_m: tuple[float, ...] = (220.0, 270.0)
+    """Each training episode's ring length, drawn whole in [lo, hi] (U{220..270})."""
+
+
+@dataclass(frozen=True)
+class ParityConfig:
+    """Training parity (notebook 06): our Wu and efficiency leader at 5 % with the budgets of the authors' evaluated
+    checkpoints, beside the authors' own policies."""
+
+    timesteps_wu: int = 6_000_000
+    """The authors' Wu 5 % checkpoint 50 (facts §8)."""
+    timesteps_efficiency_leader: int = 4_520_000
+    """The authors' efficiency leader checkpoint 200 (facts §8)."""
+    n_seeds: int = 10
+    """Evaluation rollouts per policy (Table II's protocol)."""
 
 
 @dataclass(frozen=True)
@@ -418,6 +468,11 @@ class AuthorsConfig:
     """Zone of their classifier's input and of the leader's "zone holds only the RV" test."""
     wu_gap_norm_m: float = 260.0
     """Divisor of Wu's observed distance (260 at test; their training used 270)."""
+    condition_seeds: int = 3
+    """Rollouts per condition of the safety-leader table (notebook 07)."""
+    leader_obs_order: Literal["code", "paper"] = "code"
+    """Their leader's observation as their code built it, [v, dv, dp], or as the paper writes it, [v, dp, dv]
+    (only to see what the misreading does)."""
 
 
 @dataclass(frozen=True)
@@ -454,6 +509,8 @@ class Config:
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
     events: EventsConfig = field(default_factory=EventsConfig)
     rl: RLConfig = field(default_factory=RLConfig)
+    wu_ppo: WuPPOConfig = field(default_factory=WuPPOConfig)
+    parity: ParityConfig = field(default_factory=ParityConfig)
     authors: AuthorsConfig = field(default_factory=AuthorsConfig)
     fig4: Fig4Config = field(default_factory=Fig4Config)
 

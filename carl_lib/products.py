@@ -27,6 +27,8 @@ PRODUCTS: dict[str, tuple[str, str]] = {
     "perturbation_model": (PERTURBATIONS, "perturbation_model.json"),
     "classifier": (CLASSIFIER, "classifier.npz"),
     "policies": (TRAINING, "policies"),
+    "parity_policies": (TRAINING, "parity_policies"),
+    "parity_rollouts": (TRAINING, "parity_rollouts"),
     "rollouts": (RESULTS, "rollouts"),
     "rollouts_fig4": (RESULTS, "rollouts_fig4"),
 }
@@ -38,7 +40,10 @@ META = "meta.json"
 PRETRAINED_DIR = REPO_ROOT / "carl_lib" / "pretrained"
 """Policies and the classifier of the latest paper run, shipped so that notebook 07 runs without retraining."""
 
-PUBLISHED: dict[str, tuple[str, tuple[str, ...] | None]] = {"paper": ("", None), "original": ("original", (RESULTS,))}
+PUBLISHED: dict[str, tuple[str, tuple[str, ...] | None]] = {
+    "paper": ("", None),
+    "original": ("original", (TRAINING, RESULTS)),
+}
 """Profiles that export to ``figures/``: their subfolder, and which notebooks do (None: all). Others never do."""
 
 

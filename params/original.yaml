@@ -1,11 +1,14 @@
 # What the original authors' code ran, where it differs from the paper (shared/reference/carl_facts.md, "facts §N").
-# Keys not given here come from params/paper.yaml. Run lengths, seeds and the training budget are the paper
-# profile's, so the two profiles differ only in the model choices below (README, "Where the paper and the original
-# code disagree"). Not covered: the original braked only (U[-3, -1]) when perturbing RL runs and used |a| in [1, 3]
-# for classic ones; one perturbation section drives every method here, so all take the classic one.
+# Keys not given here come from params/paper.yaml. Run lengths and seeds are the paper profile's; the training
+# budgets are at least those of the authors' evaluated checkpoints (facts §8), about 110 M steps for the twelve
+# policies. Not covered: Wu's dispersed RVs above 5 % (every method here drives one platoon), the efficiency
+# policies' test-time "free-flow hold", and SUMO's own IDM driving RL vehicles during warm-up (facts §1).
 profile: original
 config:
   base: paper
+  ring:
+    bunching_m: 50.0           # facts §1: FLOW InitialConfig(bunching=50) in every RL run, training included
+    bunching_scope: rl         # facts §1: classic runs started evenly spaced over the whole ring
   rv:
     accel_bound_mps2: 1.0      # facts §2: every RV action clipped to [-1, 1]
   follower_stopper:
@@ -20,6 +23,7 @@ config:
     frequency_range: [10, 29]  # facts §3: randint(10, 30) at s = 1 (Table era)
     frequency_period_s: 300.0  # facts §3: the count is the total over the whole (5-min) window
     intensity_min_abs_mps2: 1.0     # facts §3: U(-3, 3) redrawn inside (-1, 1)
+    rl_intensity_range_mps2: [-3.0, -1.0]   # facts §3: RL runs braked only, U(-3, -1)
     duration_mode_trend: positive   # facts §3: larger |a|, longer modal duration
     end_step: 11000            # facts §1 "Timing": perturbations over steps [8000, 11000]
   metrics:
@@ -32,3 +36,10 @@ config:
     safety_speed_weight: 0.2   # facts §2.7 (the safety variant)
     safety_forming_needs_nonneg_accel: true
     follower_abs_relative_speed: true   # facts §2.8: -4 |v_leader - v_self|
+    lr_schedule: [[0, 0.0001], [100000, 0.00005]]   # facts §8: the paper gives 5e-5 only
+    wu_gap_norm_m: 270.0       # facts §2.6: Wu's gap / 270 (ring_length[1]) in training
+    timesteps_leader: 7560000  # facts §8: at least the evaluated checkpoints (safety 7.56 M, efficiency 4.52 M)
+    timesteps_follower: 9000000   # facts §8: followers 2.7-9.0 M
+    timesteps_wu: 10440000     # facts §8: Wu 6.0-10.4 M
+  wu_ppo:
+    own_values: true           # facts §2.6: Wu trained with its own PPO values, rings of U{220..270} m

@@ -12,6 +12,8 @@ config:
     vehicle_length_m: 5.0      # facts §1 (SUMO default length, FLOW's VEHICLE_LENGTH)
     initial_speed_mps: 0.0     # paper Table I
     warmup_steps: 2500         # paper Table I; RVs drive as IDM until then (facts §2.1)
+    bunching_m: 0.0            # the paper gives no initial placement: evenly spaced (facts §1: RL runs used 50)
+    bunching_scope: all        # all | rl (the original bunched RL runs only)
   idm:                         # paper §Data processing and IDM; facts §2.1
     a: 1.0
     b: 1.5
@@ -55,6 +57,7 @@ config:
     frequency_period_s: 360.0  # paper ("for every 6 minutes")
     intensity_range_mps2: [-3.0, 3.0]   # paper; the original used |a| in [1, 3] (classic) or [-3, -1] (RL)
     intensity_min_abs_mps2: 0.0         # the original: 1.0 (facts §3)
+    rl_intensity_range_mps2: []   # empty: RL runs take the same (paper); facts §3: the original braked only
     close_headway_m: 5.0       # paper: BC model at headway <= 5 m, sampling above
     bc_model_path: ""          # set by notebook 07 from notebook 03's artifact when it exists
     data_ranges: real_only     # notebook 04's tau / frequency ranges apply only when measured on real I-24 data
@@ -183,6 +186,8 @@ config:
     models_dir: ""             # empty: the converted copies shipped with the suite
     zone_m: 50.0               # facts §5: their classifier was trained on Z = 50 m inputs
     wu_gap_norm_m: 260.0       # facts §2.6: Wu's distance divisor at test (270 in training)
+    leader_obs_order: code     # code: [v, dv, dp] as they ran it (facts §2.7); paper: [v, dp, dv] as it is written
+    condition_seeds: 3         # notebook 07: rollouts per condition of the safety-leader table
   fig4:                         # paper Fig. 4 and §Experiments; facts §9 ("Long term velocity plot")
     warmup_steps: 4000         # paper: 400 s of IDM warm-up
     total_steps: 36000

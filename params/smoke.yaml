@@ -38,6 +38,15 @@ config:
     timesteps_follower: 1024
     timesteps_wu: 1024
     checkpoint_every: 512
+  authors:
+    condition_seeds: 1
+  parity:
+    timesteps_wu: 1024
+    timesteps_efficiency_leader: 1024
+    n_seeds: 1
+  wu_ppo:
+    horizon_steps: 300
+    n_rings: 2
   fig4:
     warmup_steps: 500
     total_steps: 2600

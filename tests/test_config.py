@@ -26,9 +26,18 @@ def test_original_profile_changes_model_choices_not_run_lengths(paper):
     )
     assert original.rl.safety_forming_needs_nonneg_accel and original.rl.efficiency_speed == "mean"
     assert original.perturbation.frequency_scope == "shared_total" and original.perturbation.end_step == 11000
-    for section in ("ring", "idm", "rollout", "fig4"):
+    for section in ("idm", "rollout", "fig4"):
         assert getattr(original, section) == getattr(paper, section)
-    assert (original.rl.timesteps_leader, original.rl.n_steps) == (paper.rl.timesteps_leader, paper.rl.n_steps)
+    assert original.ring.length_m == paper.ring.length_m and original.ring.warmup_steps == paper.ring.warmup_steps
+    assert (original.ring.bunching_m, original.ring.bunching_scope) == (50.0, "rl")  # facts §1
+    assert original.rl.n_steps == paper.rl.n_steps
+    # at least the budgets of the authors' evaluated checkpoints (facts §8)
+    assert (original.rl.timesteps_leader, original.rl.timesteps_follower, original.rl.timesteps_wu) == (
+        7_560_000,
+        9_000_000,
+        10_440_000,
+    )
+    assert original.wu_ppo.own_values and not paper.wu_ppo.own_values
 
 
 def test_papermill_parameters_are_the_file():

@@ -119,17 +119,44 @@ class AuthorsCarlDriver:
         a = self.cfg.authors
         return self.classifier.predict(O.zone_matrix(x, v, x.shape[1] - 1, self.cfg.ring.length_m, a.zone_m))
 
+    def leader_observation(self, x: np.ndarray, v: np.ndarray, stage: np.ndarray) -> np.ndarray:
+        obs = O.leader_observation(x, v, stage, self.cfg.ring.length_m, zone_m=self.cfg.authors.zone_m)
+        if self.cfg.authors.leader_obs_order == "paper":  # [v, dp, dv] as the paper writes it, not as they ran
+            obs[:, [1, 2]] = obs[:, [2, 1]]
+        return obs
+
+    def act_on_rings(self, x: np.ndarray, v: np.ndarray, stage: np.ndarray | None = None) -> np.ndarray:
+        """Accelerations (B, n_rv) of the platoons of B rings (positions and speeds (B, N))."""
+        mode = self.cfg.rl.evaluation_actions
+        stage = self.stage(x, v) if stage is None else stage
+        accel = np.zeros((len(x), self.n_rv))
+        accel[:, -1] = self.leader.act(self.leader_observation(x, v, stage), mode, self.rng)
+        if self.followers is not None:
+            obs = O.follower_observation(x, v, self.n_rv, self.cfg.ring.length_m)
+            accel[:, :-1] = self.followers.act(obs.reshape(-1, obs.shape[-1]), mode, self.rng).reshape(len(x), -1)
+        return accel
+
     def __call__(self, state: RingState) -> np.ndarray:
         x, v = state.travelled[None, :], state.speed[None, :]
-        L, mode = self.cfg.ring.length_m, self.cfg.rl.evaluation_actions
         stage = self.stage(x, v)
         self.stages.append(int(stage[0]))
-        accel = np.zeros(self.n_rv)
-        leader_obs = O.leader_observation(x, v, stage, L, zone_m=self.cfg.authors.zone_m)
-        accel[-1] = self.leader.act(leader_obs, mode, self.rng)[0]
-        if self.followers is not None:
-            accel[:-1] = self.followers.act(O.follower_observation(x, v, self.n_rv, L)[0], mode, self.rng)
-        return accel
+        return self.act_on_rings(x, v, stage)[0]
+
+
+def authors_name(policy: str) -> str:
+    """The authors' policy of the role of one of ours: ``safety_follower_p20`` -> ``ours_safety_followers_p20``."""
+    if policy.startswith("wu_"):
+        return policy
+    return "ours_" + policy.replace("_follower_", "_followers_")
+
+
+def learning_curves(cfg: Config | None = None) -> dict[str, dict[str, list[float]]]:
+    """The authors' training curves by their policy name: ``timesteps_total`` and ``episode_reward_mean`` per
+    RLlib iteration (from their ``progress.csv``)."""
+    import json
+
+    folder = models_dir(cfg) if cfg is not None else AUTHORS_DIR
+    return json.loads((folder / "curves.json").read_text())
 
 
 def wu(cfg: Config, penetration: float, rng: np.random.Generator) -> AuthorsWuDriver:

@@ -17,9 +17,9 @@ from carl_lib.artifacts import file_digest, provenance, publish_dir, write_json
 from carl_lib.config import Config
 from carl_lib.evaluation import metrics as m
 from carl_lib.evaluation.methods import get_method
-from carl_lib.perturbation.sampler import CloseHeadwayModel, PerturbationSchedule, sample_schedule
+from carl_lib.perturbation.sampler import CloseHeadwayModel, PerturbationSchedule, for_family, sample_schedule
 from carl_lib.sim.control import FleetController
-from carl_lib.sim.ring import Fleet, make_fleet, neighbourhood
+from carl_lib.sim.ring import Fleet, make_fleet, neighbourhood, starting_ring
 from carl_lib.sim.sumo_ring import SumoRing
 
 TRAJECTORY_SCOPES = ("full", "window", "none")
@@ -93,11 +93,12 @@ def simulate(
         from carl_lib.models.imitation import BCModel
 
         bc_model = BCModel.load(Path(cfg.perturbation.bc_model_path))
-    ring = cfg.ring
+    ring = starting_ring(cfg.ring, spec.family)
     fleet = make_fleet(ring.n_vehicles, penetration, method, spec.controller)
     noise_rng, schedule_rng, driver_rng = rollout_rngs(cfg, seed)
+    perturbation = for_family(cfg.perturbation, spec.family)
     schedule = (
-        sample_schedule(cfg.perturbation, np.flatnonzero(~fleet.is_rv), ring.n_vehicles, ring.step_s, schedule_rng)
+        sample_schedule(perturbation, np.flatnonzero(~fleet.is_rv), ring.n_vehicles, ring.step_s, schedule_rng)
         if perturb
         else None
     )
@@ -281,7 +282,9 @@ def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, 
 def run_rollout(
     cfg: Config, method: str, penetration: float, seed: int, out_dir: Path, bc_model: CloseHeadwayModel | None = None
 ) -> dict:
-    """Simulate and write one rollout; returns its metrics."""
-    record_from = cfg.rollout.window_start_step if cfg.rollout.trajectory != "full" else 0
+    """Simulate and write one rollout; returns its metrics. Only a trajectory limited to the metric window is
+    recorded from the window on; otherwise every step is, so that ``speed_series`` covers the whole run (Fig. 4
+    needs the stabilisation before the perturbations)."""
+    record_from = cfg.rollout.window_start_step if cfg.rollout.trajectory == "window" else 0
     rec = simulate(cfg, method, penetration, seed, bc_model=bc_model, record_from=record_from - 1 if record_from else 0)
     return write_rollout(cfg, rec, method, penetration, seed, out_dir)

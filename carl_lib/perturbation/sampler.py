@@ -9,6 +9,7 @@ distribution on [tau_min, tau_max] whose mode is mapped linearly from the intens
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -121,6 +122,14 @@ def _counts(rng: np.random.Generator, n_hv: int, cfg: PerturbationConfig, window
     if cfg.frequency_scope == "per_hv":
         return np.rint(rng.integers(lo, hi + 1, size=n_hv) * scale).astype(int)
     return np.rint(np.array([rng.integers(lo, hi + 1)]) * scale).astype(int)
+
+
+def for_family(cfg: PerturbationConfig, family: str) -> PerturbationConfig:
+    """The perturbations of a method ``family`` ("classic" or "rl"): RL runs take ``rl_intensity_range_mps2``
+    when it is set (the original perturbed them by braking only)."""
+    if family == "rl" and cfg.rl_intensity_range_mps2:
+        return dataclasses.replace(cfg, intensity_range_mps2=tuple(cfg.rl_intensity_range_mps2))
+    return cfg
 
 
 def sample_schedule(

@@ -8,15 +8,19 @@ import yaml
 
 from carl_lib.config import PARAMS_DIR
 
-FE_METHODS = ("fs", "piws", "bcm", "lacc", "wu", "ours")
+CLASSIC_METHODS = ("fs", "piws", "bcm", "lacc")
+COLUMNS = {"ours": "wu", "ours_authors": "wu_authors"}
+"""The merged CARL row of each column and the Wu row it is ranked with (this replication's policies, the
+authors')."""
 
 
 def paper_claims() -> dict:
     return yaml.safe_load((PARAMS_DIR / "paper_results.yaml").read_text())["claims"]
 
 
-def check_claims(table: pd.DataFrame, tolerance: float = 0.1) -> list[dict]:
-    """Each claim with the replication's value and whether it reproduces.
+def check_claims(table: pd.DataFrame, tolerance: float = 0.1, ours: str = "ours") -> list[dict]:
+    """Each claim with the replication's value and whether it reproduces, for the CARL row ``ours`` ("ours": our
+    policies; "ours_authors": the authors' own policies in our ring).
 
     "Up to X %" claims reproduce when the best value over penetrations comes within ``tolerance`` (absolute, as a
     fraction) of X, on either side (far more than X is another number, not a reproduction); the TTC claim needs
@@ -25,41 +29,42 @@ def check_claims(table: pd.DataFrame, tolerance: float = 0.1) -> list[dict]:
     """
     c = paper_claims()
     t = table.set_index(["method", "penetration"])
-    pens = sorted(p for m, p in t.index if m == "ours")
+    pens = sorted(p for m, p in t.index if m == ours)
     if not pens or ("idm", 0.0) not in t.index:
         return [{"claim": "all", "reproduced": None, "reason": "the table has no Ours or IDM* rows"}]
     idm = t.loc[("idm", 0.0)]
-    ttc = {p: float(t.loc[("ours", p), "ttc_s_mean"]) for p in pens}
-    drac_cut = {p: float(1 - t.loc[("ours", p), "drac_mps2_mean"] / idm["drac_mps2_mean"]) for p in pens}
-    gain = {p: float(t.loc[("ours", p), "throughput_vph_mean"] / idm["throughput_vph_mean"] - 1) for p in pens}
+    ttc = {p: float(t.loc[(ours, p), "ttc_s_mean"]) for p in pens}
+    drac_cut = {p: float(1 - t.loc[(ours, p), "drac_mps2_mean"] / idm["drac_mps2_mean"]) for p in pens}
+    gain = {p: float(t.loc[(ours, p), "throughput_vph_mean"] / idm["throughput_vph_mean"] - 1) for p in pens}
     rank = {}
     for p in pens:
-        fe = {m: t.loc[(m, p), "fuel_economy_mpg_mean"] for m in FE_METHODS if (m, p) in t.index}
+        ranked = (*CLASSIC_METHODS, COLUMNS[ours], ours)
+        fe = {m: t.loc[(m, p), "fuel_economy_mpg_mean"] for m in ranked if (m, p) in t.index}
         order = sorted(fe, key=lambda m: -fe[m] if np.isfinite(fe[m]) else np.inf)
-        rank[p] = order.index("ours") + 1
+        rank[p] = order.index(ours) + 1
     return [
         {
             "claim": f"safety RV TTC above {c['safety_ttc_threshold_s']} s at every penetration",
             "value": ttc,
-            "method": "ours_safety",
+            "method": f"{ours}_safety",
             "reproduced": all(v > c["safety_ttc_threshold_s"] for v in ttc.values()),
         },
         {
             "claim": f"DRAC down by up to {c['drac_reduction_vs_idm']:.0%} vs IDM*",
             "value": drac_cut,
-            "method": "ours_safety",
+            "method": f"{ours}_safety",
             "reproduced": abs(max(drac_cut.values()) - c["drac_reduction_vs_idm"]) <= tolerance,
         },
         {
             "claim": f"efficiency RV throughput up by up to {c['throughput_gain_vs_idm']:.0%} vs IDM*",
             "value": gain,
-            "method": "ours_efficiency",
+            "method": f"{ours}_efficiency",
             "reproduced": abs(max(gain.values()) - c["throughput_gain_vs_idm"]) <= tolerance,
         },
         {
             "claim": "efficiency RV fuel economy second highest at every penetration",
             "value": rank,
-            "method": "ours_efficiency",
+            "method": f"{ours}_efficiency",
             "reproduced": all(r == c["fuel_economy_rank"] for r in rank.values()),
         },
     ]

@@ -7,7 +7,8 @@ import pandas as pd
 
 from carl_lib.config import Config
 
-METHODS = ("wu", "ours_efficiency", "ours_safety")
+METHODS = ("wu", "ours_efficiency", "ours_safety", "wu_authors", "ours_authors_efficiency", "ours_authors_safety")
+"""This replication's RL RVs and the authors' own policies, at 5 %."""
 
 
 def fig4_config(cfg: Config) -> Config:

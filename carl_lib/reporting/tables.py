@@ -27,7 +27,19 @@ METHOD_NAMES = {
     "ours": "Ours",
     "ours_safety": "Ours (safety RV)",
     "ours_efficiency": "Ours (efficiency RV)",
+    "wu_authors": "Wu, authors' policy",
+    "ours_authors": "Ours, authors' policies",
+    "ours_authors_safety": "Ours, authors' safety RV",
+    "ours_authors_efficiency": "Ours, authors' efficiency RV",
 }
+MERGED = {
+    "ours": ("ours_safety", "ours_efficiency"),
+    "ours_authors": ("ours_authors_safety", "ours_authors_efficiency"),
+}
+"""Rows that merge two controllers as the paper's "Ours" row does: TTC and DRAC of the first, FE and throughput of
+the second."""
+PAPER_ROW = {"wu_authors": "wu", "ours_authors": "ours"}
+"""Rows compared with another row of the paper's table: the authors' policies with the paper's own numbers."""
 ORDER = list(METHOD_NAMES)
 SAFETY_METRICS = ("ttc_s", "drac_mps2")
 
@@ -58,10 +70,20 @@ def aggregate(results: list[dict]) -> pd.DataFrame:
 
 
 def merge_ours(table: pd.DataFrame) -> pd.DataFrame:
-    """Add the paper's "Ours" rows: TTC and DRAC of the safety RV, fuel economy and throughput of the efficiency RV
-    (the paper's table merges the two controllers the same way); rows sorted as the paper's table."""
-    safety = table[table.method == "ours_safety"].set_index("penetration")
-    efficiency = table[table.method == "ours_efficiency"].set_index("penetration")
+    """Add the paper's "Ours" rows (and the same of the authors' policies, :data:`MERGED`): TTC and DRAC of the
+    safety RV, fuel economy and throughput of the efficiency RV (the paper's table merges the two controllers the
+    same way); rows sorted as the paper's table."""
+    rows = []
+    for merged, (safety_method, efficiency_method) in MERGED.items():
+        rows += _merged_rows(table, merged, safety_method, efficiency_method)
+    out = pd.concat([table, pd.DataFrame(rows)], ignore_index=True) if rows else table.copy()
+    out["_order"] = out.method.map({m: i for i, m in enumerate(ORDER)}).fillna(len(ORDER))
+    return out.sort_values(["penetration", "_order"], kind="stable").drop(columns="_order").reset_index(drop=True)
+
+
+def _merged_rows(table: pd.DataFrame, merged: str, safety_method: str, efficiency_method: str) -> list[dict]:
+    safety = table[table.method == safety_method].set_index("penetration")
+    efficiency = table[table.method == efficiency_method].set_index("penetration")
     rows = []
     for pen in sorted(set(safety.index) & set(efficiency.index)):
         row = efficiency.loc[pen].to_dict()
@@ -69,15 +91,13 @@ def merge_ours(table: pd.DataFrame) -> pd.DataFrame:
             for suffix in ("_mean", "_std", "_n_finite"):
                 row[metric + suffix] = safety.loc[pen, metric + suffix]
         row.update(
-            method="ours",
+            method=merged,
             penetration=pen,
             n_rollouts=int(min(safety.loc[pen, "n_rollouts"], row["n_rollouts"])),
             collisions=int(safety.loc[pen, "collisions"] + row["collisions"]),
         )
         rows.append(row)
-    out = pd.concat([table, pd.DataFrame(rows)], ignore_index=True) if rows else table.copy()
-    out["_order"] = out.method.map({m: i for i, m in enumerate(ORDER)}).fillna(len(ORDER))
-    return out.sort_values(["penetration", "_order"], kind="stable").drop(columns="_order").reset_index(drop=True)
+    return rows
 
 
 def with_paper(table: pd.DataFrame, paper: dict | None = None) -> pd.DataFrame:
@@ -85,7 +105,10 @@ def with_paper(table: pd.DataFrame, paper: dict | None = None) -> pd.DataFrame:
     paper = paper_table() if paper is None else paper
     out = table.copy()
     for metric in METRICS:
-        ref = [paper.get(m, {}).get(p, {}).get(metric, [np.nan])[0] for m, p in zip(out.method, out.penetration)]
+        ref = [
+            paper.get(PAPER_ROW.get(m, m), {}).get(p, {}).get(metric, [np.nan])[0]
+            for m, p in zip(out.method, out.penetration)
+        ]
         out[f"{metric}_paper"] = ref
         out[f"{metric}_rel_diff"] = (out[f"{metric}_mean"] - out[f"{metric}_paper"]) / out[f"{metric}_paper"]
     return out
@@ -141,6 +164,16 @@ def to_latex(table: pd.DataFrame) -> str:
         lines.append(f"{pct} & {METHOD_NAMES.get(r.method, r.method)} & " + " & ".join(cells) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}", ""]
     return "\n".join(lines)
+
+
+def write_frame(frame: pd.DataFrame, folder: Path, stem: str) -> list[Path]:
+    """Any small result table as ``<stem>.csv`` and ``<stem>.md`` (byte-stable)."""
+    folder = Path(folder)
+    shown = frame.reset_index() if frame.index.name else frame
+    return [
+        write_text_atomic(folder / f"{stem}.csv", shown.to_csv(index=False, float_format="%.6g")),
+        write_text_atomic(folder / f"{stem}.md", to_markdown(shown.astype(str))),
+    ]
 
 
 def export(table: pd.DataFrame, folder: Path, stem: str = "table2") -> list[Path]:

@@ -62,11 +62,20 @@ def reference_policies(cfg: Config) -> dict[str, Policy]:
     }
 
 
+def _act(policy, task: RingTask, obs: np.ndarray) -> np.ndarray:
+    """The policy's actions: from our observation, or, for a driver of whole rings in its own conventions (the
+    authors' policies, ``act_on_rings``), from the ring state; the leader RV is the last column."""
+    if hasattr(policy, "act_on_rings"):
+        return policy.act_on_rings(*task.arrays())[:, -1]
+    return policy(obs.astype(np.float32))
+
+
 def audit(
     cfg: Config, setting: str, policies: dict[str, Policy], classifier, n_rings: int = 8, seed: int = 0
 ) -> pd.DataFrame:
     """One training episode per policy on ``n_rings`` twin rings (the same seed for all): mean return, speeds,
-    the RV's mean gap, and the share of steps in each congestion stage."""
+    the RV's mean gap, and the share of steps in each congestion stage (as this replication's classifier sees
+    them). A policy is a function of our observation, or a driver of whole rings (``act_on_rings``)."""
     rows = []
     for name, policy in policies.items():
         task = RingTask(cfg, setting, 0.05, n_rings, "twin", seed, classifier)
@@ -74,7 +83,7 @@ def audit(
         speeds, rv_speeds, gaps, stages = [], [], [], []
         done = False
         while not done:
-            obs, reward, done = task.step(policy(obs.astype(np.float32)))
+            obs, reward, done = task.step(_act(policy, task, obs))
             v = task.arrays()[1]
             total += reward
             speeds.append(v.mean())

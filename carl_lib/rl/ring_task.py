@@ -62,6 +62,8 @@ class RingTask:
         if backend != "twin" and n_rings != 1:
             raise ValueError("SUMO runs one ring per process; use the twin for several")
         self.cfg, self.setting, self.n_rings, self.backend = cfg, setting, n_rings, backend
+        self.base_cfg = cfg
+        """The profile; with ``rl.ring_length_range_m`` each episode's ``cfg`` has its own ring length."""
         self.classifier, self.leader_policy = classifier, leader_policy
         self.n_agents = n_rings * len(self.columns)
         self.obs_dim = self.spec.obs_size(self.n_rv)
@@ -90,9 +92,18 @@ class RingTask:
             self.sim = None
 
     # -- episode --------------------------------------------------------------------------------------------------
+    def _episode_config(self):
+        span = self.base_cfg.rl.ring_length_range_m
+        if not span:
+            return self.base_cfg
+        lo, hi = span
+        rng = np.random.default_rng([self.base_cfg.seed, self.seed, self.episode, 1])  # apart from the IDM noise
+        return self.base_cfg.replace(ring={"length_m": float(rng.integers(int(lo), int(hi) + 1))})
+
     def reset(self) -> np.ndarray:
         """Start an episode: place the fleet, run the warm-up, return the agents' observations."""
         self.close()
+        self.cfg = self._episode_config()
         self.sim, fleet = self._new_sim()
         rng = np.random.default_rng([self.cfg.seed, self.seed, self.episode])
         self.episode += 1

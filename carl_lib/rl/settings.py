@@ -116,12 +116,13 @@ def follower_reward(x: np.ndarray, v: np.ndarray, accel: np.ndarray, n_rv: int, 
 
 
 def wu_observation(x: np.ndarray, v: np.ndarray, columns: np.ndarray, cfg: Config) -> np.ndarray:
-    """[v / 15, dv / 15, gap / L] of each Wu RV, (B, n_rv, 3)."""
+    """[v / 15, dv / 15, gap / norm] of each Wu RV, (B, n_rv, 3); norm is ``rl.wu_gap_norm_m``, or L if 0."""
     L = cfg.ring.length_m
     lead = (columns + 1) % x.shape[1]
     gap = centre_distance(x, columns, lead, L) - cfg.ring.vehicle_length_m
+    speed = cfg.rl.speed_norm_mps
     return np.stack(
-        [v[:, columns] / cfg.rl.speed_norm_mps, (v[:, lead] - v[:, columns]) / cfg.rl.speed_norm_mps, gap / L], axis=-1
+        [v[:, columns] / speed, (v[:, lead] - v[:, columns]) / speed, gap / (cfg.rl.wu_gap_norm_m or L)], axis=-1
     )
 
 

@@ -71,15 +71,70 @@ def entropy_coefficient(cfg: Config, timestep: int) -> float:
     return float(np.interp(timestep, knots[:, 0], knots[:, 1]))
 
 
+def learning_rate(cfg: Config, timestep: int) -> float:
+    """``rl.lr_schedule`` at ``timestep`` (linear between its knots), or ``rl.learning_rate`` without one."""
+    if not cfg.rl.lr_schedule:
+        return cfg.rl.learning_rate
+    knots = np.asarray(cfg.rl.lr_schedule, dtype=float)
+    if knots.ndim != 2 or knots.shape[1] != 2 or (np.diff(knots[:, 0]) <= 0).any():
+        raise ValueError(
+            f"rl.lr_schedule must be [[timestep, value], ...] with rising timesteps, got {cfg.rl.lr_schedule!r}"
+        )
+    return float(np.interp(timestep, knots[:, 0], knots[:, 1]))
+
+
+def training_config(cfg: Config, spec: PolicySpec) -> Config:
+    """The profile a policy trains with: for Wu with ``wu_ppo.own_values``, Wu et al.'s own PPO values, episode
+    length, batch and ring lengths (facts §2.6); otherwise the profile itself."""
+    w = cfg.wu_ppo
+    if spec.family != "wu" or not w.own_values:
+        return cfg
+    return cfg.replace(
+        rl={
+            "learning_rate": w.learning_rate,
+            "lr_schedule": [],
+            "n_epochs": w.n_epochs,
+            "clip_range": w.clip_range,
+            "clip_range_vf": w.clip_range_vf,
+            "ent_coef_schedule": [[0, w.ent_coef]],
+            "batch_size": w.batch_size,
+            "horizon_steps": w.horizon_steps,
+            "n_steps": w.horizon_steps,
+            "n_rings": w.n_rings,
+            "ring_length_range_m": list(w.ring_length_range_m),
+        }
+    )
+
+
+TRAINING_SECTIONS = ("ring", "idm", "rv", "failsafe", "rl", "wu_ppo")
+"""Profile sections a trained policy depends on."""
+NOT_TRAINING_KEYS = ("workers", "policy_dir", "classifier_path", "evaluation_actions", "checkpoint_every")
+"""Keys of the ``rl`` section that do not change what a policy learns."""
+
+
+def training_digest(cfg: Config, spec: PolicySpec) -> str:
+    """SHA-256 of what a policy's training reads of the profile: a policy trained with other values is retrained."""
+    import hashlib
+
+    values = {s: cfg.to_dict()[s] for s in TRAINING_SECTIONS}
+    values["rl"] = {k: v for k, v in values["rl"].items() if k not in NOT_TRAINING_KEYS}
+    values["policy"] = [spec.name, spec.setting, spec.penetration, spec.leader]
+    return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()
+
+
 def _callbacks(cfg: Config, total: int, folder: Path, progress: bool):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class EntropySchedule(BaseCallback):
-        """Entropy coefficient of ``rl.ent_coef_schedule`` at the current timestep."""
+        """Entropy coefficient of ``rl.ent_coef_schedule`` and learning rate of ``rl.lr_schedule`` at the current
+        timestep."""
 
         def _on_rollout_start(self) -> None:
             self.model.ent_coef = entropy_coefficient(cfg, self.model.num_timesteps)
             self.logger.record("train/ent_coef_scheduled", self.model.ent_coef)
+            if cfg.rl.lr_schedule:
+                rate = learning_rate(cfg, self.model.num_timesteps)
+                self.model.lr_schedule = lambda _progress: rate
 
         def _on_step(self) -> bool:
             return True
@@ -148,10 +203,13 @@ def train(
     leader_digest = (
         file_digest(require(out / f"{spec.leader}.zip", f"training of {spec.leader}")) if spec.leader else None
     )
+    digest = training_digest(cfg, spec)
     if record_path.is_file() and (out / f"{spec.name}.zip").is_file():
         record = json.loads(record_path.read_text())
-        if record["timesteps"] >= timesteps and record.get("leader_sha256") == leader_digest:
-            return dict(record, loaded=True)  # trained already to this budget (behind this leader): load
+        same = record.get("leader_sha256") == leader_digest and record.get("config_sha256") == digest
+        if record["timesteps"] >= timesteps and same:
+            return dict(record, loaded=True)  # trained already to this budget, behind this leader, with these values
+    cfg = training_config(cfg, spec)
     rl = cfg.rl
     if rl.backend == "twin":
         env = TwinVecEnv(
@@ -167,7 +225,7 @@ def train(
         raise ValueError(f"rl.backend must be 'twin' or 'libsumo', got {rl.backend!r}")
     net = list(rl.net_wu if spec.family == "wu" else rl.net_ours)
     kwargs = dict(
-        learning_rate=rl.learning_rate,
+        learning_rate=learning_rate(cfg, 0),
         n_steps=rl.n_steps,
         batch_size=rl.batch_size,
         n_epochs=rl.n_epochs,
@@ -183,7 +241,7 @@ def train(
         policy_kwargs=dict(net_arch=dict(pi=net, vf=net), activation_fn=torch.nn.Tanh),
     )
     # checkpoints resume only the run they belong to (same budget, seed and leader); others start afresh
-    run = {"timesteps": timesteps, "seed": seed, "leader_sha256": leader_digest}
+    run = {"timesteps": timesteps, "seed": seed, "leader_sha256": leader_digest, "config_sha256": digest}
     run_path = folder / "run.json"
     if not run_path.is_file() or json.loads(run_path.read_text()) != run:
         for old_ckpt in folder.glob("checkpoints/ckpt_*_steps.zip"):
@@ -224,6 +282,7 @@ def train(
         "backend": rl.backend,
         "seed": seed,
         "leader_sha256": leader_digest,
+        "config_sha256": digest,
         "resumed_from": str(ckpt) if ckpt else None,
         "curve": old + getattr(curve, "points", []),
     }

@@ -7,6 +7,7 @@ counted as a collision, never hidden.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,9 +59,11 @@ def check_ring(ring: RingConfig) -> None:
     """Refuse rings that cannot hold their vehicles with a positive gap, with the fix in the message."""
     if ring.n_vehicles < 2:
         raise RingSetupError(f"a ring needs at least 2 vehicles, got {ring.n_vehicles}")
-    spacing = ring.length_m / ring.n_vehicles
+    if not 0.0 <= ring.bunching_m < ring.length_m:
+        raise RingSetupError(f"bunching_m must lie in [0, length_m), got {ring.bunching_m}")
+    spacing = (ring.length_m - ring.bunching_m) / ring.n_vehicles
     if spacing <= ring.vehicle_length_m:
-        need = ring.n_vehicles * ring.vehicle_length_m
+        need = ring.n_vehicles * ring.vehicle_length_m + ring.bunching_m
         raise RingSetupError(
             f"ring of {ring.length_m} m is too short for {ring.n_vehicles} vehicles of {ring.vehicle_length_m} m "
             f"(spacing {spacing:.2f} m leaves no gap); use length_m > {need} or fewer vehicles"
@@ -69,10 +72,18 @@ def check_ring(ring: RingConfig) -> None:
         raise RingSetupError(f"step_s must be positive, got {ring.step_s}")
 
 
+def starting_ring(ring: RingConfig, family: str) -> RingConfig:
+    """The ring a run of a method ``family`` ("classic" or "rl") starts on: bunched as ``bunching_scope`` says."""
+    if ring.bunching_scope == "rl" and family != "rl" and ring.bunching_m:
+        return dataclasses.replace(ring, bunching_m=0.0)
+    return ring
+
+
 def initial_positions(ring: RingConfig) -> np.ndarray:
-    """Front-bumper positions of the evenly spaced vehicles, in metres along the ring."""
+    """Front-bumper positions of the evenly spaced vehicles, in metres along the ring: spread over
+    ``length_m - bunching_m`` (FLOW's bunching), so the last vehicle has ``bunching_m`` more room ahead."""
     check_ring(ring)
-    return np.arange(ring.n_vehicles) * (ring.length_m / ring.n_vehicles)
+    return np.arange(ring.n_vehicles) * ((ring.length_m - ring.bunching_m) / ring.n_vehicles)
 
 
 @dataclass

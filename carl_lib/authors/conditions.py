@@ -1,0 +1,70 @@
+"""What makes the authors' safety leader drive: its rollouts under one changed condition at a time.
+
+Each condition changes one thing against the profile's evaluation (in the ``original`` profile, as the authors
+evaluated: their observation conventions and classifier input with Z = 50 m, mean actions, their perturbations, the
+bunched start of FLOW's RL runs): the zone of the deployed code (55 m), a bunched or an even start, sampled actions,
+no perturbations, the observation order as the paper writes it, and a larger minimum gap. Rollouts run in SUMO
+through the rollout engine; the table gives the ring's mean speed and the safety metrics per condition.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pandas as pd
+
+import carl_lib.rl  # noqa: F401  (registers the authors' methods)
+from carl_lib.config import Config
+from carl_lib.evaluation.rollout import rollout_metrics, simulate
+
+CONDITIONS: dict[str, dict] = {
+    "the profile's evaluation": {},
+    "zone 55 m (the deployed code's value)": {"authors": {"zone_m": 55.0}},
+    "bunched start (FLOW's 50 m)": {"ring": {"bunching_m": 50.0}},
+    "even start (no bunching)": {"ring": {"bunching_m": 0.0}},
+    "sampled actions (RLlib 0.8)": {"rl": {"evaluation_actions": "sample"}},
+    "no perturbations": {"perturb": False},
+    "observation order as the paper writes it [v, dp, dv]": {"authors": {"leader_obs_order": "paper"}},
+    "safe-speed cap keeps 2.5 m (SUMO's default minGap)": {"failsafe": {"min_gap_m": 2.5}},
+}
+"""Condition -> the profile keys it changes (``perturb``: whether HVs are perturbed)."""
+
+
+def condition_rows(
+    cfg: Config,
+    method: str = "ours_authors_safety",
+    penetration: float = 0.05,
+    seeds: range | None = None,
+    conditions: dict[str, dict] = CONDITIONS,
+) -> pd.DataFrame:
+    """Mean over ``seeds`` of the ring's mean speed in the metric window, the RV's mean gap there, TTC, DRAC,
+    fuel economy and throughput, per condition."""
+    seeds = range(cfg.authors.condition_seeds) if seeds is None else seeds
+    rows = []
+    for name, change in conditions.items():
+        change = dict(change)
+        perturb = change.pop("perturb", True)
+        run_cfg = cfg.replace(**change) if change else cfg
+        per_seed = []
+        for seed in seeds:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                rec = simulate(run_cfg, method, penetration, seed, perturb=perturb)
+            m = rollout_metrics(run_cfg, rec)
+            window = rec.rows(run_cfg.rollout.window_start_step, run_cfg.rollout.window_end_step)
+            per_seed.append(
+                {
+                    "ring_speed_mps": float(rec.speed[window].mean()),
+                    "rv_gap_m": float(rec.gap[window][:, rec.fleet.is_rv].mean()),
+                    "ttc_s": m["ttc_s"],
+                    "drac_mps2": m["drac_mps2"],
+                    "fuel_economy_mpg": m["fuel_economy_mpg"],
+                    "throughput_vph": m["throughput_vph"],
+                }
+            )
+        frame = pd.DataFrame(per_seed)
+        rows.append(
+            {"condition": name, **frame.mean().to_dict(), "ring_speed_std_mps": float(np.std(frame.ring_speed_mps))}
+        )
+    return pd.DataFrame(rows).set_index("condition")

@@ -1,0 +1,75 @@
+"""Training parity with the original authors: our Wu and efficiency leader at 5 %, trained as the originals were
+(the ``original`` profile: their rewards, learning-rate and entropy schedules, Wu's own PPO values and ring lengths,
+the budgets of their evaluated checkpoints), set beside the authors' own policies on Table II's metrics.
+
+The goal (the models issue): ours at least 90 % as good as theirs on TTC, fuel economy and throughput, and DRAC at
+most 1.1 times theirs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from carl_lib import products
+from carl_lib.config import Config
+from carl_lib.evaluation import grid
+from carl_lib.reporting import tables
+from carl_lib.rl.training import PolicySpec, train_all
+
+PARITY_POLICIES = (PolicySpec("wu_p05", "wu", 0.05), PolicySpec("efficiency_leader", "efficiency", 0.05))
+"""Ours, each beside the authors' policy of the same role."""
+
+AUTHORS_OF = {"wu": "wu_authors", "ours_efficiency": "ours_authors_efficiency"}
+"""Our method -> the same method with the authors' policies."""
+
+
+HIGHER_IS_BETTER = {"ttc_s": True, "drac_mps2": False, "fuel_economy_mpg": True, "throughput_vph": True}
+GOAL_HIGHER, GOAL_LOWER = 0.9, 1.1
+"""Ours / theirs at least 0.9 where higher is better; at most 1.1 on DRAC."""
+
+
+def train_parity(cfg: Config, out: Path, classifier_path: str, workers: int = 2, seed: int = 0) -> dict[str, dict]:
+    """Train (or load) :data:`PARITY_POLICIES` into ``out`` with the budgets of ``parity`` (the authors')."""
+    budgets = {"wu": cfg.parity.timesteps_wu, "efficiency": cfg.parity.timesteps_efficiency_leader}
+    return train_all(
+        cfg, list(PARITY_POLICIES), out, budgets, seed=seed, classifier_path=classifier_path, workers=workers
+    )
+
+
+def parity_table(table: pd.DataFrame, penetration: float = 0.05) -> pd.DataFrame:
+    """Ours beside the authors' policy per metric at ``penetration``, from a Table II frame (:mod:`tables`) that
+    holds both: the ratio ours / theirs and whether it meets the goal."""
+    t = table.set_index(["method", "penetration"])
+    rows = []
+    for ours, theirs in AUTHORS_OF.items():
+        if (ours, penetration) not in t.index or (theirs, penetration) not in t.index:
+            continue
+        for metric, higher in HIGHER_IS_BETTER.items():
+            a, b = (
+                float(t.loc[(ours, penetration), f"{metric}_mean"]),
+                float(t.loc[(theirs, penetration), f"{metric}_mean"]),
+            )
+            ratio = a / b if b else float("nan")
+            meets = ratio >= GOAL_HIGHER if higher else ratio <= GOAL_LOWER
+            rows.append(
+                {"method": ours, "metric": metric, "ours": a, "authors": b, "ratio": ratio, "meets_goal": bool(meets)}
+            )
+    return pd.DataFrame(rows)
+
+
+def run_parity(cfg: Config, profile: str, classifier_path: str, workers: int = 2) -> tuple[dict, pd.DataFrame]:
+    """Train (or load) the parity policies of ``profile``, run ``parity.n_seeds`` Table II rollouts of ours and the
+    authors' at 5 % in SUMO (``cfg`` as evaluated: perturbations, BC model), and write ``parity.{csv,md}`` to the
+    training notebook's folders. Returns the training records and the parity table."""
+    policy_dir = products.path(profile, "parity_policies")
+    records = train_parity(cfg, policy_dir, classifier_path, workers=workers, seed=cfg.seed)
+    eval_cfg = cfg.replace(rl={"policy_dir": str(policy_dir), "classifier_path": str(classifier_path)})
+    tasks = grid.grid_tasks([*AUTHORS_OF, *AUTHORS_OF.values()], [0.05], range(cfg.parity.n_seeds))
+    out = products.path(profile, "parity_rollouts")
+    grid.run_grid(eval_cfg, tasks, out, workers=workers, progress=False)
+    table = parity_table(tables.aggregate(grid.load_metrics(tasks, out)))
+    for folder in products.figure_dirs(profile, products.TRAINING):
+        tables.write_frame(table.round(4), folder, "parity")
+    return records, table

@@ -1,0 +1,114 @@
+"""The original set-up's keys that training parity needs, and the parity table."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from carl_lib.config import load_profile
+from carl_lib.perturbation.sampler import for_family
+from carl_lib.reporting.tables import merge_ours, with_paper
+from carl_lib.rl.parity import parity_table
+from carl_lib.rl.ring_task import RingTask
+from carl_lib.rl.training import PolicySpec, learning_rate, training_config, training_digest
+from carl_lib.sim.ring import RingSetupError, initial_positions, starting_ring
+
+SMOKE = load_profile("smoke")
+ORIGINAL = load_profile("original")
+
+
+def test_bunching_leaves_the_room_ahead_of_the_last_vehicle():
+    ring = ORIGINAL.ring  # 22 vehicles over 260 - 50 m, as FLOW's InitialConfig(bunching=50)
+    x = initial_positions(ring)
+    assert np.allclose(np.diff(x), 210 / 22)
+    assert ring.length_m - x[-1] == pytest.approx(50 + 210 / 22)  # the RV's front-to-front room: 59.5 m
+    assert np.allclose(initial_positions(SMOKE.ring), np.arange(22) * 260 / 22)
+    with pytest.raises(RingSetupError, match="too short"):
+        initial_positions(SMOKE.replace(ring={"bunching_m": 160.0}).ring)
+
+
+def test_the_original_bunched_rl_runs_only():
+    assert starting_ring(ORIGINAL.ring, "rl").bunching_m == 50.0
+    assert starting_ring(ORIGINAL.ring, "classic").bunching_m == 0.0
+    everything = ORIGINAL.replace(ring={"bunching_scope": "all"}).ring
+    assert starting_ring(everything, "classic").bunching_m == 50.0
+
+
+def test_the_original_perturbed_rl_runs_by_braking_only():
+    assert for_family(ORIGINAL.perturbation, "rl").intensity_range_mps2 == (-3.0, -1.0)
+    assert for_family(ORIGINAL.perturbation, "classic").intensity_range_mps2 == (-3.0, 3.0)
+    assert for_family(SMOKE.perturbation, "rl") == SMOKE.perturbation  # the paper: one perturbation model
+
+
+def test_learning_rate_schedule_of_the_original():
+    assert learning_rate(ORIGINAL, 0) == pytest.approx(1e-4)
+    assert learning_rate(ORIGINAL, 50_000) == pytest.approx(7.5e-5)
+    assert learning_rate(ORIGINAL, 3_000_000) == pytest.approx(5e-5)
+    assert learning_rate(SMOKE, 123) == SMOKE.rl.learning_rate  # no schedule: the constant rate
+
+
+def test_wu_trains_with_its_own_ppo_values_in_the_original():
+    wu, leader = PolicySpec("wu_p05", "wu", 0.05), PolicySpec("efficiency_leader", "efficiency", 0.05)
+    cfg = training_config(ORIGINAL, wu)
+    assert (cfg.rl.n_epochs, cfg.rl.clip_range, cfg.rl.clip_range_vf) == (10, 0.3, 10.0)
+    assert (cfg.rl.horizon_steps, cfg.rl.n_rings, cfg.rl.ring_length_range_m) == (6000, 20, (220.0, 270.0))
+    assert training_config(ORIGINAL, leader) is ORIGINAL and training_config(SMOKE, wu) is SMOKE
+    assert training_digest(ORIGINAL, wu) != training_digest(SMOKE, wu)
+    assert training_digest(ORIGINAL, wu) == training_digest(ORIGINAL.replace(rl={"workers": 7}), wu)
+
+
+def test_each_episode_draws_a_whole_ring_length():
+    cfg = SMOKE.replace(rl={"ring_length_range_m": [220, 270], "horizon_steps": 5}, ring={"warmup_steps": 5})
+    task = RingTask(cfg, "wu", 0.05, n_rings=2, seed=1)
+    lengths = []
+    for _ in range(12):
+        task.reset()
+        lengths.append(task.cfg.ring.length_m)
+    assert all(220 <= L <= 270 and float(L).is_integer() for L in lengths) and len(set(lengths)) > 3
+    again = RingTask(cfg, "wu", 0.05, n_rings=2, seed=1)
+    again.reset()
+    assert again.cfg.ring.length_m == lengths[0]  # seeded
+
+
+def _row(method, ttc, drac, fe, flow, pen=0.05):
+    return {
+        "method": method,
+        "penetration": pen,
+        "n_rollouts": 1,
+        "collisions": 0,
+        **{
+            f"{m}_{s}": v
+            for m, v in zip(("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph"), (ttc, drac, fe, flow))
+            for s in ("mean",)
+        },
+        **{
+            f"{m}_{s}": 0.0
+            for m in ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph")
+            for s in ("std", "n_finite")
+        },
+    }
+
+
+def test_parity_table_ratios_and_goal():
+    table = pd.DataFrame(
+        [
+            _row("wu", 9.0, 1.05, 10.0, 950),
+            _row("wu_authors", 10.0, 1.0, 10.0, 1000),
+            _row("ours_efficiency", 1.0, 3.0, 12.0, 1300),
+            _row("ours_authors_efficiency", 2.0, 1.0, 12.0, 1300),
+        ]
+    )
+    parity = parity_table(table).set_index(["method", "metric"])
+    assert parity.loc[("wu", "ttc_s"), "ratio"] == pytest.approx(0.9) and parity.loc[("wu", "ttc_s"), "meets_goal"]
+    assert parity.loc[("wu", "drac_mps2"), "meets_goal"]  # 1.05 <= 1.1 x theirs
+    assert not parity.loc[("ours_efficiency", "drac_mps2"), "meets_goal"]  # 3 x theirs
+    assert not parity.loc[("ours_efficiency", "ttc_s"), "meets_goal"]  # half of theirs
+
+
+def test_the_authors_rows_merge_and_compare_with_the_papers():
+    table = pd.DataFrame(
+        [_row("ours_authors_safety", 8.0, 0.4, 5.0, 500), _row("ours_authors_efficiency", 1.0, 2.0, 12.0, 1200)]
+    )
+    merged = with_paper(merge_ours(table)).set_index("method")
+    row = merged.loc["ours_authors"]
+    assert (row.ttc_s_mean, row.drac_mps2_mean, row.fuel_economy_mpg_mean) == (8.0, 0.4, 12.0)
+    assert row.ttc_s_paper == pytest.approx(7.95)  # the paper's "Ours" at 5 %
