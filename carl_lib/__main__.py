@@ -76,6 +76,26 @@ def _import_authors(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parity(args: argparse.Namespace) -> int:
+    import carl_lib.rl  # noqa: F401  (registers the RL methods)
+    from carl_lib.config import load_profile
+    from carl_lib.perturbation.hybrid import with_hybrid_perturbations
+    from carl_lib.rl.parity import run_parity
+    from carl_lib.rl.policies import with_trained_policies
+
+    cfg, _ = with_hybrid_perturbations(load_profile(args.profile), args.profile)
+    cfg, note = with_trained_policies(cfg, args.profile)
+    records, table = run_parity(cfg, args.profile, note["classifier"], workers=args.workers or cfg.rl.workers)
+    for name, r in records.items():
+        print(f"{name}: {r['timesteps']} steps ({'loaded' if r['loaded'] else 'trained'})")
+    for r in table.itertuples():
+        print(
+            f"{r.method:>16} {r.metric:>17}: ours {r.ours:.3f}, the authors' {r.authors:.3f}, ratio {r.ratio:.2f} "
+            f"({'meets' if r.meets_goal else 'MISSES'} the goal)"
+        )
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from carl_lib.bench import main as bench_main
 
@@ -119,6 +139,11 @@ def main(argv: list[str] | None = None) -> int:
     ia.add_argument("--out", help="output folder; default: carl_lib/pretrained/authors")
     ia.set_defaults(func=_import_authors)
 
+    pa = sub.add_parser("parity", help="train our Wu and efficiency leader as the originals did; compare with theirs")
+    pa.add_argument("--profile", default="original")
+    pa.add_argument("--workers", type=int, help="parallel processes; default: the profile's rl.workers")
+    pa.set_defaults(func=_parity)
+
     be = sub.add_parser("bench", help="speed benchmarks (ratios measured in one run)")
     be.add_argument("--steps", type=int, default=3000)
     be.add_argument("--profile", default="paper")
@@ -128,8 +153,14 @@ def main(argv: list[str] | None = None) -> int:
 
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
+    from carl_lib.parallel import interrupt_on_sigterm
+
+    interrupt_on_sigterm()
     try:
         return args.func(args)
+    except KeyboardInterrupt:
+        print("interrupted: queued work cancelled, workers stopped", file=sys.stderr)
+        return 130
     except (ValueError, KeyError, OSError, RuntimeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -8,14 +8,13 @@ then balances transition / non-transition pairs across the classes.
 
 from __future__ import annotations
 
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from carl_lib.config import Config
 from carl_lib.congestion.zones import NO_VEHICLE, zone_features
+from carl_lib.parallel import process_pool
 from carl_lib.sim.control import FleetController
 from carl_lib.sim.ring import make_fleet, neighbourhood
 
@@ -72,8 +71,7 @@ def collect(cfg: Config, progress: bool = True) -> list[Run]:
 
     c = cfg.congestion
     jobs = [(cfg.to_dict(), length, k) for length in c.ring_lengths_m for k in range(c.runs_per_length)]
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=max(1, min(c.workers, len(jobs))), mp_context=ctx) as pool:
+    with process_pool(min(c.workers, len(jobs))) as pool:
         return list(tqdm(pool.map(_collect, jobs), total=len(jobs), desc="CSC runs", disable=not progress))
 
 

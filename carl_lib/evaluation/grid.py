@@ -9,15 +9,15 @@ is redone).
 from __future__ import annotations
 
 import json
-import multiprocessing
 import time
 from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
 from carl_lib.config import Config
 from carl_lib.evaluation.methods import get_method, registering_modules
+from carl_lib.parallel import process_pool
 from carl_lib.products import pct
 
 
@@ -78,15 +78,12 @@ def is_done(task: Task, out: Path, parameters: dict | None = None, inputs: dict 
     return made.get("parameters") == parameters and made.get("inputs") == inputs
 
 
-def _run_task(cfg_dict: dict, task: Task, out: str, modules: list[str]) -> tuple[Task, float]:
-    import importlib
+def _run_task(cfg_dict: dict, task: Task, out: str) -> tuple[Task, float]:
     import warnings
 
     from carl_lib.config import from_dict
     from carl_lib.evaluation.rollout import run_rollout
 
-    for module in modules:  # register the methods the parent process had registered (e.g. carl_lib.rl's)
-        importlib.import_module(module)
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
     start = time.perf_counter()
     run_rollout(from_dict(cfg_dict), task.method, task.penetration, task.seed, task.folder(Path(out)))
@@ -122,10 +119,9 @@ def run_grid(cfg: Config, tasks: list[Task], out: Path, workers: int | None = No
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(todo), desc="rollouts", disable=not progress)
-        ctx = multiprocessing.get_context("spawn")  # a fresh process per worker: one libsumo each, no forked state
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            modules = registering_modules({t.method for t in todo})
-            futures = [pool.submit(_run_task, cfg.to_dict(), t, str(out), modules) for t in todo]
+        # spawned workers, one libsumo each, that import the modules registering the methods (e.g. carl_lib.rl's)
+        with process_pool(workers, registering_modules({t.method for t in todo})) as pool:
+            futures = [pool.submit(_run_task, cfg.to_dict(), t, str(out)) for t in todo]
             for fut in as_completed(futures):
                 _, seconds = fut.result()
                 durations.append(seconds)

@@ -324,15 +324,13 @@ def train_all(
     """Train (or load) every policy, ``workers`` at a time in separate processes: the policies without a leader
     first, then the followers behind them. Each policy trains as :func:`train` would alone (same seed, same
     result); returns the records by name, in ``specs`` order."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
     from tqdm.auto import tqdm
+
+    from carl_lib.parallel import process_pool
 
     records: dict[str, dict] = {}
     bar = tqdm(total=len(specs), desc="policies")
-    ctx = multiprocessing.get_context("spawn")  # fresh processes: one torch thread each, no forked state
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx) as pool:
+    with process_pool(workers) as pool:  # fresh processes: one torch thread each, no forked state
         for stage in ([s for s in specs if not s.leader], [s for s in specs if s.leader]):
             futures = {
                 s.name: pool.submit(
