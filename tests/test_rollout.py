@@ -151,6 +151,36 @@ def test_interrupted_grid_resumes_without_redoing(tiny, tmp_path):
     assert run_grid(changed, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 4
 
 
+def test_resume_is_keyed_on_what_the_rollout_reads(tiny, tmp_path):
+    tasks = grid_tasks(["bcm"], [0.2], [0])
+    assert run_grid(tiny, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
+    # workers, seed counts, method lists and Fig. 4's settings do not change a Table II rollout
+    same = tiny.replace(rollout={"workers": 1, "n_seeds": 7, "methods": ["bcm"]}, fig4={"n_seeds": 3})
+    assert run_grid(same, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 0
+    # 20.5 % is five RVs, not the four of 20 %: the same folder, another task, redone
+    five = grid_tasks(["bcm"], [0.205], [0])
+    assert run_grid(tiny, five, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
+    made = json.loads((five[0].folder(tmp_path) / "metrics.json").read_text())
+    assert made["n_rv"] == 5 and made["identity"]["n_rv"] == 5 and made["identity"]["schema"] >= 2
+
+
+def test_two_tasks_sharing_a_folder_are_refused(tiny, tmp_path):
+    from carl_lib.evaluation.grid import TaskCollisionError
+
+    with pytest.raises(TaskCollisionError, match="would both write"):
+        run_grid(tiny, grid_tasks(["bcm"], [0.2, 0.204], [0]), tmp_path, workers=1, progress=False)
+
+
+def test_a_truncated_metrics_file_is_redone_with_a_warning(tiny, tmp_path):
+    tasks = grid_tasks(["idm"], [0.0], [0])
+    run_grid(tiny, tasks, tmp_path, workers=1, progress=False)
+    path = tasks[0].folder(tmp_path) / "metrics.json"
+    path.write_text(path.read_text()[:100])
+    with pytest.warns(UserWarning, match="unreadable"):
+        assert run_grid(tiny, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
+    assert json.loads(path.read_text())["method"] == "idm"
+
+
 def test_grid_redoes_rollouts_whose_model_was_retrained(tiny, tmp_path):
     from carl_lib.models.imitation import BCModel
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from collections.abc import Iterable
 from concurrent.futures import as_completed
 from dataclasses import dataclass
@@ -66,16 +67,33 @@ def grid_tasks(methods: Iterable[str], penetrations: Iterable[float], seeds: Ite
     return tasks
 
 
-def is_done(task: Task, out: Path, parameters: dict | None = None, inputs: dict | None = None) -> bool:
-    """The rollout exists and, when ``parameters`` (as metrics.json stores them) and ``inputs``
-    (:func:`~carl_lib.evaluation.rollout.input_digests`) are given, was made with them; else it is redone."""
+def is_done(task: Task, out: Path, identity: dict | None = None) -> bool:
+    """The rollout exists and, when ``identity`` (:func:`~carl_lib.evaluation.rollout.rollout_identity`) is
+    given, was made with it; else it is redone. An unreadable ``metrics.json`` is redone, with a warning."""
     path = task.folder(out) / "metrics.json"
     if not path.is_file():
         return False
-    if parameters is None:
-        return True
-    made = json.loads(path.read_text())
-    return made.get("parameters") == parameters and made.get("inputs") == inputs
+    try:
+        made = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        warnings.warn(f"{path} is unreadable ({err}); the rollout is redone", stacklevel=2)
+        return False
+    return identity is None or made.get("identity") == identity
+
+
+class TaskCollisionError(ValueError):
+    """Two tasks of one grid would write the same folder."""
+
+
+def check_folders(tasks: list[Task], out: Path) -> None:
+    """Refuse tasks that would share a rollout folder (penetrations that round to the same percent)."""
+    seen: dict[Path, Task] = {}
+    for t in tasks:
+        other = seen.setdefault(t.folder(out), t)
+        if other != t:
+            raise TaskCollisionError(
+                f"{t} and {other} would both write {t.folder(out)}: use penetrations of distinct whole percents"
+            )
 
 
 def _run_task(cfg_dict: dict, task: Task, out: str) -> tuple[Task, float]:
@@ -107,11 +125,12 @@ def run_grid(cfg: Config, tasks: list[Task], out: Path, workers: int | None = No
     Returns timing: wall seconds, rollouts run and skipped, simulated steps per second of wall time.
     """
     check_writable(out)
-    from carl_lib.evaluation.rollout import input_digests
+    check_folders(tasks, out)
+    from carl_lib.evaluation.rollout import rollout_identity
 
-    params = json.loads(json.dumps(cfg.to_dict()))  # as metrics.json stores them
-    inputs = {key: input_digests(cfg, *key) for key in {(t.method, t.penetration) for t in tasks}}
-    todo = [t for t in tasks if not is_done(t, out, params, inputs[(t.method, t.penetration)])]
+    # the parameters and file digests once per method and penetration, the seed per task
+    base = {key: rollout_identity(cfg, *key, 0) for key in {(t.method, t.penetration) for t in tasks}}
+    todo = [t for t in tasks if not is_done(t, out, {**base[(t.method, t.penetration)], "seed": t.seed})]
     workers = max(1, min(workers or cfg.rollout.workers, len(todo) or 1))
     start = time.perf_counter()
     durations = []

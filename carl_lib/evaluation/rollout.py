@@ -6,6 +6,7 @@ paper's four metrics; :func:`write_rollout` stores ``trajectory.parquet`` and ``
 
 from __future__ import annotations
 
+import json
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +20,7 @@ from carl_lib.evaluation import metrics as m
 from carl_lib.evaluation.methods import get_method
 from carl_lib.perturbation.sampler import CloseHeadwayModel, PerturbationSchedule, for_family, sample_schedule
 from carl_lib.sim.control import FleetController
-from carl_lib.sim.ring import Fleet, make_fleet, neighbourhood, starting_ring
+from carl_lib.sim.ring import Fleet, make_fleet, neighbourhood, rv_count, starting_ring
 from carl_lib.sim.sumo_ring import SumoRing
 
 TRAJECTORY_SCOPES = ("full", "window", "none")
@@ -244,10 +245,55 @@ def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
 
 def input_digests(cfg: Config, method: str, penetration: float) -> dict[str, str]:
     """SHA-256 of the files a rollout reads besides its parameters (the BC model; an RL method's policies and
-    classifier), by path: a retrained model makes the rollouts made with the old one stale."""
-    paths = [Path(cfg.perturbation.bc_model_path)] if cfg.perturbation.bc_model_path else []
-    paths += list(get_method(method).files(cfg, penetration).values())
-    return {str(p): file_digest(p) for p in paths if p.is_file()}
+    classifier), by role: a retrained model makes the rollouts made with the old one stale, wherever it lies."""
+    files = dict(get_method(method).files(cfg, penetration))
+    if cfg.perturbation.bc_model_path:
+        files["bc_model"] = Path(cfg.perturbation.bc_model_path)
+    return {role: file_digest(p) for role, p in sorted(files.items()) if p.is_file()}
+
+
+ROLLOUT_SCHEMA = 2
+"""Version of ``metrics.json``: raise it when a rollout's metrics change, so that older rollouts are redone."""
+
+NOT_READ_BY_ROLLOUTS = {"i24", "histogram", "imitation", "events", "wu_ppo", "parity", "fig4"}
+"""Profile sections no rollout reads (Fig. 4's values reach its rollouts through the ring and rollout sections)."""
+IGNORED_KEYS = {
+    "rollout": {"workers", "n_seeds", "methods", "penetrations"},
+    "perturbation": {"bc_model_path", "data_ranges"},  # the model is an input file; the ranges are applied already
+}
+READ_KEYS = {
+    "rl": {"speed_norm_mps", "position_norm_m", "follower_speed_norm_mps", "wu_gap_norm_m", "evaluation_actions"},
+    "congestion": {"zone_m", "max_rows", "speed_scale_mps"},
+}
+"""Of these sections a rollout reads only these keys (the rest trains models, whose files are inputs)."""
+
+
+def rollout_identity(cfg: Config, method: str, penetration: float, seed: int) -> dict:
+    """Everything that decides a rollout's result: the task, the parameters it reads and the digests of the files
+    it reads. A rollout on disk with another identity is redone; workers, seed counts or method lists are not
+    part of it."""
+    params = {}
+    for section, values in cfg.to_dict().items():
+        if section in NOT_READ_BY_ROLLOUTS:
+            continue
+        if isinstance(values, dict):
+            keep = READ_KEYS.get(section)
+            drop = IGNORED_KEYS.get(section, set())
+            values = {k: v for k, v in values.items() if (keep is None or k in keep) and k not in drop}
+        params[section] = values
+    return json.loads(
+        json.dumps(
+            {
+                "schema": ROLLOUT_SCHEMA,
+                "method": method,
+                "penetration": penetration,
+                "n_rv": rv_count(cfg.ring.n_vehicles, penetration),
+                "seed": seed,
+                "parameters": params,
+                "inputs": input_digests(cfg, method, penetration),
+            }
+        )
+    )
 
 
 def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, seed: int, out_dir: Path) -> dict:
@@ -264,6 +310,7 @@ def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, 
             "seed": seed,
             "parameters": cfg.to_dict(),
             "inputs": input_digests(cfg, method, penetration),
+            "identity": rollout_identity(cfg, method, penetration, seed),
             "provenance": provenance(),
         }
     )
