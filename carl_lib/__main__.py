@@ -17,11 +17,11 @@ def _run(args: argparse.Namespace) -> int:
 
 def _rollout(args: argparse.Namespace) -> int:
     import carl_lib.rl  # noqa: F401  (registers the RL methods)
-    from carl_lib.config import load_profile
+    from carl_lib.config import load_profile, profile_name
     from carl_lib.evaluation.grid import grid_tasks, load_metrics, parse_seeds, run_grid
     from carl_lib.perturbation.hybrid import with_hybrid_perturbations
 
-    cfg, note = with_hybrid_perturbations(load_profile(args.profile), args.profile)
+    cfg, note = with_hybrid_perturbations(load_profile(args.profile), profile_name(args.profile))
     if note["bc_model"] is None:
         print(
             "note: no behavioural-cloning model for this profile (notebook 03): perturbed HVs at close headway "
@@ -78,14 +78,15 @@ def _import_authors(args: argparse.Namespace) -> int:
 
 def _parity(args: argparse.Namespace) -> int:
     import carl_lib.rl  # noqa: F401  (registers the RL methods)
-    from carl_lib.config import load_profile
+    from carl_lib.config import load_profile, profile_name
     from carl_lib.perturbation.hybrid import with_hybrid_perturbations
     from carl_lib.rl.parity import run_parity
     from carl_lib.rl.policies import with_trained_policies
 
-    cfg, _ = with_hybrid_perturbations(load_profile(args.profile), args.profile)
-    cfg, note = with_trained_policies(cfg, args.profile)
-    records, table = run_parity(cfg, args.profile, note["classifier"], workers=args.workers or cfg.rl.workers)
+    name = profile_name(args.profile)
+    cfg, _ = with_hybrid_perturbations(load_profile(args.profile), name)
+    cfg, note = with_trained_policies(cfg, name)
+    records, table = run_parity(cfg, name, note["classifier"], workers=args.workers or cfg.rl.workers)
     for name, r in records.items():
         print(f"{name}: {r['timesteps']} steps ({'loaded' if r['loaded'] else 'trained'})")
     for r in table.itertuples():
@@ -116,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     ro.add_argument("--method", nargs="+", help="registered method(s); default: the profile's methods")
     ro.add_argument("--penetration", type=float, help="RV share in [0, 1]; default: the profile's penetrations")
     ro.add_argument("--seeds", help="e.g. 0-9 or 0,3,5-6; default: 0..n_seeds-1")
-    ro.add_argument("--profile", default="paper")
+    ro.add_argument("--profile", default="paper", help="a profile name (params/<name>.yaml) or a YAML file's path")
     ro.add_argument("--out", required=True, help="output folder (rollouts already there are kept, not redone)")
     ro.add_argument("--workers", type=int, help="parallel processes; default: the profile's")
     ro.set_defaults(func=_rollout)

@@ -561,9 +561,7 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
         elif dataclasses.is_dataclass(default):
             kwargs[name] = _build(type(default), value, f"{where}.{name}")
         elif isinstance(default, tuple):
-            if not isinstance(value, (list, tuple)):
-                raise ConfigError(f"{where}.{name} must be a list, got {value!r}")
-            kwargs[name] = tuple(value)
+            kwargs[name] = _sequence(value, hints[name], f"{where}.{name}")
         elif isinstance(default, bool):
             if not isinstance(value, bool):
                 raise ConfigError(f"{where}.{name} must be true or false, got {value!r}")
@@ -579,11 +577,46 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
     return cls(**kwargs)
 
 
+def _check_item(value: Any, kind: Any, where: str) -> Any:
+    """One list item against its declared type (a number, a string, or a nested tuple)."""
+    if get_origin(kind) is tuple:
+        return _sequence(value, kind, where)
+    if kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} must be a string, got {value!r}")
+        return value
+    if kind in (int, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where} must be a number, got {value!r}")
+        if kind is int and not float(value).is_integer():
+            raise ConfigError(f"{where} must be a whole number, got {value!r}")
+        return kind(value) if kind is int else value
+    return value
+
+
+def _sequence(value: Any, hint: Any, where: str) -> tuple:
+    """A list checked item by item against ``tuple[T, ...]`` or ``tuple[T1, T2]``."""
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{where} must be a list, got {value!r}")
+    args = get_args(hint)
+    if not args:  # a bare tuple: items of any shape
+        return tuple(value)
+    if len(args) == 2 and args[1] is Ellipsis:
+        kinds = [args[0]] * len(value)
+    else:
+        if value and len(value) != len(args):  # an empty list keeps its meaning of "not set"
+            raise ConfigError(f"{where} must hold {len(args)} items, got {len(value)}: {value!r}")
+        kinds = list(args)
+    return tuple(_check_item(v, k, f"{where}[{i}]") for i, (v, k) in enumerate(zip(value, kinds)))
+
+
 def from_dict(config: dict[str, Any]) -> Config:
     """Validate a ``config`` mapping (as in a profile file) into a :class:`Config`.
 
     A ``base`` key names a profile in ``params/`` whose values fill the keys left out.
     """
+    if not isinstance(config, dict):
+        raise ConfigError(f"config must be a mapping of sections, got {config!r}")
     config = dict(config)
     base = config.pop("base", None)
     if base is not None:
@@ -592,30 +625,47 @@ def from_dict(config: dict[str, Any]) -> Config:
     return _build(Config, config, "config")
 
 
-def _read_profile(name: str) -> dict[str, Any]:
-    path = Path(name) if name.endswith((".yaml", ".yml")) else PARAMS_DIR / f"{name}.yaml"
+def profile_path(name: str) -> Path:
+    """``params/<name>.yaml``, or ``name`` itself when it is a path to a YAML file."""
+    return Path(name) if str(name).endswith((".yaml", ".yml")) else PARAMS_DIR / f"{name}.yaml"
+
+
+def _load_yaml(path: Path) -> Any:
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ConfigError(f"{path}{where}: malformed YAML ({problem})") from None
+
+
+def _read_profile(name: str, chain: tuple[str, ...] = ()) -> dict[str, Any]:
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"base must name a profile (a string such as 'paper'), got {name!r}")
+    path = profile_path(name)
     if not path.is_file():
         known = sorted(p.stem for p in PARAMS_DIR.glob("*.yaml"))
         raise ConfigError(f"no profile {name!r} (looked for {path}); profiles: {known}")
-    data = yaml.safe_load(path.read_text())
-    if not isinstance(data, dict) or "config" not in data:
-        raise ConfigError(f"{path} must hold 'profile: <name>' and a 'config:' mapping")
+    if name in chain:
+        raise ConfigError(f"profiles build on each other in a cycle: {' -> '.join([*chain, name])}")
+    data = _load_yaml(path)
+    if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
+        raise ConfigError(f"{path} must hold 'profile: <name>' and a 'config:' mapping of sections")
     extra = sorted(set(data) - {"profile", "config"})
     if extra:
         raise ConfigError(f"unknown top-level key(s) {extra} in {path}; valid: ['config', 'profile']")
     base = data["config"].get("base")
     if base is not None:
-        data = dict(data, config=_merge(_read_profile(base)["config"], data["config"]))
+        data = dict(data, config=_merge(_read_profile(base, (*chain, name))["config"], data["config"]))
         data["config"].pop("base", None)
     return data
 
 
 def profile_parameters(name: str) -> dict[str, Any]:
     """The papermill parameters of a profile: exactly what ``papermill -f params/<name>.yaml`` injects."""
-    path = Path(name) if name.endswith((".yaml", ".yml")) else PARAMS_DIR / f"{name}.yaml"
-    if not path.is_file():
-        _read_profile(name)  # raises the helpful error
-    return yaml.safe_load(path.read_text())
+    _read_profile(name)  # validates it, or raises the helpful error
+    return _load_yaml(profile_path(name))
 
 
 def load_profile(name: str) -> Config:
@@ -623,6 +673,25 @@ def load_profile(name: str) -> Config:
     return from_dict(_read_profile(name)["config"])
 
 
+def profile_name(name: str) -> str:
+    """The name a profile's products go under: its ``profile:`` key (``name`` may be a path to a YAML file)."""
+    return str(_read_profile(name).get("profile") or Path(name).stem)
+
+
 def resolve(profile: str, config: dict[str, Any] | None = None) -> Config:
-    """What a notebook's parameters mean: the injected ``config`` if papermill gave one, else the profile file."""
-    return from_dict(config) if config else load_profile(profile)
+    """What a notebook's parameters mean: the injected ``config`` if papermill gave one, else the profile file.
+
+    An injected ``config`` must be the named profile's own (``papermill -f params/smoke.yaml -p profile paper``
+    would write smoke-scale results under the paper profile's name): else a ConfigError says so.
+    """
+    if not config:
+        return load_profile(profile)
+    path = profile_path(profile)
+    if path.is_file():
+        own = _load_yaml(path)
+        if isinstance(own, dict) and own.get("config") != config:
+            raise ConfigError(
+                f"the notebook's profile parameter is {profile!r} but its config is not {path}'s: pass "
+                f"-f params/{profile}.yaml, or give the other config a profile name of its own (-p profile <name>)"
+            )
+    return from_dict(config)

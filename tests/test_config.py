@@ -68,3 +68,55 @@ def test_replace_round_trips(paper):
     changed = paper.replace(ring={"length_m": 300.0})
     assert changed.ring.length_m == 300.0 and changed.ring.n_vehicles == 22
     assert from_dict(paper.to_dict()) == paper
+
+
+def _profile(tmp_path, name, text):
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text)
+    return str(path)
+
+
+def test_a_base_cycle_is_named(tmp_path, monkeypatch):
+    import carl_lib.config as c
+
+    monkeypatch.setattr(c, "PARAMS_DIR", tmp_path)
+    _profile(tmp_path, "a", "profile: a\nconfig:\n  base: b\n")
+    _profile(tmp_path, "b", "profile: b\nconfig:\n  base: a\n")
+    with pytest.raises(ConfigError, match="cycle: a -> b -> a"):
+        load_profile("a")
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("profile: x\nconfig: null\n", "a 'config:' mapping"),
+        ("profile: x\nconfig:\n  base: 5\n", "base must name a profile"),
+        ("profile: x\nconfig:\n  ring: [1, 2\n", r"line \d+, column \d+: malformed YAML"),
+        (
+            "profile: x\nconfig:\n  base: paper\n  rollout:\n    penetrations: [0.2, fast]\n",
+            r"rollout.penetrations\[1\] must be a number, got 'fast'",
+        ),
+        ("profile: x\nconfig:\n  base: paper\n  rollout:\n    methods: [fs, 3]\n", r"methods\[1\] must be a string"),
+        ("profile: x\nconfig:\n  base: paper\n  histogram:\n    window_steps: [1, 2, 3]\n", "must hold 2 items"),
+    ],
+)
+def test_malformed_profiles_give_one_line_errors(tmp_path, text, message):
+    with pytest.raises(ConfigError, match=message) as err:
+        load_profile(_profile(tmp_path, "x", text))
+    assert "\n" not in str(err.value)
+
+
+def test_a_notebook_refuses_a_config_that_is_not_its_profiles():
+    from carl_lib.config import resolve
+
+    smoke = profile_parameters("smoke")["config"]
+    assert resolve("smoke", smoke).rollout.n_seeds == load_profile("smoke").rollout.n_seeds
+    with pytest.raises(ConfigError, match="profile parameter is 'paper' but its config is not"):
+        resolve("paper", smoke)
+
+
+def test_a_profile_may_be_a_path(tmp_path):
+    from carl_lib.config import profile_name
+
+    path = _profile(tmp_path, "mine", "profile: mine\nconfig:\n  base: smoke\n  rollout:\n    n_seeds: 1\n")
+    assert load_profile(path).rollout.n_seeds == 1 and profile_name(path) == "mine"
