@@ -7,7 +7,7 @@ PROFILE ?= paper
 ONLY ?=
 STAMP := $(VENV)/.installed
 
-.PHONY: setup reproduce test lint bench clean
+.PHONY: setup reproduce test lint verify bench clean
 
 $(STAMP): environment.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -28,6 +28,13 @@ test: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
 	$(PY) -m pytest -q
+
+# verify: run the profile (RUN=0: read the run already there), then compare every product with the committed
+# manifest, figures/manifests/<profile>.json; UPDATE=1 accepts the run as the new manifest
+RUN ?= 1
+verify: $(STAMP)
+	$(if $(filter 1,$(RUN)),$(PY) -m carl_lib run --profile $(PROFILE) --quiet $(if $(ONLY),--only $(ONLY),),)
+	$(PY) -m carl_lib verify --profile $(PROFILE) $(if $(ONLY),--only $(ONLY),) $(if $(UPDATE),--update,)
 
 lint: $(STAMP)
 	$(PY) -m ruff check --fix .

@@ -97,6 +97,26 @@ def _parity(args: argparse.Namespace) -> int:
     return 0
 
 
+def _verify(args: argparse.Namespace) -> int:
+    from carl_lib.verify import manifest_path, verify, write_manifest
+
+    root = Path(args.root) if args.root else None
+    if args.update:
+        print(f"manifest of {args.profile} written: {write_manifest(args.profile, root)}")
+        return 0
+    findings = verify(args.profile, root)
+    if args.only:
+        findings = [f for f in findings if f.product.startswith(tuple(args.only))]
+    for f in findings:
+        print(f)
+    changed = [f for f in findings if f.status != "identical"]
+    print(
+        f"{len(findings) - len(changed)} of {len(findings)} products identical to {manifest_path(args.profile)}"
+        + (f"; {len(changed)} not: make verify UPDATE=1 to accept them" if changed else "")
+    )
+    return 1 if changed else 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from carl_lib.bench import main as bench_main
 
@@ -144,6 +164,13 @@ def main(argv: list[str] | None = None) -> int:
     pa.add_argument("--profile", default="original")
     pa.add_argument("--workers", type=int, help="parallel processes; default: the profile's rl.workers")
     pa.set_defaults(func=_parity)
+
+    ve = sub.add_parser("verify", help="check a run's products against the committed manifest")
+    ve.add_argument("--profile", default="smoke")
+    ve.add_argument("--only", nargs="+", help="products whose names start so (e.g. 07_results)")
+    ve.add_argument("--update", action="store_true", help="write the manifest from this run instead")
+    ve.add_argument("--root", help="artifacts root of the run (default: $CARL_ARTIFACTS or artifacts/)")
+    ve.set_defaults(func=_verify)
 
     be = sub.add_parser("bench", help="speed benchmarks (ratios measured in one run)")
     be.add_argument("--steps", type=int, default=3000)

@@ -107,6 +107,12 @@ def git_commit() -> str | None:
         return None
 
 
+def stable_provenance() -> dict[str, Any]:
+    """Python and package versions: what a committed product records (the commit and wall times of a run change
+    with every run and go to the untracked artifacts instead)."""
+    return {k: v for k, v in provenance().items() if k != "git_commit"}
+
+
 def provenance() -> dict[str, Any]:
     """Git commit, Python and package versions."""
     versions = {}
@@ -124,5 +130,80 @@ def write_meta(folder: Path, parameters: dict[str, Any], seed: int | None = None
 
 
 def write_summary(folder: Path, summary: dict[str, Any]) -> Path:
-    """``summary.json``: the headline numbers the notebook's last cell prints."""
-    return write_json(Path(folder) / "summary.json", summary)
+    """``summary.json``: the headline numbers the notebook's last cell prints. Paths inside the artifacts root or
+    the repository are written relative to it (``artifacts/...``, ``carl_lib/...``), so that summaries do not
+    differ from machine to machine."""
+    return write_json(Path(folder) / "summary.json", relative_paths(summary))
+
+
+def relative_paths(value: Any) -> Any:
+    """``value`` with every string that is a path inside the artifacts root or the repository made relative."""
+    if isinstance(value, dict):
+        return {k: relative_paths(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [relative_paths(v) for v in value]
+    if isinstance(value, (str, Path)) and os.path.isabs(str(value)):
+        path = Path(value)
+        for root, prefix in ((artifacts_root(), Path("artifacts")), (REPO_ROOT, Path())):
+            try:
+                return str(prefix / path.relative_to(root))
+            except ValueError:
+                continue
+    return str(value) if isinstance(value, Path) else value
+
+
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+"""The earliest date a zip entry can hold: no clock in the bytes."""
+
+
+def zip_bytes_stable(members: dict[str, bytes]) -> bytes:
+    """A zip of ``members`` (in their order) whose bytes depend on their contents only: fixed dates and
+    permissions, no compression."""
+    import io
+    import zipfile
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, mode="w", compression=zipfile.ZIP_STORED) as zf:
+        for name, data in members.items():
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_STORED
+            info.create_system = 3  # "unix", whatever machine writes it
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, data)
+    return buf.getvalue()
+
+
+def save_npz_stable(path: Path, arrays: dict) -> Path:
+    """An ``.npz`` (atomic) whose bytes depend on the arrays only: ``np.savez`` stamps the current time into each
+    entry. Members follow the mapping's order; object arrays are refused."""
+    import io
+
+    import numpy as np
+
+    members = {}
+    for name, array in arrays.items():
+        member = io.BytesIO()
+        # np.asarray(order="C"), not ascontiguousarray, which would turn a 0-d record into shape (1,)
+        np.lib.format.write_array(member, np.asarray(array, order="C"), allow_pickle=False)
+        members[f"{name}.npy"] = member.getvalue()
+    return write_bytes_atomic(Path(path), zip_bytes_stable(members))
+
+
+VOLATILE_SB3_DATA = ("start_time", "tensorboard_log")
+"""Fields of a saved SB3 model's ``data`` member that name the run, not the model: wall clock, log folder."""
+
+
+def make_sb3_zip_stable(path: Path) -> Path:
+    """Rewrite a saved stable-baselines3 model so that equal weights give equal bytes: fixed entry dates, no
+    wall-clock fields in ``data``, no ``system_info.txt`` (host and versions; provenance records the versions).
+    ``PPO.load`` reads the result as before."""
+    import zipfile
+
+    with zipfile.ZipFile(path) as zf:
+        members = {name: zf.read(name) for name in zf.namelist() if name != "system_info.txt"}
+    if "data" in members:
+        data = json.loads(members["data"])
+        for key in VOLATILE_SB3_DATA:
+            data.pop(key, None)
+        members["data"] = json.dumps(data, indent=4, sort_keys=True).encode()
+    return write_bytes_atomic(Path(path), zip_bytes_stable(members))

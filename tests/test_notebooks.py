@@ -33,6 +33,19 @@ def test_notebook_runs_with_smoke_profile(notebook, artifact_root, monkeypatch):
     assert all(c.get("execution_count") for c in executed.cells if c.cell_type == "code")
 
 
+def test_the_smoke_products_are_those_of_the_manifest(artifact_root, monkeypatch):
+    """CI's smoke verification: every product of the smoke run is byte for byte the one in
+    figures/manifests/smoke.json (a change that alters a result names it here; accept it with make verify UPDATE=1)."""
+    from carl_lib.verify import verify
+
+    monkeypatch.setenv("CARL_ARTIFACTS", str(artifact_root))
+    for notebook in NOTEBOOKS:
+        if not (artifact_root / "smoke" / notebook / "summary.json").exists():
+            run_notebooks("smoke", [notebook], progress=False)
+    changed = [str(f) for f in verify("smoke", artifact_root) if f.status != "identical"]
+    assert not changed, "products differ from figures/manifests/smoke.json:\n" + "\n".join(changed)
+
+
 def test_notebooks_are_committed_without_outputs_and_with_literal_parameters():
     for path in discover():
         nb = nbformat.read(path, as_version=4)

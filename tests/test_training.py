@@ -154,3 +154,20 @@ def test_libsumo_backend_trains_shared_policy_settings_in_subprocesses(tmp_path)
     assert follower["backend"] == wu["backend"] == "libsumo"
     assert follower["timesteps"] >= 64 and wu["timesteps"] >= 64
     assert follower["curve"] is not None
+
+
+def test_the_same_training_gives_the_same_bytes(tmp_path):
+    spec = PolicySpec("wu_p05", "wu", 0.05)
+    for run in ("a", "b"):
+        train(CFG, spec, tmp_path / run, timesteps=128, progress=False)
+    first, second = ((tmp_path / run / "wu_p05.zip").read_bytes() for run in ("a", "b"))
+    assert first == second  # no clock, host or wall time in the saved policy
+
+
+def test_the_learning_rate_schedule_is_applied(tmp_path):
+    from stable_baselines3 import PPO
+
+    cfg = CFG.replace(rl={"lr_schedule": [[0, 1e-3], [128, 1e-4]]})
+    train(cfg, PolicySpec("wu_p05", "wu", 0.05), tmp_path, timesteps=192, progress=False)
+    model = PPO.load(tmp_path / "wu_p05.zip", device="cpu")
+    assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(1e-4)  # the value from 128 steps on

@@ -6,16 +6,14 @@ Layout of every converted model: ``W0, b0, W1, b1, ...`` with ``W`` shaped (in, 
 
 from __future__ import annotations
 
-import io
 import json
-import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from carl_lib.artifacts import write_bytes_atomic
+from carl_lib.artifacts import save_npz_stable
 from carl_lib.authors.rllib import AuthorsModelError
 
 __all__ = [
@@ -26,44 +24,11 @@ __all__ = [
     "save_npz_stable",
 ]
 
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # the earliest date a zip can hold: no clock in the bytes
 _ACTIVATIONS = {
     "tanh": np.tanh,
     "relu": lambda z: np.maximum(z, 0.0),
     "linear": lambda z: z,
 }
-
-
-def save_npz_stable(path: str | Path, arrays: Mapping[str, np.ndarray]) -> Path:
-    """Write an ``.npz`` whose bytes depend on the arrays only.
-
-    ``np.savez`` stamps the current time into each zip entry; here every entry has a fixed date, fixed
-    permissions, no compression, and the members follow the mapping's order.
-
-    Parameters
-    ----------
-    path
-        Destination, written atomically.
-    arrays
-        Name (without ``.npy``) to array, in the order the members should appear. Object arrays are refused.
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, mode="w", compression=zipfile.ZIP_STORED) as zf:
-        for name, array in arrays.items():
-            member = io.BytesIO()
-            # np.asarray(order="C"), not ascontiguousarray, which would turn a 0-d meta into shape (1,)
-            np.lib.format.write_array(member, np.asarray(array, order="C"), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_STORED
-            info.create_system = 3  # "unix", whatever machine writes it
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, member.getvalue())
-    return write_bytes_atomic(Path(path), buf.getvalue())
 
 
 def npz_model_arrays(

@@ -2,21 +2,19 @@
 
 from __future__ import annotations
 
-import io
 import json
 from pathlib import Path
 
 import numpy as np
 
-from carl_lib.artifacts import require, write_bytes_atomic
+from carl_lib.artifacts import require, save_npz_stable
 
 
 def save_mlp(path: Path, weights, biases, mean, std, meta_key: str, meta: dict) -> Path:
-    """Write atomically; ``meta`` is stored as JSON under ``meta_key``."""
-    buf = io.BytesIO()
-    arrays = {f"W{i}": W for i, W in enumerate(weights)} | {f"b{i}": b for i, b in enumerate(biases)}
-    np.savez(buf, mean=mean, std=std, **{meta_key: np.array(json.dumps(meta, sort_keys=True))}, **arrays)
-    return write_bytes_atomic(Path(path), buf.getvalue())
+    """Write atomically and byte-stably; ``meta`` is stored as JSON under ``meta_key``."""
+    arrays = {"mean": mean, "std": std, meta_key: np.array(json.dumps(meta, sort_keys=True))}
+    arrays |= {f"W{i}": W for i, W in enumerate(weights)} | {f"b{i}": b for i, b in enumerate(biases)}
+    return save_npz_stable(Path(path), arrays)
 
 
 def load_mlp(path: Path, meta_key: str, made_by: str):

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from carl_lib import products
-from carl_lib.artifacts import provenance, require, write_json
+from carl_lib.artifacts import require, stable_provenance, write_json
 from carl_lib.config import Config
 from carl_lib.products import PRETRAINED_DIR, pct
 from carl_lib.sim.ring import rv_count
@@ -81,9 +81,15 @@ def publish_pretrained(
     names: list[str], policy_dir: Path, classifier_path: Path, records: dict, profile: str, out: Path = PRETRAINED_DIR
 ) -> Path:
     """Copy trained policies and the classifier to ``out`` (``carl_lib/pretrained``) with ``provenance.json``, so
-    that notebook 07 runs without retraining; returns the provenance file."""
+    that notebook 07 runs without retraining; returns the provenance file. Nothing in it changes from one run of
+    the same profile to the next (no wall times, no commit), so a rerun leaves the checkout clean."""
     out.mkdir(parents=True, exist_ok=True)
     for name in names:
         shutil.copy(Path(policy_dir) / f"{name}.zip", out / f"{name}.zip")
     shutil.copy(classifier_path, out / "classifier.npz")
-    return write_json(out / "provenance.json", {"profile": profile, "policies": records, **provenance()})
+    stable = {name: {k: v for k, v in r.items() if k not in VOLATILE_RECORD_KEYS} for name, r in records.items()}
+    return write_json(out / "provenance.json", {"profile": profile, "policies": stable, **stable_provenance()})
+
+
+VOLATILE_RECORD_KEYS = ("wall_s", "loaded", "resumed_from", "curve")
+"""Training record fields that differ between runs that train the same policy."""

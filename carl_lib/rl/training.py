@@ -191,7 +191,7 @@ def train(
     import torch
     from stable_baselines3 import PPO
 
-    from carl_lib.artifacts import file_digest, require
+    from carl_lib.artifacts import file_digest, make_sb3_zip_stable, require
     from carl_lib.rl.envs import TwinVecEnv
 
     torch.set_num_threads(1)  # about 1.7x faster PPO on two cores
@@ -269,6 +269,7 @@ def train(
         )
     wall = time.perf_counter() - start
     model.save(out / f"{spec.name}.zip")
+    make_sb3_zip_stable(out / f"{spec.name}.zip")  # equal weights, equal bytes
     env.close()
     curve_path = folder / "curve.json"
     old = json.loads(curve_path.read_text())["curve"] if (ckpt is not None and curve_path.exists()) else []
