@@ -206,3 +206,31 @@ def test_bad_input_gives_clear_errors(tmp_path):
     blocker.write_text("not a folder")
     with pytest.raises(PermissionError, match="cannot write rollouts"):
         run_grid(load_profile("smoke"), [Task("fs", 0.2, 0)], blocker / "out", progress=False)
+
+
+def test_every_trajectory_column_describes_the_same_step(tiny):
+    """A row's ``perturbed`` flag belongs to the transition that produced its ``accel_mps2`` (from the previous
+    row): exactly the steps at which the schedule perturbed a vehicle, one row later; on the other HV rows the
+    realised acceleration minus IDM is FLOW's noise (sqrt(dt) * 0.2 = 0.063 m/s^2, median |.| 0.043)."""
+    from carl_lib.controllers.idm import idm
+    from carl_lib.evaluation.rollout import trajectory_table
+    from carl_lib.sim.ring import Neighbourhood
+
+    cfg = tiny.replace(perturbation={"frequency_range": [40, 60]})
+    rec = simulate(cfg, "idm", 0.0, 3)
+    frame = trajectory_table(cfg, rec).to_pandas()
+    flags = frame.perturbed.to_numpy().reshape(len(rec.steps), -1)
+    active = np.array(
+        [
+            ~np.isnan(rec.schedule.at(s - 1))
+            if s > 0 and rec.schedule.at(s - 1) is not None
+            else np.zeros(flags.shape[1], bool)
+            for s in rec.steps
+        ]
+    )
+    assert flags.sum() > 50 and np.array_equal(flags, active)
+    accel = frame.accel_mps2.to_numpy().reshape(flags.shape)[1:]
+    nb = Neighbourhood(rec.speed[:-1].ravel(), rec.gap[:-1].ravel(), rec.leader_speed[:-1].ravel(), 0, 0)
+    residual = accel.ravel() - idm(nb, cfg.idm)[0]
+    quiet = ~flags[1:].ravel() & (rec.speed[1:].ravel() > 0)  # no perturbation, not stopped at v = 0
+    assert np.median(np.abs(residual[quiet])) == pytest.approx(0.6745 * np.sqrt(0.1) * 0.2, rel=0.15)

@@ -205,7 +205,9 @@ def speed_series(rec: Recording, every: int = 10) -> dict:
 
 
 def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
-    """One row per vehicle per step, with the columns of ``trajectory.parquet``."""
+    """One row per vehicle per step, with the columns of ``trajectory.parquet``. Every column describes the same
+    step: ``accel_mps2`` is the realised acceleration into the row's state, and ``perturbed`` says whether a
+    perturbation set it (the transition from the previous row)."""
     import pyarrow as pa
 
     rows = rows or slice(None)
@@ -213,10 +215,14 @@ def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
     n_t, n_v = len(steps), len(rec.fleet.ids)
     ring = cfg.ring
     speed = rec.speed[rows]
-    prev_speed = (
-        np.vstack([speed[:1], speed[:-1]]) if rows.start in (None, 0) else rec.speed[rows.start - 1 : rows.stop - 1]
-    )
+    first = rows.start in (None, 0)
+    prev_speed = np.vstack([speed[:1], speed[:-1]]) if first else rec.speed[rows.start - 1 : rows.stop - 1]
     accel = (speed - prev_speed) / ring.step_s
+    into_perturbed = (
+        np.vstack([np.zeros((1, n_v), dtype=bool), rec.perturbed[rows][:-1]])
+        if first
+        else rec.perturbed[rows.start - 1 : rows.stop - 1]
+    )
     ids = np.array(rec.fleet.ids)
     is_rv = np.broadcast_to(rec.fleet.is_rv, (n_t, n_v))
     rv_on = (steps[:, None] >= ring.warmup_steps) & is_rv
@@ -238,7 +244,7 @@ def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
             "leader_id": dictionary(np.tile(ids[leader], n_t)),
             "leader_speed_mps": pa.array(rec.leader_speed[rows].ravel()),
             "fuel_mg_per_s": pa.array(rec.fuel_mg_per_s[rows].ravel()),
-            "perturbed": pa.array(rec.perturbed[rows].ravel()),
+            "perturbed": pa.array(into_perturbed.ravel()),
         }
     )
 
