@@ -1,4 +1,4 @@
-# What the original authors' code ran, where it differs from the paper (shared/reference/carl_facts.md, "facts §N").
+# What the original authors' code ran, where it differs from the paper ("facts §N": params/paper_vs_code.md, §N).
 # Keys not given here come from params/paper.yaml. Run lengths and seeds are the paper profile's; the training
 # budgets are at least those of the authors' evaluated checkpoints (facts §8), about 110 M steps for the twelve
 # policies. Not covered: Wu's dispersed RVs above 5 % (every method here drives one platoon), the efficiency

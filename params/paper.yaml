@@ -1,5 +1,5 @@
-# The paper's scale. Every number names its source: "paper §X" is the paper's text
-# (shared/paper/carl_paper.tex), "facts §X" is what the original code ran (shared/reference/carl_facts.md).
+# The paper's scale. Every number names its source: "paper §X" is the paper's text, "facts §X" what the original
+# code ran (params/paper_vs_code.md, section X).
 # Where the two disagree, the paper is the default and the key names the alternative.
 profile: paper
 config:
