@@ -130,10 +130,44 @@ def write_meta(folder: Path, parameters: dict[str, Any], seed: int | None = None
 
 
 def write_summary(folder: Path, summary: dict[str, Any]) -> Path:
-    """``summary.json``: the headline numbers the notebook's last cell prints. Paths inside the artifacts root or
-    the repository are written relative to it (``artifacts/...``, ``carl_lib/...``), so that summaries do not
-    differ from machine to machine."""
-    return write_json(Path(folder) / "summary.json", relative_paths(summary))
+    """``summary.json``: the headline numbers the notebook's last cell prints, and the SHA-256 of every product in
+    its folder (``products``), which marks the run complete: downstream notebooks read only products that match.
+    Paths inside the artifacts root or the repository are written relative to it (``artifacts/...``,
+    ``carl_lib/...``), so that summaries do not differ from machine to machine."""
+    folder = Path(folder)
+    made = {str(p.relative_to(folder)): file_digest(p) for p in product_files(folder)}
+    return write_json(folder / "summary.json", relative_paths({**summary, "products": made}))
+
+
+PRODUCT_SUFFIXES = (".csv", ".md", ".tex", ".png", ".pdf", ".npz", ".parquet", ".zip", ".json")
+WORKING_MATERIAL = (
+    "rollouts",
+    "parity_rollouts",
+    "rollouts_fig4",
+    "checkpoints",
+    "tb",
+    "synthetic_i24_day.json",
+    "summary.json",
+    "meta.json",
+    "record.json",
+    "run.json",
+    "curve.json",
+)
+"""Folders and files of a notebook's folder that are not its products: rollouts, training state, the stand-in
+day, the run's own records."""
+
+
+def product_files(folder: Path) -> list[Path]:
+    """The products in a notebook's folder: tables, figures, models, samples, policies; not working material."""
+    folder = Path(folder)
+    found = []
+    for path in sorted(folder.rglob("*")):
+        rel = path.relative_to(folder)
+        scratch = any(part.startswith(".") or part.endswith(".partial") for part in rel.parts)  # staging, chunks
+        if path.is_file() and path.suffix in PRODUCT_SUFFIXES and not set(rel.parts) & set(WORKING_MATERIAL):
+            if not scratch:
+                found.append(path)
+    return found
 
 
 def relative_paths(value: Any) -> Any:

@@ -1,15 +1,19 @@
 """Where every notebook's products live: one name per product, used by the notebooks and the library alike.
 
-Each notebook writes under ``artifacts/<profile>/<notebook>/``; :func:`path` names a product there, and
-:func:`require` also says which notebook to run when it is missing. The paper and original profiles also publish
-figures and tables to ``figures/`` (:func:`published_dirs`).
+Each notebook writes under ``artifacts/<profile>/<notebook>/``; :func:`path` names a product there. A run is
+complete once its last cell writes ``summary.json``, which records the digest of every product; a notebook that
+starts again removes its old summary first (:func:`output_dir`). Downstream, :func:`require` reads only products
+of a complete run that still match it, and says which notebook to run otherwise, so a rerun that stopped half-way
+never passes its half-written products on. The paper and original profiles also publish figures and tables to
+``figures/`` (:func:`published_dirs`).
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
-from carl_lib.artifacts import artifacts_root, notebook_dir
+from carl_lib.artifacts import MissingArtifactError, artifacts_root, file_digest, notebook_dir
 from carl_lib.artifacts import require as require_file
 from carl_lib.config import REPO_ROOT
 
@@ -52,9 +56,24 @@ def folder(profile: str, notebook: str) -> Path:
     return artifacts_root() / profile / notebook
 
 
+class IncompleteRunError(MissingArtifactError):
+    """A product that is not the one its notebook's last complete run made."""
+
+
 def output_dir(profile: str, notebook: str) -> Path:
-    """The notebook's artifacts folder, created."""
-    return notebook_dir(profile, notebook)
+    """The notebook's artifacts folder, created, at the start of a run: the summary of the previous run goes, so
+    that until this run completes nothing downstream takes the folder's products for a complete run's."""
+    folder = notebook_dir(profile, notebook)
+    (folder / SUMMARY).unlink(missing_ok=True)
+    return folder
+
+
+def summary(profile: str, notebook: str) -> dict:
+    """The summary of ``notebook``'s last complete run, or an error that says to run it."""
+    path = summary_path(profile, notebook)
+    if not path.is_file():
+        raise IncompleteRunError(f"notebook {notebook} (profile {profile}) has no complete run: run it first")
+    return json.loads(path.read_text())
 
 
 def path(profile: str, product: str) -> Path:
@@ -71,9 +90,25 @@ def summary_path(profile: str, notebook: str) -> Path:
 
 
 def require(profile: str, product: str) -> Path:
-    """``path(profile, product)``, or an error naming the notebook that makes it."""
-    notebook = PRODUCTS[product][0]
-    return require_file(path(profile, product), f"notebook {notebook} (profile {profile})")
+    """``path(profile, product)`` as its notebook's last complete run made it, or an error naming the notebook to
+    run (missing, no complete run, or changed since: a later run stopped half-way)."""
+    notebook, name = PRODUCTS[product]
+    found = require_file(path(profile, product), f"notebook {notebook} (profile {profile})")
+    recorded = summary(profile, notebook).get("products", {}).get(name)
+    if recorded is not None and found.is_file() and file_digest(found) != recorded:
+        raise IncompleteRunError(
+            f"{found} is not what notebook {notebook}'s last complete run made (a later run stopped half-way?): "
+            f"rerun notebook {notebook} (profile {profile})"
+        )
+    return found
+
+
+def complete(profile: str, product: str) -> Path | None:
+    """The product if its notebook's last complete run made it, else None (optional inputs)."""
+    try:
+        return require(profile, product)
+    except MissingArtifactError:
+        return None
 
 
 def published_dirs(profile: str, notebook: str = RESULTS) -> list[Path]:

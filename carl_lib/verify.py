@@ -16,7 +16,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from carl_lib.artifacts import artifacts_root, file_digest, stable_provenance, write_json
+from carl_lib.artifacts import artifacts_root, file_digest, product_files, stable_provenance, write_json
 from carl_lib.config import REPO_ROOT
 
 MANIFEST_DIR = REPO_ROOT / "figures" / "manifests"
@@ -25,9 +25,6 @@ COMMITTED = {
     "original": ("figures/original/*", "carl_lib/pretrained/original/*"),
 }
 """Profiles whose products are committed, as globs under the repository."""
-PRODUCT_SUFFIXES = (".csv", ".md", ".tex", ".png", ".pdf", ".npz", ".parquet", ".zip")
-NOT_PRODUCTS = ("rollouts", "parity_rollouts", "rollouts_fig4", "checkpoints", "tb", "synthetic_i24_day.json")
-"""Folders and files of a run that are working material, not products."""
 MAX_TABLE_BYTES = 200_000
 """CSV products up to this size keep their text in the manifest."""
 
@@ -47,13 +44,7 @@ def products(profile: str, root: Path | None = None) -> dict[str, Path]:
                     found[str(path.relative_to(REPO_ROOT))] = path
         return found
     base = (root or artifacts_root()) / profile
-    found = {}
-    for path in sorted(base.rglob("*")):
-        rel = path.relative_to(base)
-        if path.is_file() and not set(rel.parts) & set(NOT_PRODUCTS):
-            if path.suffix in PRODUCT_SUFFIXES or path.name == "perturbation_model.json":
-                found[str(rel)] = path
-    return found
+    return {str(p.relative_to(base)): p for p in product_files(base)}
 
 
 def make_manifest(profile: str, root: Path | None = None) -> dict:

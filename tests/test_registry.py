@@ -152,3 +152,23 @@ def test_publish_pretrained_copies_and_records(tmp_path):
     prov = publish_pretrained(["wu_p05"], src, tmp_path / "classifier.npz", {"wu_p05": {"timesteps": 5}}, "paper", out)
     assert (out / "wu_p05.zip").read_bytes() == b"policy" and (out / "classifier.npz").read_bytes() == b"classifier"
     assert json.loads(prov.read_text())["policies"] == {"wu_p05": {"timesteps": 5}}
+
+
+def test_a_rerun_that_stops_half_way_passes_nothing_on(tmp_path, monkeypatch):
+    """Notebook 01 completed once; a rerun rewrites its samples, then fails before its last cell: notebook 02
+    must not read the new samples beside the old summary."""
+    from carl_lib.artifacts import write_summary
+
+    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path))
+    folder = products.output_dir("smoke", products.FILTER)
+    products.path("smoke", "samples").write_bytes(b"167,499 samples")
+    write_summary(folder, {"n_samples": 167499})
+    assert products.require("smoke", "samples").read_bytes() == b"167,499 samples"
+    assert set(products.summary("smoke", products.FILTER)["products"]) == {"samples.parquet"}
+    products.path("smoke", "samples").write_bytes(b"0 samples")  # a rerun's first cells, then a failure
+    with pytest.raises(products.IncompleteRunError, match="rerun notebook 01_car_following_filter"):
+        products.require("smoke", "samples")
+    products.output_dir("smoke", products.FILTER)  # a rerun starts: the old summary goes
+    with pytest.raises(products.IncompleteRunError, match="has no complete run"):
+        products.require("smoke", "samples")
+    assert products.complete("smoke", "samples") is None

@@ -104,9 +104,20 @@ def test_bc_model_is_called_exactly_at_close_headway(tiny):
 
 
 def test_hybrid_perturbations_come_from_the_notebook_artifacts(tiny, tmp_path, monkeypatch):
-    from carl_lib.artifacts import write_json
+    from carl_lib import products
+    from carl_lib.artifacts import write_json, write_summary
     from carl_lib.models.imitation import BCModel
-    from carl_lib.perturbation.hybrid import bc_model_file, perturbation_model_file, with_hybrid_perturbations
+    from carl_lib.perturbation.hybrid import with_hybrid_perturbations
+
+    def bc_model_file(profile):
+        return products.path(profile, "bc_model")
+
+    def perturbation_model_file(profile):
+        return products.path(profile, "perturbation_model")
+
+    def complete(*notebooks):  # what the notebooks' last cells do
+        for notebook in notebooks:
+            write_summary(products.folder("smoke", notebook), {})
 
     monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path))
     cfg, note = with_hybrid_perturbations(tiny, "smoke")
@@ -115,6 +126,8 @@ def test_hybrid_perturbations_come_from_the_notebook_artifacts(tiny, tmp_path, m
     brake.save(bc_model_file("smoke"))
     measured = {"tau_min_s": 0.2, "tau_max_s": 1.5, "frequency_min_per_6min": 12.4, "frequency_max_per_6min": 27.6}
     write_json(perturbation_model_file("smoke"), {**measured, "synthetic": True})
+    assert with_hybrid_perturbations(tiny, "smoke")[0] == tiny  # no complete run of 03 and 04 yet: not used
+    complete(products.IMITATION, products.PERTURBATIONS)
     cfg, note = with_hybrid_perturbations(tiny, "smoke")  # synthetic ranges: the profile's stay by default
     assert cfg.perturbation.bc_model_path == str(bc_model_file("smoke"))
     assert (cfg.perturbation.tau_min_s, cfg.perturbation.frequency_range) == (
@@ -127,6 +140,8 @@ def test_hybrid_perturbations_come_from_the_notebook_artifacts(tiny, tmp_path, m
     with pytest.raises(ValueError, match="data_ranges must be one of"):
         with_hybrid_perturbations(tiny.replace(perturbation={"data_ranges": "sometimes"}), "smoke")
     write_json(perturbation_model_file("smoke"), {**measured, "synthetic": False})
+    assert with_hybrid_perturbations(tiny, "smoke")[1]["perturbation_model"] is None  # changed since 04 completed
+    complete(products.PERTURBATIONS)
     cfg, note = with_hybrid_perturbations(tiny, "smoke")
     assert cfg.perturbation.bc_model_path == str(bc_model_file("smoke"))
     assert (cfg.perturbation.tau_min_s, cfg.perturbation.tau_max_s, cfg.perturbation.frequency_range) == (

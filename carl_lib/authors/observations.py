@@ -4,7 +4,8 @@ Ring convention of this library: ``x`` (unwrapped front-bumper positions, m, inc
 travel) and ``v`` (m/s) have shape (B, N) for B rings of N vehicles; vehicle i follows vehicle i + 1 (mod N).
 The HVs come first and the RVs form one platoon at the end, columns N - n_rv .. N - 1; the front RV (platoon
 leader, or the only RV at 5 %) is column N - 1 and follows vehicle 0. ``L`` is the ring length, a scalar or
-one value per ring (B,). Defaults of the normalisers are the authors' values (facts §2.6-2.8, §5: params/paper_vs_code.md).
+one value per ring (B,). Defaults of the normalisers are the authors' values (params/paper_vs_code.md §2.6-2.8,
+§5).
 """
 
 from __future__ import annotations

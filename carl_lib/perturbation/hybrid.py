@@ -10,16 +10,13 @@ from __future__ import annotations
 
 import json
 
-from carl_lib.artifacts import artifacts_root
+from carl_lib import products
 from carl_lib.config import Config
 
 
-def bc_model_file(profile: str):
-    return artifacts_root() / profile / "03_imitation_model" / "bc_model.npz"
-
-
 def perturbation_model_file(profile: str):
-    return artifacts_root() / profile / "04_perturbations" / "perturbation_model.json"
+    """Where notebook 04 writes the perturbation model (before its ring run, which reads it)."""
+    return products.path(profile, "perturbation_model")
 
 
 DATA_RANGES = ("real_only", "always", "never")
@@ -40,20 +37,25 @@ def _data_ranges(model: dict) -> dict:
     return used
 
 
-def with_hybrid_perturbations(cfg: Config, profile: str) -> tuple[Config, dict]:
-    """``cfg`` with the BC model path and the perturbation model of ``profile``'s artifacts, where they exist."""
+def with_hybrid_perturbations(cfg: Config, profile: str, perturbation_model: dict | None = None) -> tuple[Config, dict]:
+    """``cfg`` with the BC model path and the perturbation model of ``profile``'s artifacts, where the last complete
+    runs of notebooks 03 and 04 made them; ``perturbation_model`` instead of notebook 04's (its own run uses it)."""
     rule = cfg.perturbation.data_ranges
     if rule not in DATA_RANGES:
         raise ValueError(f"perturbation.data_ranges must be one of {DATA_RANGES}, got {rule!r}")
     updates: dict = {}
     note = {"bc_model": None, "perturbation_model": None}
-    bc = bc_model_file(profile)
-    if bc.is_file():
+    bc = products.complete(profile, "bc_model")
+    if bc is not None:
         updates["bc_model_path"] = str(bc)
         note["bc_model"] = str(bc)
-    model_path = perturbation_model_file(profile)
-    if model_path.is_file():
-        m = json.loads(model_path.read_text())
+    model_path = (
+        perturbation_model_file(profile)
+        if perturbation_model is not None
+        else products.complete(profile, "perturbation_model")
+    )
+    if model_path is not None:
+        m = perturbation_model if perturbation_model is not None else json.loads(model_path.read_text())
         used = _data_ranges(m) if _ranges_apply(rule, m) else {}
         updates.update(used)
         note["perturbation_model"] = {

@@ -65,10 +65,10 @@ def policy_files(cfg: Config, method_kind: str, penetration: float) -> dict[str,
 def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
     """``cfg`` pointing at notebook 06's policies and notebook 05's classifier of ``profile`` when they exist,
     else at the pretrained ones shipped in ``carl_lib/pretrained``."""
-    policies = products.path(profile, "policies")
-    classifier = products.path(profile, "classifier")
-    use_policies = policies if policies.is_dir() and any(policies.glob("*.zip")) else PRETRAINED_DIR
-    use_classifier = classifier if classifier.is_file() else PRETRAINED_DIR / "classifier.npz"
+    policies = products.complete(profile, "policies")  # only the last complete runs of notebooks 06 and 05
+    classifier = products.complete(profile, "classifier")
+    use_policies = policies if policies is not None and any(policies.glob("*.zip")) else PRETRAINED_DIR
+    use_classifier = classifier if classifier is not None else PRETRAINED_DIR / "classifier.npz"
     note = {
         "policies": str(use_policies),
         "classifier": str(use_classifier),
