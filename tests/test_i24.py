@@ -169,3 +169,54 @@ def test_stand_in_day_is_seeded_and_in_the_schema(tmp_path):
         assert np.allclose(np.diff(d["timestamp"]), 0.04, atol=1e-5)
         assert np.sign(d["y_position"]).mean() == -d["direction"]  # westbound y > 0
         assert np.sign(np.diff(d["x_position"])).mean() * d["direction"] > 0.5  # moves in its direction
+
+
+def test_the_file_must_be_an_uncompressed_json_array(tmp_path):
+    good = make_doc("a" * 24, -1, 1000.0, 20.0, 30.0, seconds=2)
+    with pytest.raises(I24FormatError, match="must hold a JSON array .* starts with '{'"):
+        list(iter_documents(docs_file(tmp_path, None, json.dumps(good))))
+    import gzip
+
+    packed = tmp_path / "day.json.gz"
+    packed.write_bytes(gzip.compress(json.dumps([good]).encode()))
+    with pytest.raises(I24FormatError, match="gzip-compressed: decompress it first"):
+        list(iter_documents(packed))
+
+
+@pytest.mark.parametrize("bad", ["12.5", True])
+def test_numbers_must_be_numbers(bad):
+    doc = make_doc("a" * 24, -1, 1000.0, 20.0, 30.0, seconds=2)
+    doc["x_position"][3] = bad
+    assert validate(doc) == f"field 'x_position' holds {type(bad).__name__} where numbers belong"
+
+
+def test_impossible_pairs_are_dropped_and_counted(tmp_path):
+    A = make_doc("a" * 24, -1, 10000.0, 20.0, 30.0)
+    B = make_doc("b" * 24, -1, 10000.0 - 30 / FEET_TO_M, 20.0, 30.0, length_ft=16.0)
+    ghost = dict(make_doc("f" * 24, -1, 10000.0 - 1 / FEET_TO_M, 20.0, 30.0), _id={"$oid": "f" * 24})  # A again
+    twin = dict(B)  # the same id twice
+    out = tmp_path / "cf.parquet"
+    counts = filter_day(docs_file(tmp_path, [A, B, ghost, twin]), out, CFG, progress=False)
+    df = pq.read_table(out).to_pandas()
+    assert counts["dropped_duplicate_ids"] == 1 and counts["dropped_nonpositive_gap"] > 0
+    assert (df.space_headway_m > 0).all() and (df.vehicle_id != df.leader_id).all()
+    assert json.loads(pq.read_schema(out).metadata[b"counts"]) == counts  # the file says what each stage kept
+
+
+def test_a_filter_that_keeps_nothing_says_why_and_keeps_the_old_result(tmp_path):
+    from carl_lib.i24.cf_filter import NoSamplesError
+
+    out = tmp_path / "cf.parquet"
+    out.write_bytes(b"an older result")
+    alone = make_doc("a" * 24, -1, 10000.0, 20.0, 30.0)
+    with pytest.raises(NoSamplesError, match=r"no leader-follower pairs .*with_leader = 0"):
+        run_filter(docs_file(tmp_path, [alone]), out, CFG)
+    assert out.read_bytes() == b"an older result"
+
+
+def test_carl_compat_on_a_real_fixture_says_why_it_keeps_nothing(tmp_path):
+    from carl_lib.i24.cf_filter import NoSamplesError
+
+    path = fixture("i24motion_inception_2022-11-22_traj_638bb843.json")
+    with pytest.raises(NoSamplesError, match="no sedan or midsize car"):
+        run_filter(path, tmp_path / "c.parquet", CFG, "carl_compat")

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from carl_lib.i24 import FEET_TO_M
+from carl_lib.i24.cf_filter import NoSamplesError
 from carl_lib.i24.reader import flatten, iter_chunks
 
 WB_EDGES_FT = (2.0, 16.0, 29.0, 42.0, 55.0)
@@ -42,6 +43,8 @@ def compat_filter(path: Path) -> tuple[pd.DataFrame, dict]:
     counts = {"synthetic_documents": synthetic, "points": len(df)}
     df = df[df.vehicle_class.isin([0, 1])]
     counts["classes_0_1"] = len(df)
+    if df.empty:
+        raise NoSamplesError("no car-following samples: no sedan or midsize car (coarse class 0 or 1) in the file")
     df = df.sort_values(["vehicle_id", "timestamp"], kind="stable")
     tenths = np.floor(df.timestamp.to_numpy() * 10).astype(np.int64) % 10
     first = np.r_[True, df.vehicle_id.to_numpy()[1:] != df.vehicle_id.to_numpy()[:-1]]
@@ -55,6 +58,8 @@ def compat_filter(path: Path) -> tuple[pd.DataFrame, dict]:
     yy = np.where(df.direction == -1, df.y_ft, -df.y_ft)
     df["lane"] = np.where(df.direction == -1, np.searchsorted(WB_EDGES_FT, yy), np.searchsorted(EB_EDGES_FT, yy))
     counts["in_bands"] = len(df)
+    if df.empty:
+        raise NoSamplesError("no car-following samples: no sedan or midsize car inside the original's y bands")
     # leader: nearest within 150 m with x < x_ego (eastbound) or x > x_ego (westbound) at the same t
     df = df.sort_values(["direction", "lane", "timestamp", "x_ft"], kind="stable").reset_index(drop=True)
     key = df[["direction", "lane", "timestamp"]].to_numpy()
@@ -71,6 +76,8 @@ def compat_filter(path: Path) -> tuple[pd.DataFrame, dict]:
     df["headway_m"] = np.where(has, dx * FEET_TO_M, np.nan)
     df = df[has].copy()
     counts["with_leader"] = len(df)
+    if df.empty:
+        raise NoSamplesError("no car-following samples: no leader-follower pairs (no two cars in one band at one time)")
     df["x_m"] = df.x_ft * FEET_TO_M
     df = df.sort_values(["vehicle_id", "timestamp"], kind="stable")
     g = df.groupby("vehicle_id", sort=False)
@@ -90,6 +97,8 @@ def compat_filter(path: Path) -> tuple[pd.DataFrame, dict]:
     total = df[df.dt > 0].groupby("leader_id").dt.sum()
     df = df[df.leader_id.isin(total.index[total >= MIN_LEADER_TOTAL_S])]
     counts["samples"] = len(df)
+    if df.empty:
+        raise NoSamplesError("no car-following samples: every pair failed the speed, headway or 5 s-per-leader test")
     out = pd.DataFrame(
         {
             "vehicle_id": df.vehicle_id.astype(str),

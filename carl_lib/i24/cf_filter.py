@@ -110,10 +110,16 @@ def stage_points(path: Path, cfg: I24Config, folder: Path, counts: dict, ids: li
             counts["frame_max"] = max(counts.get("frame_max", -np.inf), int(table.column("frame")[-1].as_py()))
         cols, pending = {n: [] for n in names}, 0
 
+    seen: set[str] = set()
     for doc in iter_documents(path):
-        number = len(ids)
-        ids.append(doc["_id"]["$oid"])
         counts["documents"] += 1
+        oid = doc["_id"]["$oid"]
+        if oid in seen:  # a second document under one id would make the vehicle its own leader: keep the first
+            counts["dropped_duplicate_ids"] += 1
+            continue
+        seen.add(oid)
+        number = len(ids)
+        ids.append(oid)
         counts["synthetic_documents"] += bool(doc.get("synthetic", False))
         counts["points"] += len(doc["timestamp"])
         kin = kinematics(doc, cfg, kernels)
@@ -168,6 +174,32 @@ def _runs(vehicle: np.ndarray, frame: np.ndarray, leader: np.ndarray, lane: np.n
     return np.cumsum(new) - 1
 
 
+class NoSamplesError(ValueError):
+    """The filter kept no car-following sample; the message names the stage that emptied it."""
+
+
+STAGE_NAMES = {
+    "documents": "no trajectory document in the file",
+    "points_with_kinematics": "no track long enough for the smoothing window",
+    "in_lane": "no sample inside the lane bands",
+    "with_leader": "no leader-follower pairs (no two vehicles in one lane at one time)",
+    "ego_car": "no leader-follower pair with a car (class 0 or 1) following",
+    "above_min_speed": "no follower above the minimum speed",
+    "below_max_headway": "no pair within the maximum headway",
+    "samples": "no pair kept its leader and lane for the minimum following time",
+}
+
+
+def check_samples(counts: dict) -> None:
+    """Raise :class:`NoSamplesError` naming the first stage that kept nothing, if the filter kept no sample."""
+    if counts.get("samples", 0) > 0:
+        return
+    for stage, reason in STAGE_NAMES.items():
+        if counts.get(stage, 1) == 0:
+            raise NoSamplesError(f"no car-following samples: {reason} ({stage} = 0)")
+    raise NoSamplesError("no car-following samples")
+
+
 def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> dict:
     """Run reader and filter on a day file and write the car-following samples to ``out`` (parquet).
 
@@ -178,11 +210,13 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
     counts = dict.fromkeys(
         (
             "documents",
+            "dropped_duplicate_ids",
             "synthetic_documents",
             "points",
             "points_with_kinematics",
             "in_lane",
             "with_leader",
+            "dropped_nonpositive_gap",
             "ego_car",
             "above_min_speed",
             "below_max_headway",
@@ -222,7 +256,6 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
             ]
         )
         source = "SYNTHETIC stand-in, not I-24 MOTION data" if counts["synthetic_documents"] else "I-24 MOTION"
-        schema = schema.with_metadata({"source": source, "counts": json.dumps(counts)})
         writer = pq.ParquetWriter(tmp_out, schema)
         if parts:
             dataset = ds.dataset([str(p) for p in parts], format="parquet")
@@ -235,7 +268,10 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
                 m = match_leaders(table)
                 counts["in_lane"] += int(m.pop("n_in_lane")[0])
                 counts["with_leader"] += len(m["frame"])
-                keep = np.isin(m["cls"], cfg.ego_classes)
+                # overlapping fragments of one vehicle under other ids give a "leader" at or behind the ego
+                physical = m["headway"] > 0
+                counts["dropped_nonpositive_gap"] += int((~physical).sum())
+                keep = physical & np.isin(m["cls"], cfg.ego_classes)
                 counts["ego_car"] += int(keep.sum())
                 keep &= m["speed"] > min_speed
                 counts["above_min_speed"] += int(keep.sum())
@@ -276,8 +312,13 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
                         )
                     )
         writer.close()
+        check_samples(counts)  # nothing is published (an older result stays) when there is nothing to publish
+        # the counts are known only now: the metadata of the file says what every stage kept
+        final = work / "final.parquet"
+        table = pq.read_table(tmp_out)
+        pq.write_table(table.replace_schema_metadata({"source": source, "counts": json.dumps(counts)}), final)
         out.parent.mkdir(parents=True, exist_ok=True)
-        shutil.move(str(tmp_out), out)
+        shutil.move(str(final), out)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return counts

@@ -58,11 +58,12 @@ def validate(doc: Any) -> str | None:
         return f"timestamp, x_position and y_position differ in length ({lengths})"
     if doc["direction"] not in (-1, 1):
         return f"direction must be -1 or 1, got {doc['direction']}"
-    try:
-        for key in ("timestamp", "x_position", "y_position"):  # converted once here, used as arrays downstream
-            doc[key] = np.asarray(doc[key], dtype=float)
-    except (TypeError, ValueError):
-        return f"field {key!r} holds something other than numbers"
+    for key in ("timestamp", "x_position", "y_position"):  # converted once here, used as arrays downstream
+        kinds = set(map(type, doc[key]))
+        if not kinds <= {float, int}:  # ijson gives floats; "12.5" or true must not pass as numbers
+            other = sorted(k.__name__ for k in kinds - {float, int})
+            return f"field {key!r} holds {', '.join(other)} where numbers belong"
+        doc[key] = np.asarray(doc[key], dtype=float)
     if not np.all(np.diff(doc["timestamp"]) > 0):
         return "timestamps are not strictly increasing"
     if not (
@@ -74,11 +75,27 @@ def validate(doc: Any) -> str | None:
     return None
 
 
+GZIP_MAGIC = b"\x1f\x8b"
+
+
+def _check_start(f, path: Path) -> None:
+    """The file must be a JSON array (I-24 MOTION day files are), not gzip and not one object."""
+    head = f.read(4096)
+    f.seek(0)
+    if head.startswith(GZIP_MAGIC):
+        raise I24FormatError(f"{path} is gzip-compressed: decompress it first (gunzip -k {path.name})", 0, 0)
+    first = head.lstrip()[:1]
+    if first != b"[":
+        found = first.decode("ascii", "replace") or "nothing"
+        raise I24FormatError(f"the file must hold a JSON array of trajectory documents; it starts with {found!r}", 0, 0)
+
+
 def iter_documents(path: Path) -> Iterator[dict]:
     """Validated trajectory documents of ``path``, one at a time."""
     import ijson
 
     with open(path, "rb") as f:
+        _check_start(f, Path(path))
         index = 0
         try:
             for doc in ijson.items(f, "item", use_float=True):
