@@ -191,7 +191,8 @@ class ImitationConfig:
     """The behavioural-cloning model (notebook 03)."""
 
     training_headway_m: float = 10.0
-    """The deployed model trains on samples with space headway up to this (the original: 10 m)."""
+    """The deployed model trains on samples with a bumper-to-bumper gap up to this (the original: a headway of
+    10 m)."""
     deployed: Literal["close", "all"] = "close"
     """Which model the ring uses: "close" (headway <= training_headway_m) or "all" headways."""
     target_clip_mps2: float = 10.0

@@ -9,7 +9,7 @@ import pytest
 
 from carl_lib.config import I24Config
 from carl_lib.i24 import FEET_TO_M
-from carl_lib.i24.cf_filter import filter_day, kinematics
+from carl_lib.i24.cf_filter import OUTPUT_COLUMNS, filter_day, kinematics
 from carl_lib.i24.pipeline import run_filter
 from carl_lib.i24.reader import I24FormatError, iter_documents, validate
 from carl_lib.i24.synthetic import SyntheticDay, write_day
@@ -127,9 +127,11 @@ def test_filter_finds_the_leader_ahead_in_both_directions(tmp_path):
     assert counts["samples"] == len(df)
     a = df[df.vehicle_id == A["_id"]["$oid"]]
     assert a.time_s.max() - A["timestamp"][0] < 10.0  # A has no leader after its lane change
-    np.testing.assert_allclose(a.space_headway_m, 30 - 16 * FEET_TO_M, atol=1e-6)
+    np.testing.assert_allclose(a.space_gap_m, 30 - 16 * FEET_TO_M, atol=1e-6)
+    np.testing.assert_allclose(a.space_headway_m, 30, atol=1e-6)  # front to front
     d = df[df.vehicle_id == D["_id"]["$oid"]]
-    np.testing.assert_allclose(d.space_headway_m, 20 - 60 * FEET_TO_M, atol=1e-6)
+    np.testing.assert_allclose(d.space_gap_m, 20 - 60 * FEET_TO_M, atol=1e-6)
+    assert list(df.columns) == OUTPUT_COLUMNS
     np.testing.assert_allclose(df[df.direction == -1].ego_speed_mps, 20.0, atol=1e-4)  # float time stamps ~1.7e9 s
     np.testing.assert_allclose(df[df.direction == 1].ego_speed_mps, 15.0, atol=1e-4)
     np.testing.assert_allclose(df.accel_mps2, 0.0, atol=1e-3)
@@ -147,6 +149,8 @@ def test_carl_compat_reproduces_the_originals_wrong_side_leader(tmp_path):
     # westbound: the original's "leader" of B is A, which is behind it; speeds come out negative
     assert set(zip(df.vehicle_id, df.leader_id)) == {(B["_id"]["$oid"], A["_id"]["$oid"])}
     assert (df.ego_speed_mps < 0).all()
+    assert list(df.columns) == OUTPUT_COLUMNS
+    np.testing.assert_allclose(df.space_headway_m - df.space_gap_m, 15 * FEET_TO_M)
     steps = np.round(np.diff(np.sort(df.time_s.to_numpy())), 2)
     assert set(steps) <= {0.08, 0.12}
 
@@ -199,7 +203,7 @@ def test_impossible_pairs_are_dropped_and_counted(tmp_path):
     counts = filter_day(docs_file(tmp_path, [A, B, ghost, twin]), out, CFG, progress=False)
     df = pq.read_table(out).to_pandas()
     assert counts["dropped_duplicate_ids"] == 1 and counts["dropped_nonpositive_gap"] > 0
-    assert (df.space_headway_m > 0).all() and (df.vehicle_id != df.leader_id).all()
+    assert (df.space_gap_m > 0).all() and (df.vehicle_id != df.leader_id).all()
     assert json.loads(pq.read_schema(out).metadata[b"counts"]) == counts  # the file says what each stage kept
 
 

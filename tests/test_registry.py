@@ -136,9 +136,9 @@ def test_fig4_aggregate_averages_runs():
 
 
 def test_bc_training_sets_split_by_headway():
-    samples = pd.DataFrame({"space_headway_m": [2.0, 9.9, 10.0, 40.0], "accel_mps2": 0.0})
+    samples = pd.DataFrame({"space_gap_m": [2.0, 9.9, 10.0, 40.0], "accel_mps2": 0.0})
     sets = training_sets(samples, CFG.imitation)
-    assert len(sets["all"]) == 4 and list(sets["close"].space_headway_m) == [2.0, 9.9, 10.0]
+    assert len(sets["all"]) == 4 and list(sets["close"].space_gap_m) == [2.0, 9.9, 10.0]
 
 
 def test_publish_pretrained_copies_and_records(tmp_path):

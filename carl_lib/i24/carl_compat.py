@@ -40,6 +40,7 @@ def compat_filter(path: Path) -> tuple[pd.DataFrame, dict]:
             for k in ("vehicle_id", "timestamp", "x_ft", "y_ft", "direction", "vehicle_class")
         }
     )
+    lengths_m = {v: n * FEET_TO_M for c in chunks for v, n in zip(c.vehicle_id, c.length_ft)}
     counts = {"synthetic_documents": synthetic, "points": len(df)}
     df = df[df.vehicle_class.isin([0, 1])]
     counts["classes_0_1"] = len(df)
@@ -106,7 +107,8 @@ def compat_filter(path: Path) -> tuple[pd.DataFrame, dict]:
             "time_s": df.timestamp,
             "ego_speed_mps": df.v,
             "leader_speed_mps": df.leader_v,
-            "space_headway_m": df.headway_m,
+            "space_headway_m": df.headway_m,  # the original's centre-to-centre distance
+            "space_gap_m": df.headway_m - df.leader_id.map(lengths_m).to_numpy(),
             "accel_mps2": df.a,
             "lane": df.lane.astype(np.int8),
             "direction": df.direction.astype(np.int8),

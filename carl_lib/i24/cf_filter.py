@@ -5,7 +5,8 @@
    ``smoothing_window_s``, order ``smoothing_order``) over each gap-free stretch of the track (stretches shorter
    than the window are dropped); lane from the |y| bands. Written in chunk files, sorted by frame.
 2. Leaders per time bucket: in each (direction, lane, frame), the leader is the nearest vehicle *ahead* (larger
-   s), of any class; space headway = bumper-to-bumper gap (back-centre positions, minus the leader's length).
+   s), of any class; space headway front to front (back-centre positions), gap = headway minus the leader's
+   length (:data:`SAMPLE_COLUMNS`).
 3. The paper's criteria: the ego is a car (classes 0, 1) with a leader, speed > 10 % of the limit and headway
    < 124 m, and keeps the same leader and lane for >= 5 s; runs crossing a bucket edge are carried over.
 """
@@ -26,17 +27,20 @@ from carl_lib.config import I24Config
 from carl_lib.i24 import FEET_TO_M, FRAME_S
 from carl_lib.i24.reader import I24FormatError, iter_documents
 
-OUTPUT_COLUMNS = [
-    "vehicle_id",
-    "leader_id",
-    "time_s",
-    "ego_speed_mps",
-    "leader_speed_mps",
-    "space_headway_m",
-    "accel_mps2",
-    "lane",
-    "direction",
-]
+SAMPLE_COLUMNS = {
+    "vehicle_id": "the following vehicle (the file's ObjectId)",
+    "leader_id": "its leader, the nearest vehicle ahead in the same lane",
+    "time_s": "time (s, the file's clock)",
+    "ego_speed_mps": "the follower's speed along its direction of travel",
+    "leader_speed_mps": "the leader's speed along the same direction",
+    "space_headway_m": "front to front (equally back to back) distance to the leader",
+    "space_gap_m": "bumper to bumper gap: the headway minus the leader's length",
+    "accel_mps2": "the follower's acceleration",
+    "lane": "lane, 1 = leftmost",
+    "direction": "1 eastbound, -1 westbound",
+}
+"""The one schema of the car-following samples (both filter modes write it)."""
+OUTPUT_COLUMNS = list(SAMPLE_COLUMNS)
 
 
 def lane_of(y_ft: np.ndarray, edges_ft: tuple[float, ...]) -> np.ndarray:
@@ -159,7 +163,8 @@ def match_leaders(points: pa.Table) -> dict[str, np.ndarray]:
     out = {k: v[ego] for k, v in p.items()}
     out["leader"] = p["vehicle"][lead]
     out["leader_speed"] = p["speed"][lead]
-    out["headway"] = p["s_m"][lead] - p["s_m"][ego] - p["length_m"][lead]
+    out["spacing"] = p["s_m"][lead] - p["s_m"][ego]
+    out["headway"] = out["spacing"] - p["length_m"][lead]  # the bumper-to-bumper gap, which the criteria use
     out["n_in_lane"] = np.array([len(order)])
     return out
 
@@ -250,6 +255,7 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
                 ("ego_speed_mps", pa.float64()),
                 ("leader_speed_mps", pa.float64()),
                 ("space_headway_m", pa.float64()),
+                ("space_gap_m", pa.float64()),
                 ("accel_mps2", pa.float64()),
                 ("lane", pa.int8()),
                 ("direction", pa.int8()),
@@ -303,7 +309,8 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
                                 "time_s": g["frame"] * FRAME_S,
                                 "ego_speed_mps": g["speed"],
                                 "leader_speed_mps": g["leader_speed"],
-                                "space_headway_m": g["headway"],
+                                "space_headway_m": g["spacing"],
+                                "space_gap_m": g["headway"],
                                 "accel_mps2": g["accel"],
                                 "lane": g["lane"],
                                 "direction": g["direction"],

@@ -17,7 +17,8 @@ from carl_lib.models.mlp_file import SavedMLP
 from carl_lib.models.torch_fit import fit
 
 HIDDEN = (32, 16, 8)
-INPUTS = ("space_headway_m", "ego_speed_mps", "leader_speed_mps")
+INPUTS = ("space_gap_m", "ego_speed_mps", "leader_speed_mps")
+"""The model's inputs: the bumper-to-bumper gap, as the ring's perturbed HVs see it, and both speeds."""
 
 
 @dataclass
@@ -128,9 +129,9 @@ def train_bc(
 
 
 def training_sets(samples, im) -> dict:
-    """The two training sets of notebook 03: every headway ("all") and close following only ("close", space
-    headway up to ``imitation.training_headway_m``, as the original's 10 m)."""
-    return {"all": samples, "close": samples[samples.space_headway_m <= im.training_headway_m]}
+    """The two training sets of notebook 03: every gap ("all") and close following only ("close", gap up to
+    ``imitation.training_headway_m``; the original kept headways up to 10 m)."""
+    return {"all": samples, "close": samples[samples.space_gap_m <= im.training_headway_m]}
 
 
 def fit_models(samples, im, seed: int, progress: bool = True) -> tuple[dict, dict, dict]:
