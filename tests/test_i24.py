@@ -108,6 +108,10 @@ def test_chunks_read_before_an_error_are_kept(tmp_path):
         filter_day(path, out, I24Config(chunk_points=1), progress=False)
     assert len(list((tmp_path / "samples.parquet.partial").glob("part-*.parquet"))) == 3
     assert not out.exists()
+    A = make_doc("a" * 24, -1, 10000.0, 20.0, 30.0)
+    B = make_doc("b" * 24, -1, 10000.0 - 30 / FEET_TO_M, 20.0, 30.0)
+    filter_day(docs_file(tmp_path, [A, B]), out, I24Config(chunk_points=1), progress=False)  # a good file
+    assert out.exists() and not (tmp_path / "samples.parquet.partial").exists()
 
 
 def test_filter_finds_the_leader_ahead_in_both_directions(tmp_path):

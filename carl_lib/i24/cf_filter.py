@@ -326,6 +326,7 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
         pq.write_table(table.replace_schema_metadata({"source": source, "counts": json.dumps(counts)}), final)
         out.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(final), out)
+        shutil.rmtree(out.with_name(out.name + ".partial"), ignore_errors=True)  # an earlier failure's chunks
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return counts
