@@ -117,6 +117,19 @@ def _verify(args: argparse.Namespace) -> int:
     return 1 if changed else 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from carl_lib.config import REPO_ROOT
+    from carl_lib.reporting.compare import export
+
+    figures = REPO_ROOT / "figures"
+    paper, original = (pd.read_csv(p) for p in (figures / "table2.csv", figures / "original" / "table2.csv"))
+    for path in export(paper, original, Path(args.out) if args.out else figures):
+        print(f"written: {path}")
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from carl_lib.bench import main as bench_main
 
@@ -171,6 +184,10 @@ def main(argv: list[str] | None = None) -> int:
     ve.add_argument("--update", action="store_true", help="write the manifest from this run instead")
     ve.add_argument("--root", help="artifacts root of the run (default: $CARL_ARTIFACTS or artifacts/)")
     ve.set_defaults(func=_verify)
+
+    co = sub.add_parser("compare", help="Table II of the paper, both profiles and the authors' policies, side by side")
+    co.add_argument("--out", help="output folder; default: figures/")
+    co.set_defaults(func=_compare)
 
     be = sub.add_parser("bench", help="speed benchmarks (ratios measured in one run)")
     be.add_argument("--steps", type=int, default=3000)

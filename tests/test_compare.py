@@ -1,0 +1,57 @@
+"""The comparison of Table II: the paper, both profiles, the authors' policies."""
+
+import numpy as np
+import pandas as pd
+
+from carl_lib.reporting.compare import claims_by_column, compare, export
+from carl_lib.reporting.tables import METRICS
+
+
+def _table(rows):
+    return pd.DataFrame(
+        [{"method": m, "penetration": p, **{f"{k}_mean": v for k, v in zip(METRICS, values)}} for m, p, values in rows]
+    )
+
+
+PAPER_PROFILE = _table(
+    [
+        ("idm", 0.0, (1.0, 2.0, 7.0, 1000)),
+        ("fs", 0.05, (4.0, 0.9, 12.0, 1280)),
+        ("ours", 0.05, (5.0, 0.3, 13.0, 1400)),
+        ("ours_authors", 0.05, (8.0, 0.4, 12.5, 1250)),
+    ]
+)
+ORIGINAL = _table([("idm", 0.0, (2.0, 1.2, 7.7, 1000)), ("ours", 0.05, (1.0, 3.0, 9.0, 900))])
+
+
+def test_every_cell_beside_the_papers():
+    frame = compare(PAPER_PROFILE, ORIGINAL).set_index(["method", "penetration"])
+    ours = frame.loc[("ours", 0.05)]
+    assert (ours.ttc_s_paper, ours.ttc_s_paper_profile, ours.ttc_s_original_profile) == (7.95, 5.0, 1.0)
+    assert ours.ttc_s_authors_paper_profile == 8.0 and np.isnan(ours.ttc_s_authors_original_profile)
+    assert np.isnan(frame.loc[("fs", 0.05), "ttc_s_authors_paper_profile"])  # no authors' FollowerStopper
+    assert np.isnan(frame.loc[("fs", 0.2), "ttc_s_paper_profile"])  # not in this table
+    assert len(frame) == 25  # the paper's Table II: IDM* and six methods at four penetrations
+
+
+def test_claims_are_judged_per_column(tmp_path):
+    claims = claims_by_column(PAPER_PROFILE, ORIGINAL)
+    assert set(claims.columns) == {
+        "paper profile, our policies",
+        "paper profile, the authors' policies",
+        "original profile, our policies",
+        "original profile, the authors' policies",
+    }
+    assert (claims["original profile, the authors' policies"] == "not evaluated").all()
+    assert (
+        claims.loc["safety RV TTC above 4.0 s at every penetration", "paper profile, the authors' policies"]
+        == "reproduces"
+    )
+    paths = export(PAPER_PROFILE, ORIGINAL, tmp_path)
+    assert {p.name for p in paths} == {
+        "table2_compare.csv",
+        "table2_compare.md",
+        "table2_compare.tex",
+        "claims_compare.md",
+    }
+    assert "only mechanically" in (tmp_path / "claims_compare.md").read_text()
