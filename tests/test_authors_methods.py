@@ -92,4 +92,4 @@ def test_rollout_cli_runs_the_authors_methods(tmp_path, capsys):
         assert code == 0
         metrics = json.loads((tmp_path / method / "p20" / "seed_0" / "metrics.json").read_text())
         assert metrics["n_rv"] == 4 and metrics["collisions"] == 0 and metrics["mean_speed_mps"] > 0
-        assert set(metrics["inputs"]) >= {str(p) for p in get_method(method).files(load_profile("smoke"), 0.2).values()}
+        assert set(metrics["inputs"]) >= set(get_method(method).files(load_profile("smoke"), 0.2))  # by role
