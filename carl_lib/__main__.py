@@ -130,6 +130,30 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _attribute(args: argparse.Namespace) -> int:
+    import carl_lib.rl  # noqa: F401  (registers the RL methods)
+    from carl_lib import products
+    from carl_lib.config import load_profile, profile_name
+    from carl_lib.evaluation.grid import parse_seeds
+    from carl_lib.perturbation.hybrid import with_hybrid_perturbations
+    from carl_lib.reporting.attribution import attribute, export, ranking
+    from carl_lib.rl.policies import with_trained_policies
+
+    name = profile_name(args.profile)
+    cfg, _ = with_hybrid_perturbations(load_profile(args.profile), name)
+    base, _ = with_trained_policies(cfg, name)
+    other = load_profile(args.towards)
+    methods = args.method or list(base.rollout.methods)
+    penetrations = args.penetration or list(base.rollout.penetrations)
+    seeds = parse_seeds(args.seeds) if args.seeds else list(range(base.rollout.n_seeds))
+    out = products.folder(name, products.RESULTS) / f"attribution_to_{profile_name(args.towards)}"
+    records = attribute(base, other, methods, penetrations, seeds, out, workers=args.workers)
+    print(ranking(records).round(3).to_string())
+    for path in export(records, [out], "attribution"):
+        print(f"written: {path}")
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from carl_lib.bench import main as bench_main
 
@@ -188,6 +212,15 @@ def main(argv: list[str] | None = None) -> int:
     co = sub.add_parser("compare", help="Table II of the paper, both profiles and the authors' policies, side by side")
     co.add_argument("--out", help="output folder; default: figures/")
     co.set_defaults(func=_compare)
+
+    at = sub.add_parser("attribute", help="switch each paper-vs-code key to another profile's value, one at a time")
+    at.add_argument("--profile", default="original", help="the starting profile")
+    at.add_argument("--towards", default="paper", help="the profile whose values the switches take")
+    at.add_argument("--method", nargs="+", help="default: the profile's methods")
+    at.add_argument("--penetration", nargs="+", type=float, help="default: the profile's penetrations")
+    at.add_argument("--seeds", help="e.g. 0-4; default: 0..n_seeds-1")
+    at.add_argument("--workers", type=int)
+    at.set_defaults(func=_attribute)
 
     be = sub.add_parser("bench", help="speed benchmarks (ratios measured in one run)")
     be.add_argument("--steps", type=int, default=3000)

@@ -371,6 +371,17 @@ class Fig4Config:
 
 
 @dataclass(frozen=True)
+class AttributionConfig:
+    """Notebook 07's attribution: each paper-vs-code switch towards another profile, one at a time."""
+
+    towards: str = "original"
+    """The profile whose values the switches take."""
+    methods: tuple[str, ...] = ("idm", "fs", "piws", "bcm", "lacc")
+    penetrations: tuple[float, ...] = (0.2,)
+    n_seeds: int = 2
+
+
+@dataclass(frozen=True)
 class MetricsConfig:
     """Safety and efficiency metrics."""
 
@@ -504,6 +515,7 @@ class Config:
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    attribution: AttributionConfig = field(default_factory=AttributionConfig)
     congestion: CongestionConfig = field(default_factory=CongestionConfig)
     i24: I24Config = field(default_factory=I24Config)
     histogram: HistogramConfig = field(default_factory=HistogramConfig)

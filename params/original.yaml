@@ -43,3 +43,5 @@ config:
     timesteps_wu: 10440000     # facts §8: Wu 6.0-10.4 M
   wu_ppo:
     own_values: true           # facts §2.6: Wu trained with its own PPO values, rings of U{220..270} m
+  attribution:
+    towards: paper             # from the original's choices, one paper value at a time

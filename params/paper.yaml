@@ -188,6 +188,11 @@ config:
     wu_gap_norm_m: 260.0       # facts §2.6: Wu's distance divisor at test (270 in training)
     leader_obs_order: code     # code: [v, dv, dp] as they ran it (facts §2.7); paper: [v, dp, dv] as it is written
     condition_seeds: 3         # notebook 07: rollouts per condition of the safety-leader table
+  attribution:                 # notebook 07: each paper-vs-code switch towards the original's value, one at a time
+    towards: original
+    methods: [idm, fs, piws, bcm, lacc]
+    penetrations: [0.2]
+    n_seeds: 2
   fig4:                         # paper Fig. 4 and §Experiments; facts §9 ("Long term velocity plot")
     warmup_steps: 4000         # paper: 400 s of IDM warm-up
     total_steps: 36000

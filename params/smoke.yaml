@@ -40,6 +40,9 @@ config:
     checkpoint_every: 512
   authors:
     condition_seeds: 1
+  attribution:
+    methods: [idm, fs, lacc]
+    n_seeds: 1
   parity:
     timesteps_wu: 1024
     timesteps_efficiency_leader: 1024

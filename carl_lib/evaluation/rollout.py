@@ -261,7 +261,7 @@ def input_digests(cfg: Config, method: str, penetration: float) -> dict[str, str
 ROLLOUT_SCHEMA = 2
 """Version of ``metrics.json``: raise it when a rollout's metrics change, so that older rollouts are redone."""
 
-NOT_READ_BY_ROLLOUTS = {"i24", "histogram", "imitation", "events", "wu_ppo", "parity", "fig4"}
+NOT_READ_BY_ROLLOUTS = {"i24", "histogram", "imitation", "events", "wu_ppo", "parity", "fig4", "attribution"}
 """Profile sections no rollout reads (Fig. 4's values reach its rollouts through the ring and rollout sections)."""
 IGNORED_KEYS = {
     "rollout": {"workers", "n_seeds", "methods", "penetrations"},

@@ -1,0 +1,33 @@
+"""Attribution: each paper-vs-code switch moves only the rows it can, by what it changes."""
+
+import pytest
+
+from carl_lib.config import load_profile
+from carl_lib.reporting.attribution import SWITCHES, attribute, ranking, switched
+
+pytestmark = pytest.mark.sumo
+
+SHORT = {
+    "ring": {"warmup_steps": 300},
+    "perturbation": {"start_step": 400, "end_step": 600},
+    "rollout": {"total_steps": 700, "window_start_step": 400, "window_end_step": 600, "trajectory": "none"},
+}
+
+
+def test_a_switch_takes_the_other_profiles_values():
+    original, paper = load_profile("original"), load_profile("paper")
+    cfg = switched(original, paper, SWITCHES["LACC gains and lag"])
+    assert (cfg.lacc.k1, cfg.lacc.command_delay_steps) == (paper.lacc.k1, paper.lacc.command_delay_steps)
+    assert cfg.rv == original.rv and cfg.perturbation == original.perturbation
+
+
+def test_attribution_reruns_only_the_rows_a_switch_can_move(tmp_path):
+    original, paper = (load_profile(p).replace(**SHORT) for p in ("original", "paper"))
+    chosen = {k: SWITCHES[k] for k in ("LACC gains and lag", "IDM* safety vehicles", "DRAC factor")}
+    records = attribute(original, paper, ["idm", "lacc"], [0.2], [0], tmp_path, workers=1, switches=chosen)
+    moved = {(r["switch"], r["method"]) for r in records}
+    assert moved == {("LACC gains and lag", "lacc"), ("IDM* safety vehicles", "idm")}  # DRAC factor: both use 1
+    idm = {r["metric"]: r for r in records if r["switch"] == "IDM* safety vehicles"}
+    assert idm["fuel_economy_mpg"]["shift"] == 0.0  # which vehicles count for safety leaves fuel alone
+    assert idm["ttc_s"]["switched"] <= idm["ttc_s"]["base"]  # the worst case over all vehicles, not vehicle 0
+    assert list(ranking(records).index)[0] in chosen
