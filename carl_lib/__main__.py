@@ -149,7 +149,7 @@ def _attribute(args: argparse.Namespace) -> int:
     out = products.folder(name, products.RESULTS) / f"attribution_to_{profile_name(args.towards)}"
     records = attribute(base, other, methods, penetrations, seeds, out, workers=args.workers)
     print(ranking(records).round(3).to_string())
-    for path in export(records, [out], "attribution"):
+    for path in export(records, [out, *products.published_dirs(name, products.RESULTS)], "attribution"):
         print(f"written: {path}")
     return 0
 
