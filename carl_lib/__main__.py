@@ -1,4 +1,5 @@
-"""Command line: ``python -m carl_lib {run,rollout,synth-i24,filter,import-authors,bench} ...``."""
+"""Command line: ``python -m carl_lib {run,rollout,synth-i24,filter,import-authors,parity,compare,attribute,verify,
+bench} ...``."""
 
 from __future__ import annotations
 
@@ -20,8 +21,11 @@ def _rollout(args: argparse.Namespace) -> int:
     from carl_lib.config import load_profile, profile_name
     from carl_lib.evaluation.grid import grid_tasks, load_metrics, parse_seeds, run_grid
     from carl_lib.perturbation.hybrid import with_hybrid_perturbations
+    from carl_lib.rl.policies import with_trained_policies
 
-    cfg, note = with_hybrid_perturbations(load_profile(args.profile), profile_name(args.profile))
+    name = profile_name(args.profile)
+    cfg, note = with_hybrid_perturbations(load_profile(args.profile), name)
+    cfg, _ = with_trained_policies(cfg, name)  # notebook 06's policies of the profile, else the pretrained ones
     if note["bc_model"] is None:
         print(
             "note: no behavioural-cloning model for this profile (notebook 03): perturbed HVs at close headway "
@@ -146,10 +150,21 @@ def _attribute(args: argparse.Namespace) -> int:
     methods = args.method or list(base.rollout.methods)
     penetrations = args.penetration or list(base.rollout.penetrations)
     seeds = parse_seeds(args.seeds) if args.seeds else list(range(base.rollout.n_seeds))
-    out = products.folder(name, products.RESULTS) / f"attribution_to_{profile_name(args.towards)}"
-    records = attribute(base, other, methods, penetrations, seeds, out, workers=args.workers)
+    towards = profile_name(args.towards)
+    folder = products.folder(name, products.RESULTS)
+    records = attribute(
+        base,
+        other,
+        methods,
+        penetrations,
+        seeds,
+        folder / "rollouts_attribution" / towards,
+        workers=args.workers,
+        base_out=products.path(name, "rollouts"),
+    )
     print(ranking(records).round(3).to_string())
-    for path in export(records, [out, *products.published_dirs(name, products.RESULTS)], "attribution"):
+    # beside notebook 07's products, never over them: the CLI's choice of rows and seeds is its own
+    for path in export(records, [folder], f"attribution_to_{towards}_cli"):
         print(f"written: {path}")
     return 0
 

@@ -144,6 +144,7 @@ WORKING_MATERIAL = (
     "rollouts",
     "parity_rollouts",
     "rollouts_fig4",
+    "rollouts_attribution",
     "checkpoints",
     "tb",
     "synthetic_i24_day.json",

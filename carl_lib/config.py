@@ -22,6 +22,12 @@ class ConfigError(ValueError):
     """A profile is missing, malformed, or holds a key that does not exist."""
 
 
+def _check_range(value: tuple, where: str) -> None:
+    """An optional (lo, hi) pair: empty, or two numbers with lo <= hi."""
+    if value and (len(value) != 2 or value[0] > value[1]):
+        raise ConfigError(f"{where} must be empty or [lo, hi] with lo <= hi, got {list(value)}")
+
+
 @dataclass(frozen=True)
 class RingConfig:
     """The single-lane ring road and its simulation clock."""
@@ -185,6 +191,9 @@ class PerturbationConfig:
     end_step: int = 11600
     """Step after the last one of the perturbation window."""
 
+    def __post_init__(self) -> None:
+        _check_range(self.rl_intensity_range_mps2, "perturbation.rl_intensity_range_mps2")
+
 
 @dataclass(frozen=True)
 class ImitationConfig:
@@ -272,6 +281,10 @@ class RLConfig:
     ring_length_range_m: tuple[float, ...] = ()
     """(lo, hi): each training episode draws a whole ring length in [lo, hi] (Wu et al. trained on U{220..270});
     empty: ``ring.length_m``."""
+
+    def __post_init__(self) -> None:
+        _check_range(self.ring_length_range_m, "rl.ring_length_range_m")
+
     gamma: float = 0.999
     gae_lambda: float = 0.97
     target_kl: float = 0.02
@@ -293,9 +306,10 @@ class RLConfig:
     workers: int = 1
     """Policies trained at once, each in its own process (followers after their leaders)."""
     policy_dir: str = ""
-    """Trained policies for evaluation; empty: notebook 06's artifacts, else the pretrained ones shipped."""
+    """Trained policies for evaluation; empty: the pretrained ones shipped (notebooks and the CLI point it at
+    notebook 06's policies of the profile when its last run completed)."""
     classifier_path: str = ""
-    """The congestion classifier for evaluation; empty: notebook 05's artifact."""
+    """The congestion classifier for evaluation; empty: the pretrained one shipped (likewise notebook 05's)."""
     evaluation_actions: Literal["mean", "sample"] = "mean"
     """Evaluation actions of the authors' policies: the Gaussian's mean, or a draw from it (RLlib 0.8 sampled)."""
 
@@ -574,7 +588,13 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
         elif dataclasses.is_dataclass(default):
             kwargs[name] = _build(type(default), value, f"{where}.{name}")
         elif isinstance(default, tuple):
+            if isinstance(value, (list, tuple)) and not value and default:
+                raise ConfigError(f"{where}.{name} must not be empty (default {list(default)})")
             kwargs[name] = _sequence(value, hints[name], f"{where}.{name}")
+        elif isinstance(default, str):
+            if not isinstance(value, str):
+                raise ConfigError(f"{where}.{name} must be a string, got {value!r}")
+            kwargs[name] = value
         elif isinstance(default, bool):
             if not isinstance(value, bool):
                 raise ConfigError(f"{where}.{name} must be true or false, got {value!r}")

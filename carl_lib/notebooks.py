@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from carl_lib.config import REPO_ROOT, profile_parameters
+from carl_lib.config import REPO_ROOT, profile_name, profile_parameters
 
 NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
 RUNS_DIR = REPO_ROOT / "runs"
@@ -41,6 +41,7 @@ def run_notebooks(profile: str, only: list[str] | None = None, progress: bool = 
     import papermill as pm
 
     parameters = profile_parameters(profile)
+    parameters.setdefault("profile", profile_name(profile))  # a YAML file without a profile: key names itself
     out_dir = RUNS_DIR / str(parameters.get("profile", profile))
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = []

@@ -39,7 +39,6 @@ PRODUCTS: dict[str, tuple[str, str]] = {
 """Product name -> (notebook, file or folder inside its artifacts folder)."""
 
 SUMMARY = "summary.json"
-META = "meta.json"
 
 PRETRAINED_DIR = REPO_ROOT / "carl_lib" / "pretrained"
 """Policies and the classifier of the latest paper run, shipped so that notebook 07 runs without retraining."""
@@ -94,21 +93,28 @@ def require(profile: str, product: str) -> Path:
     run (missing, no complete run, or changed since: a later run stopped half-way)."""
     notebook, name = PRODUCTS[product]
     found = require_file(path(profile, product), f"notebook {notebook} (profile {profile})")
-    recorded = summary(profile, notebook).get("products", {}).get(name)
-    if recorded is not None and found.is_file() and file_digest(found) != recorded:
-        raise IncompleteRunError(
-            f"{found} is not what notebook {notebook}'s last complete run made (a later run stopped half-way?): "
-            f"rerun notebook {notebook} (profile {profile})"
-        )
+    recorded = summary(profile, notebook).get("products")
+    stale = IncompleteRunError(
+        f"{found} is not what notebook {notebook}'s last complete run made (a later run stopped half-way, or "
+        f"the run predates product digests): rerun notebook {notebook} (profile {profile})"
+    )
+    if recorded is None:
+        raise stale
+    if found.is_dir():  # a folder product: every file the run recorded under it, unchanged
+        inside = {k: v for k, v in recorded.items() if k.startswith(name + "/")}
+        if any(not (found.parent / k).is_file() or file_digest(found.parent / k) != v for k, v in inside.items()):
+            raise stale
+    elif recorded.get(name) != file_digest(found):
+        raise stale
     return found
 
 
 def complete(profile: str, product: str) -> Path | None:
-    """The product if its notebook's last complete run made it, else None (optional inputs)."""
-    try:
-        return require(profile, product)
-    except MissingArtifactError:
+    """The product of its notebook's last complete run, or None if the notebook never made it (optional inputs);
+    a product that a later, unfinished run left behind is an error, not silently skipped."""
+    if not path(profile, product).exists():
         return None
+    return require(profile, product)
 
 
 def published_dirs(profile: str, notebook: str = RESULTS) -> list[Path]:
@@ -128,7 +134,7 @@ def published_dirs(profile: str, notebook: str = RESULTS) -> list[Path]:
 def figure_dirs(profile: str, notebook: str, publish: bool = True) -> list[Path]:
     """The notebook's own folder, then :func:`published_dirs` unless ``publish`` is False (e.g. figures of
     synthetic stand-in data, which never go to ``figures/``)."""
-    return [output_dir(profile, notebook)] + (published_dirs(profile, notebook) if publish else [])
+    return [notebook_dir(profile, notebook)] + (published_dirs(profile, notebook) if publish else [])
 
 
 def pct(penetration: float) -> str:

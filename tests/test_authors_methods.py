@@ -70,7 +70,8 @@ def test_sampled_actions_follow_the_rollout_seed():
 
 
 @pytest.mark.sumo
-def test_rollout_cli_runs_the_authors_methods(tmp_path, capsys):
+def test_rollout_cli_runs_the_authors_methods(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path / "artifacts"))  # no notebook products of this machine
     for method in ("wu_authors", "ours_authors_safety", "ours_authors_efficiency"):
         code = main(
             [

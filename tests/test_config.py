@@ -120,3 +120,17 @@ def test_a_profile_may_be_a_path(tmp_path):
 
     path = _profile(tmp_path, "mine", "profile: mine\nconfig:\n  base: smoke\n  rollout:\n    n_seeds: 1\n")
     assert load_profile(path).rollout.n_seeds == 1 and profile_name(path) == "mine"
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"rl": {"ring_length_range_m": [1, 2, 3]}}, r"ring_length_range_m must be empty or \[lo, hi\]"),
+        ({"perturbation": {"rl_intensity_range_mps2": [-1, -3]}}, "lo <= hi"),
+        ({"perturbation": {"frequency_range": []}}, "must not be empty"),
+        ({"rl": {"policy_dir": 5}}, "policy_dir must be a string"),
+    ],
+)
+def test_ranges_and_strings_are_checked(change, message):
+    with pytest.raises(ConfigError, match=message):
+        from_dict({"base": "paper", **change})

@@ -112,3 +112,20 @@ def test_the_authors_rows_merge_and_compare_with_the_papers():
     row = merged.loc["ours_authors"]
     assert (row.ttc_s_mean, row.drac_mps2_mean, row.fuel_economy_mpg_mean) == (8.0, 0.4, 12.0)
     assert row.ttc_s_paper == pytest.approx(7.95)  # the paper's "Ours" at 5 %
+
+
+def test_what_a_training_digest_depends_on(some_classifier):
+    leader = PolicySpec("safety_leader", "safety", 0.05)
+    base = training_digest(ORIGINAL, leader, some_classifier)
+    assert training_digest(ORIGINAL.replace(rl={"timesteps_leader": 1}), leader, some_classifier) == base  # budget
+    assert training_digest(ORIGINAL.replace(wu_ppo={"n_rings": 3}), leader, some_classifier) == base  # Wu's values
+    assert training_digest(ORIGINAL.replace(congestion={"zone_m": 50.0}), leader, some_classifier) != base
+    other = type(some_classifier)(
+        [w * 2 for w in some_classifier.weights], some_classifier.biases, some_classifier.mean, some_classifier.std, {}
+    )
+    assert training_digest(ORIGINAL, leader, other) != base  # a retrained classifier retrains the leader
+
+
+def test_followers_need_the_classifier_their_leader_sees():
+    with pytest.raises(ValueError, match="needs the congestion classifier"):
+        RingTask(SMOKE, "follower", 0.2, leader_policy=lambda obs: obs[:, 0] * 0)

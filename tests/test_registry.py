@@ -171,4 +171,7 @@ def test_a_rerun_that_stops_half_way_passes_nothing_on(tmp_path, monkeypatch):
     products.output_dir("smoke", products.FILTER)  # a rerun starts: the old summary goes
     with pytest.raises(products.IncompleteRunError, match="has no complete run"):
         products.require("smoke", "samples")
-    assert products.complete("smoke", "samples") is None
+    with pytest.raises(products.IncompleteRunError):  # an optional input left by an unfinished run is an error
+        products.complete("smoke", "samples")
+    products.path("smoke", "samples").unlink()
+    assert products.complete("smoke", "samples") is None  # never made: simply absent

@@ -126,7 +126,8 @@ def test_hybrid_perturbations_come_from_the_notebook_artifacts(tiny, tmp_path, m
     brake.save(bc_model_file("smoke"))
     measured = {"tau_min_s": 0.2, "tau_max_s": 1.5, "frequency_min_per_6min": 12.4, "frequency_max_per_6min": 27.6}
     write_json(perturbation_model_file("smoke"), {**measured, "synthetic": True})
-    assert with_hybrid_perturbations(tiny, "smoke")[0] == tiny  # no complete run of 03 and 04 yet: not used
+    with pytest.raises(products.IncompleteRunError):  # made, but 03 and 04 have not completed: refused
+        with_hybrid_perturbations(tiny, "smoke")
     complete(products.IMITATION, products.PERTURBATIONS)
     cfg, note = with_hybrid_perturbations(tiny, "smoke")  # synthetic ranges: the profile's stay by default
     assert cfg.perturbation.bc_model_path == str(bc_model_file("smoke"))
@@ -140,7 +141,8 @@ def test_hybrid_perturbations_come_from_the_notebook_artifacts(tiny, tmp_path, m
     with pytest.raises(ValueError, match="data_ranges must be one of"):
         with_hybrid_perturbations(tiny.replace(perturbation={"data_ranges": "sometimes"}), "smoke")
     write_json(perturbation_model_file("smoke"), {**measured, "synthetic": False})
-    assert with_hybrid_perturbations(tiny, "smoke")[1]["perturbation_model"] is None  # changed since 04 completed
+    with pytest.raises(products.IncompleteRunError, match="rerun notebook 04"):  # changed since 04 completed
+        with_hybrid_perturbations(tiny, "smoke")
     complete(products.PERTURBATIONS)
     cfg, note = with_hybrid_perturbations(tiny, "smoke")
     assert cfg.perturbation.bc_model_path == str(bc_model_file("smoke"))

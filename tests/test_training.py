@@ -55,7 +55,7 @@ def test_checkpoint_resumes_to_the_budget(tmp_path):
     assert bigger["resumed_from"] is None and bigger["timesteps"] == 320  # another budget: a fresh run
 
 
-def test_followers_behind_a_retrained_leader_are_retrained(tmp_path):
+def test_followers_behind_a_retrained_leader_are_retrained(tmp_path, some_classifier):
     leader, follower = PolicySpec("wu_p05", "wu", 0.05), PolicySpec("f_p20", "follower", 0.2, "wu_p05")
     from stable_baselines3 import PPO
 
@@ -64,16 +64,17 @@ def test_followers_behind_a_retrained_leader_are_retrained(tmp_path):
         return lambda obs: policy(obs[:, :3])
 
     train(CFG, leader, tmp_path, timesteps=64, progress=False)
-    first = train(CFG, follower, tmp_path, timesteps=64, leader_policy=behind(), progress=False)
-    assert train(CFG, follower, tmp_path, timesteps=64, leader_policy=behind(), progress=False)["loaded"]
+    kw = dict(timesteps=64, leader_policy=behind(), classifier=some_classifier, progress=False)
+    first = train(CFG, follower, tmp_path, **kw)
+    assert train(CFG, follower, tmp_path, **kw)["loaded"]
     (tmp_path / "wu_p05" / "record.json").unlink()
     train(CFG, leader, tmp_path, timesteps=128, progress=False)  # the leader changes
-    second = train(CFG, follower, tmp_path, timesteps=64, leader_policy=behind(), progress=False)
+    second = train(CFG, follower, tmp_path, **dict(kw, leader_policy=behind()))
     assert not second["loaded"] and second["resumed_from"] is None
     assert second["leader_sha256"] != first["leader_sha256"]
 
 
-def test_frozen_leader_is_frozen_while_followers_train(tmp_path):
+def test_frozen_leader_is_frozen_while_followers_train(tmp_path, some_classifier):
     from stable_baselines3 import PPO
 
     leader_spec = PolicySpec("wu_p05", "wu", 0.05)
@@ -92,6 +93,7 @@ def test_frozen_leader_is_frozen_while_followers_train(tmp_path):
         tmp_path,
         timesteps=64,
         leader_policy=leader,
+        classifier=some_classifier,
         progress=False,
     )
     after = list(leader_model.policy.parameters())

@@ -109,11 +109,9 @@ class AuthorsCarlDriver:
         self.n_rv = rv_count(cfg.ring.n_vehicles, penetration)
         if not files["classifier"].is_file():
             raise AuthorsPolicyMissing(f"{files['classifier']} is missing: run python -m carl_lib import-authors")
-        self.classifier = AuthorsClassifier.load(files["classifier"])
+        self.classifier = AuthorsClassifier.load(files["classifier"])  # a SavedMLP, not a policy: its own loader
         self.leader = _load(files["leader"])
         self.followers = _load(files["followers"]) if "followers" in files else None
-        self.stages: list[int] = []
-        """The classifier's stage at every call, for diagnostics."""
 
     def stage(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         a = self.cfg.authors
@@ -137,10 +135,7 @@ class AuthorsCarlDriver:
         return accel
 
     def __call__(self, state: RingState) -> np.ndarray:
-        x, v = state.travelled[None, :], state.speed[None, :]
-        stage = self.stage(x, v)
-        self.stages.append(int(stage[0]))
-        return self.act_on_rings(x, v, stage)[0]
+        return self.act_on_rings(state.travelled[None, :], state.speed[None, :])[0]
 
 
 def authors_name(policy: str) -> str:

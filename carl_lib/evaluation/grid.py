@@ -97,8 +97,6 @@ def check_folders(tasks: list[Task], out: Path) -> None:
 
 
 def _run_task(cfg_dict: dict, task: Task, out: str) -> tuple[Task, float]:
-    import warnings
-
     from carl_lib.config import from_dict
     from carl_lib.evaluation.rollout import run_rollout
 

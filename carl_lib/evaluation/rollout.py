@@ -266,6 +266,7 @@ NOT_READ_BY_ROLLOUTS = {"i24", "histogram", "imitation", "events", "wu_ppo", "pa
 IGNORED_KEYS = {
     "rollout": {"workers", "n_seeds", "methods", "penetrations"},
     "perturbation": {"bc_model_path", "data_ranges"},  # the model is an input file; the ranges are applied already
+    "authors": {"condition_seeds", "models_dir"},  # a count for notebook 07's table; the files are inputs
 }
 READ_KEYS = {
     "rl": {"speed_norm_mps", "position_norm_m", "follower_speed_norm_mps", "wu_gap_norm_m", "evaluation_actions"},

@@ -65,10 +65,12 @@ def policy_files(cfg: Config, method_kind: str, penetration: float) -> dict[str,
 def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
     """``cfg`` pointing at notebook 06's policies and notebook 05's classifier of ``profile`` when they exist,
     else at the pretrained ones shipped in ``carl_lib/pretrained``."""
-    policies = products.complete(profile, "policies")  # only the last complete runs of notebooks 06 and 05
-    classifier = products.complete(profile, "classifier")
-    use_policies = policies if policies is not None and any(policies.glob("*.zip")) else PRETRAINED_DIR
-    use_classifier = classifier if classifier is not None else PRETRAINED_DIR / "classifier.npz"
+    policies = products.complete(profile, "policies")  # only notebook 06's last complete run
+    if policies is not None and any(policies.glob("*.zip")):
+        # the classifier the policies trained with: notebook 05's, which notebook 06 required
+        use_policies, use_classifier = policies, products.require(profile, "classifier")
+    else:
+        use_policies, use_classifier = PRETRAINED_DIR, PRETRAINED_DIR / "classifier.npz"
     note = {
         "policies": str(use_policies),
         "classifier": str(use_classifier),

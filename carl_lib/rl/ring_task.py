@@ -53,7 +53,7 @@ class RingTask:
         self.n_rv = rv_count(n, penetration)
         self.columns = S.agent_columns(setting, n, self.n_rv)
         self.spec = S.get_setting(setting)
-        if self.spec.observes_stage and classifier is None:
+        if self.spec.needs_classifier and classifier is None:
             raise ValueError(f"the {setting} setting needs the congestion classifier (run notebook 05)")
         if self.spec.needs_leader and leader_policy is None:
             raise ValueError(f"the {setting} setting needs the frozen leader's policy")

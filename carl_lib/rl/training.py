@@ -60,27 +60,25 @@ def budgets(cfg: Config) -> dict[str, int]:
     }
 
 
+def schedule_value(knots, timestep: int, key: str) -> float:
+    """A (timestep, value) schedule at ``timestep``: linear between its knots, held before the first and after
+    the last; ``key`` names it in the error."""
+    array = np.asarray(knots, dtype=float)
+    if array.ndim != 2 or array.shape[1] != 2 or (np.diff(array[:, 0]) <= 0).any():
+        raise ValueError(f"{key} must be [[timestep, value], ...] with rising timesteps, got {knots!r}")
+    return float(np.interp(timestep, array[:, 0], array[:, 1]))
+
+
 def entropy_coefficient(cfg: Config, timestep: int) -> float:
-    """``rl.ent_coef_schedule`` at ``timestep``: linear between its knots, held after the last."""
-    knots = np.asarray(cfg.rl.ent_coef_schedule, dtype=float)
-    if knots.ndim != 2 or knots.shape[1] != 2 or (np.diff(knots[:, 0]) <= 0).any():
-        raise ValueError(
-            f"rl.ent_coef_schedule must be [[timestep, value], ...] with rising timesteps, "
-            f"got {cfg.rl.ent_coef_schedule!r}"
-        )
-    return float(np.interp(timestep, knots[:, 0], knots[:, 1]))
+    """``rl.ent_coef_schedule`` at ``timestep``."""
+    return schedule_value(cfg.rl.ent_coef_schedule, timestep, "rl.ent_coef_schedule")
 
 
 def learning_rate(cfg: Config, timestep: int) -> float:
-    """``rl.lr_schedule`` at ``timestep`` (linear between its knots), or ``rl.learning_rate`` without one."""
+    """``rl.lr_schedule`` at ``timestep``, or ``rl.learning_rate`` without one."""
     if not cfg.rl.lr_schedule:
         return cfg.rl.learning_rate
-    knots = np.asarray(cfg.rl.lr_schedule, dtype=float)
-    if knots.ndim != 2 or knots.shape[1] != 2 or (np.diff(knots[:, 0]) <= 0).any():
-        raise ValueError(
-            f"rl.lr_schedule must be [[timestep, value], ...] with rising timesteps, got {cfg.rl.lr_schedule!r}"
-        )
-    return float(np.interp(timestep, knots[:, 0], knots[:, 1]))
+    return schedule_value(cfg.rl.lr_schedule, timestep, "rl.lr_schedule")
 
 
 def training_config(cfg: Config, spec: PolicySpec) -> Config:
@@ -106,18 +104,36 @@ def training_config(cfg: Config, spec: PolicySpec) -> Config:
     )
 
 
-TRAINING_SECTIONS = ("ring", "idm", "rv", "failsafe", "rl", "wu_ppo")
-"""Profile sections a trained policy depends on."""
-NOT_TRAINING_KEYS = ("workers", "policy_dir", "classifier_path", "evaluation_actions", "checkpoint_every")
-"""Keys of the ``rl`` section that do not change what a policy learns."""
+NOT_TRAINING_KEYS = (
+    "workers",
+    "policy_dir",
+    "classifier_path",
+    "evaluation_actions",
+    "checkpoint_every",
+    "timesteps_leader",
+    "timesteps_follower",
+    "timesteps_wu",
+)
+"""Keys of the ``rl`` section that do not change what a policy learns (budgets: a longer-trained policy serves a
+shorter budget; the record's timesteps say how long it trained)."""
 
 
-def training_digest(cfg: Config, spec: PolicySpec) -> str:
-    """SHA-256 of what a policy's training reads of the profile: a policy trained with other values is retrained."""
+def training_digest(cfg: Config, spec: PolicySpec, classifier=None) -> str:
+    """SHA-256 of what a policy's training reads: the ring, IDM, RV bound, safe-speed cap, the ``rl`` values that
+    shape learning, Wu's own PPO values when Wu trains with them, the classifier's zone layout and weights when
+    the setting observes stages. A policy trained with other values is retrained."""
     import hashlib
 
-    values = {s: cfg.to_dict()[s] for s in TRAINING_SECTIONS}
-    values["rl"] = {k: v for k, v in values["rl"].items() if k not in NOT_TRAINING_KEYS}
+    plain = cfg.to_dict()
+    values = {s: plain[s] for s in ("ring", "idm", "rv", "failsafe")}
+    values["rl"] = {k: v for k, v in plain["rl"].items() if k not in NOT_TRAINING_KEYS}
+    if spec.family == "wu" and cfg.wu_ppo.own_values:
+        values["wu_ppo"] = plain["wu_ppo"]
+    if get_setting(spec.setting).needs_classifier:
+        values["congestion"] = {k: plain["congestion"][k] for k in ("zone_m", "max_rows", "speed_scale_mps")}
+        if classifier is not None:
+            arrays = [*classifier.weights, *classifier.biases, classifier.mean, classifier.std]
+            values["classifier"] = hashlib.sha256(b"".join(np.asarray(a, float).tobytes() for a in arrays)).hexdigest()
     values["policy"] = [spec.name, spec.setting, spec.penetration, spec.leader]
     return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()
 
@@ -133,8 +149,11 @@ def _callbacks(cfg: Config, total: int, folder: Path, progress: bool):
             self.model.ent_coef = entropy_coefficient(cfg, self.model.num_timesteps)
             self.logger.record("train/ent_coef_scheduled", self.model.ent_coef)
             if cfg.rl.lr_schedule:
+                from stable_baselines3.common.utils import ConstantSchedule
+
                 rate = learning_rate(cfg, self.model.num_timesteps)
-                self.model.lr_schedule = lambda _progress: rate
+                self.model.learning_rate = rate
+                self.model.lr_schedule = ConstantSchedule(rate)  # a class, saved by reference (no source path)
 
         def _on_step(self) -> bool:
             return True
@@ -203,7 +222,7 @@ def train(
     leader_digest = (
         file_digest(require(out / f"{spec.leader}.zip", f"training of {spec.leader}")) if spec.leader else None
     )
-    digest = training_digest(cfg, spec)
+    digest = training_digest(cfg, spec, classifier)
     if record_path.is_file() and (out / f"{spec.name}.zip").is_file():
         record = json.loads(record_path.read_text())
         same = record.get("leader_sha256") == leader_digest and record.get("config_sha256") == digest
