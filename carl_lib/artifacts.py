@@ -224,8 +224,9 @@ def save_npz_stable(path: Path, arrays: dict) -> Path:
     return write_bytes_atomic(Path(path), zip_bytes_stable(members))
 
 
-VOLATILE_SB3_DATA = ("start_time", "tensorboard_log")
-"""Fields of a saved SB3 model's ``data`` member that name the run, not the model: wall clock, log folder."""
+VOLATILE_SB3_DATA = ("start_time", "tensorboard_log", "lr_schedule")
+"""Fields of a saved SB3 model's ``data`` member that name the run, not the model: wall clock, log folder, and
+the learning-rate schedule (a pickled function, with its source path; SB3 rebuilds it from ``learning_rate``)."""
 
 
 def make_sb3_zip_stable(path: Path) -> Path:
