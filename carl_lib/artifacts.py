@@ -241,5 +241,8 @@ def make_sb3_zip_stable(path: Path) -> Path:
         data = json.loads(members["data"])
         for key in VOLATILE_SB3_DATA:
             data.pop(key, None)
+        for key, value in data.items():  # pickled objects: SB3 reads ":serialized:" only; the rest is a description
+            if isinstance(value, dict) and ":serialized:" in value:  # whose reprs hold memory addresses
+                data[key] = {k: value[k] for k in (":type:", ":serialized:") if k in value}
         members["data"] = json.dumps(data, indent=4, sort_keys=True).encode()
     return write_bytes_atomic(Path(path), zip_bytes_stable(members))

@@ -164,6 +164,11 @@ def test_the_same_training_gives_the_same_bytes(tmp_path):
         train(CFG, spec, tmp_path / run, timesteps=128, progress=False)
     first, second = ((tmp_path / run / "wu_p05.zip").read_bytes() for run in ("a", "b"))
     assert first == second  # no clock, host or wall time in the saved policy
+    import re
+    import zipfile
+
+    data = zipfile.ZipFile(tmp_path / "a" / "wu_p05.zip").read("data")
+    assert not re.search(rb" at 0x[0-9a-f]+", data)  # nor a memory address, which differs from process to process
 
 
 def test_the_learning_rate_schedule_is_applied(tmp_path):
