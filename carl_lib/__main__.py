@@ -16,16 +16,24 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _rollout(args: argparse.Namespace) -> int:
+def _evaluation_profile(profile: str):
+    """(name, config, notes) of a profile as its rollouts run: the BC model and perturbation ranges of notebooks 03
+    and 04, notebook 06's policies with notebook 05's classifier, else the pretrained ones; RL methods registered."""
     import carl_lib.rl  # noqa: F401  (registers the RL methods)
     from carl_lib.config import load_profile, profile_name
-    from carl_lib.evaluation.grid import grid_tasks, load_metrics, parse_seeds, run_grid
     from carl_lib.perturbation.hybrid import with_hybrid_perturbations
     from carl_lib.rl.policies import with_trained_policies
 
-    name = profile_name(args.profile)
-    cfg, note = with_hybrid_perturbations(load_profile(args.profile), name)
-    cfg, _ = with_trained_policies(cfg, name)  # notebook 06's policies of the profile, else the pretrained ones
+    name = profile_name(profile)
+    cfg, perturbations = with_hybrid_perturbations(load_profile(profile), name)
+    cfg, policies = with_trained_policies(cfg, name)
+    return name, cfg, {**perturbations, **policies}
+
+
+def _rollout(args: argparse.Namespace) -> int:
+    from carl_lib.evaluation.grid import grid_tasks, load_metrics, parse_seeds, run_grid
+
+    _, cfg, note = _evaluation_profile(args.profile)
     if note["bc_model"] is None:
         print(
             "note: no behavioural-cloning model for this profile (notebook 03): perturbed HVs at close headway "
@@ -81,15 +89,9 @@ def _import_authors(args: argparse.Namespace) -> int:
 
 
 def _parity(args: argparse.Namespace) -> int:
-    import carl_lib.rl  # noqa: F401  (registers the RL methods)
-    from carl_lib.config import load_profile, profile_name
-    from carl_lib.perturbation.hybrid import with_hybrid_perturbations
     from carl_lib.rl.parity import run_parity
-    from carl_lib.rl.policies import with_trained_policies
 
-    name = profile_name(args.profile)
-    cfg, _ = with_hybrid_perturbations(load_profile(args.profile), name)
-    cfg, note = with_trained_policies(cfg, name)
+    name, cfg, note = _evaluation_profile(args.profile)
     records, table = run_parity(cfg, name, note["classifier"], workers=args.workers or cfg.rl.workers)
     for name, r in records.items():
         print(f"{name}: {r['timesteps']} steps ({'loaded' if r['loaded'] else 'trained'})")
@@ -135,17 +137,12 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _attribute(args: argparse.Namespace) -> int:
-    import carl_lib.rl  # noqa: F401  (registers the RL methods)
     from carl_lib import products
     from carl_lib.config import load_profile, profile_name
     from carl_lib.evaluation.grid import parse_seeds
-    from carl_lib.perturbation.hybrid import with_hybrid_perturbations
     from carl_lib.reporting.attribution import attribute, export, ranking
-    from carl_lib.rl.policies import with_trained_policies
 
-    name = profile_name(args.profile)
-    cfg, _ = with_hybrid_perturbations(load_profile(args.profile), name)
-    base, _ = with_trained_policies(cfg, name)
+    name, base, _ = _evaluation_profile(args.profile)
     other = load_profile(args.towards)
     methods = args.method or list(base.rollout.methods)
     penetrations = args.penetration or list(base.rollout.penetrations)
