@@ -16,24 +16,28 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _evaluation_profile(profile: str):
+def _evaluation_profile(profile: str, methods: list[str] | None = None):
     """(name, config, notes) of a profile as its rollouts run: the BC model and perturbation ranges of notebooks 03
-    and 04, notebook 06's policies with notebook 05's classifier, else the pretrained ones; RL methods registered."""
+    and 04 and, when RL methods run (any, or one of ``methods``), notebook 06's policies with notebook 05's
+    classifier, else the pretrained ones."""
     import carl_lib.rl  # noqa: F401  (registers the RL methods)
     from carl_lib.config import load_profile, profile_name
+    from carl_lib.evaluation.methods import get_method
     from carl_lib.perturbation.hybrid import with_hybrid_perturbations
     from carl_lib.rl.policies import with_trained_policies
 
     name = profile_name(profile)
-    cfg, perturbations = with_hybrid_perturbations(load_profile(profile), name)
-    cfg, policies = with_trained_policies(cfg, name)
-    return name, cfg, {**perturbations, **policies}
+    cfg, notes = with_hybrid_perturbations(load_profile(profile), name)
+    if methods is None or any(get_method(m).family == "rl" for m in methods):
+        cfg, policies = with_trained_policies(cfg, name)
+        notes = {**notes, **policies}
+    return name, cfg, notes
 
 
 def _rollout(args: argparse.Namespace) -> int:
     from carl_lib.evaluation.grid import grid_tasks, load_metrics, parse_seeds, run_grid
 
-    _, cfg, note = _evaluation_profile(args.profile)
+    _, cfg, note = _evaluation_profile(args.profile, args.method)
     if note["bc_model"] is None:
         print(
             "note: no behavioural-cloning model for this profile (notebook 03): perturbed HVs at close headway "
@@ -142,7 +146,7 @@ def _attribute(args: argparse.Namespace) -> int:
     from carl_lib.evaluation.grid import parse_seeds
     from carl_lib.reporting.attribution import attribute, export, ranking
 
-    name, base, _ = _evaluation_profile(args.profile)
+    name, base, _ = _evaluation_profile(args.profile, args.method)
     other = load_profile(args.towards)
     methods = args.method or list(base.rollout.methods)
     penetrations = args.penetration or list(base.rollout.penetrations)

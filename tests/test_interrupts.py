@@ -32,8 +32,14 @@ GRID = [
 
 
 def _start_grid(out):
+    env = {**os.environ, "CARL_ARTIFACTS": str(out / "artifacts")}  # no notebook products of this machine
     proc = subprocess.Popen(
-        [*GRID, "--out", str(out)], start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        [*GRID, "--out", str(out)],
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
     )
     parent = psutil.Process(proc.pid)
     deadline = time.time() + 60
