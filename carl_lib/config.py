@@ -610,6 +610,11 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
     return cls(**kwargs)
 
 
+def choices(cls: type, name: str) -> tuple:
+    """The allowed values of a choice key (its ``Literal`` type): one source for every check of them."""
+    return get_args(get_type_hints(cls)[name])
+
+
 def _check_item(value: Any, kind: Any, where: str) -> Any:
     """One list item against its declared type (a number, a string, or a nested tuple)."""
     if get_origin(kind) is tuple:

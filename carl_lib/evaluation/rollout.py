@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from carl_lib.artifacts import file_digest, provenance, publish_dir, write_json
-from carl_lib.config import Config
+from carl_lib.config import Config, RolloutConfig, choices
 from carl_lib.evaluation import metrics as m
 from carl_lib.evaluation.methods import get_method
 from carl_lib.perturbation.sampler import CloseHeadwayModel, PerturbationSchedule, for_family, sample_schedule
@@ -23,7 +23,7 @@ from carl_lib.sim.control import FleetController
 from carl_lib.sim.ring import Fleet, make_fleet, neighbourhood, rv_count, starting_ring
 from carl_lib.sim.sumo_ring import SumoRing
 
-TRAJECTORY_SCOPES = ("full", "window", "none")
+TRAJECTORY_SCOPES = choices(RolloutConfig, "trajectory")
 
 
 class RolloutConfigError(ValueError):

@@ -7,11 +7,11 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from carl_lib.config import I24Config
+from carl_lib.config import I24Config, choices
 from carl_lib.i24.carl_compat import compat_filter
 from carl_lib.i24.cf_filter import filter_day
 
-MODES = ("corrected", "carl_compat")
+MODES = choices(I24Config, "mode")
 
 
 def run_filter(day_file: Path, out: Path, cfg: I24Config, mode: str | None = None, progress: bool = False) -> dict:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 
 from carl_lib import products
-from carl_lib.config import Config
+from carl_lib.config import Config, PerturbationConfig, choices
 
 
 def perturbation_model_file(profile: str):
@@ -19,7 +19,7 @@ def perturbation_model_file(profile: str):
     return products.path(profile, "perturbation_model")
 
 
-DATA_RANGES = ("real_only", "always", "never")
+DATA_RANGES = choices(PerturbationConfig, "data_ranges")
 
 
 def _ranges_apply(rule: str, model: dict) -> bool:

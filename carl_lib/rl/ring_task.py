@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from carl_lib.config import Config
+from carl_lib.config import Config, RLConfig, choices
 from carl_lib.rl import settings as S
 from carl_lib.rl.policies import Policy
 from carl_lib.sim.control import FleetController
@@ -57,7 +57,7 @@ class RingTask:
             raise ValueError(f"the {setting} setting needs the congestion classifier (run notebook 05)")
         if self.spec.needs_leader and leader_policy is None:
             raise ValueError(f"the {setting} setting needs the frozen leader's policy")
-        if cfg.rl.reward_accel not in ("action", "applied"):
+        if cfg.rl.reward_accel not in choices(RLConfig, "reward_accel"):
             raise ValueError(f"rl.reward_accel must be 'action' or 'applied', got {cfg.rl.reward_accel!r}")
         if backend != "twin" and n_rings != 1:
             raise ValueError("SUMO runs one ring per process; use the twin for several")

@@ -13,12 +13,12 @@ import warnings
 
 import numpy as np
 
-from carl_lib.config import Config
+from carl_lib.config import Config, FailsafeConfig, choices
 from carl_lib.controllers import get_controller, idm, idm_noise
 from carl_lib.perturbation.sampler import CloseHeadwayModel, PerturbationSchedule
 from carl_lib.sim.ring import Fleet, Neighbourhood
 
-FAILSAFE_SCOPES = ("all", "hv", "none")
+FAILSAFE_SCOPES = choices(FailsafeConfig, "scope")
 
 
 def safe_speed(gap: np.ndarray, leader_speed: np.ndarray, decel: float, reaction_s: float) -> np.ndarray:
