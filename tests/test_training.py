@@ -178,3 +178,23 @@ def test_the_learning_rate_schedule_is_applied(tmp_path):
     train(cfg, PolicySpec("wu_p05", "wu", 0.05), tmp_path, timesteps=192, progress=False)
     model = PPO.load(tmp_path / "wu_p05.zip", device="cpu")
     assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(1e-4)  # the value from 128 steps on
+
+
+@pytest.mark.parametrize("name", ["wu_p05", "efficiency_leader", "safety_follower_p60"])
+def test_a_frozen_policy_acts_as_sb3s_predict_bit_for_bit(name):
+    import torch
+    from stable_baselines3 import PPO
+
+    from carl_lib.products import PRETRAINED_DIR
+
+    model = PPO.load(PRETRAINED_DIR / f"{name}.zip", device="cpu")
+    obs = np.random.default_rng(0).normal(0, 3, size=(50, *model.observation_space.shape)).astype(np.float32)
+    expected = model.predict(obs, deterministic=True)[0].reshape(-1)
+    np.testing.assert_array_equal(frozen(model)(obs), expected)
+    one = model.predict(obs[0], deterministic=True)[0].reshape(-1)  # one observation, not a batch
+    np.testing.assert_array_equal(frozen(model)(obs[0]), one)
+    with torch.no_grad():  # a head pushed beyond the action bounds: both clip
+        model.policy.action_net.bias += 10.0
+    clipped = frozen(model)(obs)
+    np.testing.assert_array_equal(clipped, model.predict(obs, deterministic=True)[0].reshape(-1))
+    assert (clipped == model.action_space.high[0]).any()

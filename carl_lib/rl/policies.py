@@ -24,8 +24,58 @@ Policy = Callable[[np.ndarray], np.ndarray]
 
 
 def frozen(model) -> Policy:
-    """A trained SB3 model as a deterministic policy function (observations -> accelerations)."""
-    return lambda obs: model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)[0].reshape(-1)
+    """A trained SB3 model as a deterministic policy function (observations -> accelerations).
+
+    The same numbers as ``model.predict(obs, deterministic=True)``, bit for bit (tested), without its per-call
+    bookkeeping: switching every module to eval mode, building a distribution and calling modules cost about 5/6
+    of a 380 us call, and a rollout makes one call per step and policy. For an MLP policy with a Gaussian head the
+    layers are applied as the same torch operations in the same order; any other policy takes SB3's own path.
+    """
+    layers = _mlp_actor(model.policy)
+    if layers is None:
+        return lambda obs: model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)[0].reshape(-1)
+    import torch
+
+    space = model.policy.action_space
+    obs_shape, act_shape, low, high = model.policy.observation_space.shape, space.shape, space.low, space.high
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(-1, *obs_shape)).flatten(1)
+        with torch.no_grad():
+            for layer in layers:
+                x = layer(x)
+        return np.clip(x.numpy().reshape(-1, *act_shape), low, high).reshape(-1)
+
+    return act
+
+
+def _mlp_actor(policy) -> list | None:
+    """The actor of an SB3 MLP policy as torch functions, input to the Gaussian's mean (its mode); None when the
+    policy is of another kind (not flat Box spaces, not Linear/Tanh/ReLU layers, a squashed or other head)."""
+    import torch
+    from gymnasium import spaces
+    from stable_baselines3.common.distributions import DiagGaussianDistribution
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    fits = (
+        isinstance(policy.action_dist, DiagGaussianDistribution)
+        and isinstance(policy.observation_space, spaces.Box)
+        and isinstance(policy.action_space, spaces.Box)
+        and isinstance(policy.pi_features_extractor, FlattenExtractor)
+        and not policy.squash_output
+    )
+    if not fits:
+        return None
+    policy.set_training_mode(False)
+    layers = []
+    for module in [*policy.mlp_extractor.policy_net, policy.action_net]:
+        if isinstance(module, torch.nn.Linear):
+            layers.append(lambda x, w=module.weight, b=module.bias: torch.nn.functional.linear(x, w, b))
+        elif isinstance(module, (torch.nn.Tanh, torch.nn.ReLU)):
+            layers.append(torch.tanh if isinstance(module, torch.nn.Tanh) else torch.relu)
+        else:
+            return None
+    return layers
 
 
 def load_policy(path: Path) -> Policy:
