@@ -1,5 +1,5 @@
-"""Command line: ``python -m carl_lib {run,rollout,synth-i24,filter,import-authors,parity,compare,attribute,verify,
-book,bench} ...``."""
+"""Command line: ``python -m carl_lib {run,rollout,synth-i24,filter,import-authors,parity,train,compare,attribute,
+verify,book,bench} ...``."""
 
 from __future__ import annotations
 
@@ -114,6 +114,42 @@ def _parity(args: argparse.Namespace) -> int:
             f"{r.method:>16} {r.metric:>17}: ours {r.ours:.3f}, the authors' {r.authors:.3f}, ratio {r.ratio:.2f} "
             f"({'meets' if r.meets_goal else 'MISSES'} the goal)"
         )
+    return 0
+
+
+def _train(args: argparse.Namespace) -> int:
+    from carl_lib.rl.training import budgets, paper_policies, train_all
+
+    _, cfg, note = _evaluation_profile(args.profile)
+    if args.address and args.engine == "local":
+        raise SystemExit("error: --address joins a Ray cluster; it needs --engine ray (or none)")
+    if args.address:
+        import os
+
+        os.environ["RAY_ADDRESS"] = args.address
+    rl = {"training_seeds": args.training_seeds} if args.training_seeds else {}
+    cfg = cfg.replace(rl=rl, engine=args.engine or ("ray" if args.address else cfg.engine))
+    specs = paper_policies()
+    if args.policy:
+        known = {s.name: s for s in specs}
+        unknown = sorted(set(args.policy) - set(known))
+        if unknown:
+            raise SystemExit(f"error: unknown policy {unknown}; the paper's policies: {sorted(known)}")
+        wanted = set(args.policy) | {known[n].leader for n in args.policy if known[n].leader}
+        specs = [s for s in specs if s.name in wanted]  # a follower's leader trains (or loads) first
+    records = train_all(
+        cfg,
+        specs,
+        Path(args.out),
+        budgets(cfg),
+        seed=cfg.seed,
+        classifier_path=note["classifier"],
+        workers=args.workers or cfg.rl.workers,
+    )
+    for name, r in records.items():
+        picked = r.get("selection")
+        scores = f"; validation returns {picked['validation_returns']}" if picked else ""
+        print(f"{name}: {r['timesteps']} steps -> {Path(args.out) / name}.zip{scores}")
     return 0
 
 
@@ -242,6 +278,16 @@ def main(argv: list[str] | None = None) -> int:
     pa.add_argument("--profile", default="original")
     pa.add_argument("--workers", type=int, help="parallel processes; default: the profile's rl.workers")
     pa.set_defaults(func=_parity)
+
+    tr = sub.add_parser("train", help="train the paper's policies (several seeds each: a sweep kept by validation)")
+    tr.add_argument("--profile", default="paper")
+    tr.add_argument("--policy", nargs="+", help="policy names (e.g. wu_p05 efficiency_leader); default: all twelve")
+    tr.add_argument("--training-seeds", type=int, help="seeds per policy; default: the profile's rl.training_seeds")
+    tr.add_argument("--out", required=True, help="output folder (policies trained there before are loaded)")
+    tr.add_argument("--workers", type=int, help="parallel processes; default: the profile's rl.workers")
+    tr.add_argument("--engine", choices=["local", "ray"], help="worker processes or Ray tasks")
+    tr.add_argument("--address", help="Ray cluster to join (default: RAY_ADDRESS, else a local Ray)")
+    tr.set_defaults(func=_train)
 
     ve = sub.add_parser("verify", help="check a run's products against the committed manifest")
     ve.add_argument("--profile", default="smoke")

@@ -284,6 +284,9 @@ class RLConfig:
 
     def __post_init__(self) -> None:
         _check_range(self.ring_length_range_m, "rl.ring_length_range_m")
+        for key in ("training_seeds", "validation_episodes"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"rl.{key} must be at least 1, got {getattr(self, key)}")
 
     gamma: float = 0.999
     gae_lambda: float = 0.97
@@ -305,6 +308,11 @@ class RLConfig:
     checkpoint_every: int = 200_000
     workers: int = 1
     """Policies trained at once, each in its own process (followers after their leaders)."""
+    training_seeds: int = 1
+    """Training seeds per policy (``seed``, ``seed + 1``, ...). Above 1, a sweep: the candidate with the highest
+    return on held-out validation episodes is kept, and its provenance says so (:mod:`carl_lib.rl.selection`)."""
+    validation_episodes: int = 2
+    """Held-out episodes (each on ``n_rings`` twin rings) a sweep scores its candidates on."""
     policy_dir: str = ""
     """Trained policies for evaluation; empty: the pretrained ones shipped (notebooks and the CLI point it at
     notebook 06's policies of the profile when its last run completed)."""

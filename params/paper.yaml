@@ -179,6 +179,8 @@ config:
     timesteps_wu: 2000000
     checkpoint_every: 500000
     workers: 2                 # policies trained at once (2 cores)
+    training_seeds: 1          # ours: training seeds per policy; above 1 the best on held-out episodes is kept
+    validation_episodes: 2     # ours: held-out episodes (n_rings twin rings each) scoring a sweep's candidates
     policy_dir: ""
     classifier_path: ""
     evaluation_actions: mean   # mean | sample: the authors' policies' actions (RLlib 0.8 sampled; facts §2)

@@ -113,6 +113,8 @@ NOT_TRAINING_KEYS = (
     "timesteps_leader",
     "timesteps_follower",
     "timesteps_wu",
+    "training_seeds",
+    "validation_episodes",
 )
 """Keys of the ``rl`` section that do not change what a policy learns (budgets: a longer-trained policy serves a
 shorter budget; the record's timesteps say how long it trained)."""
@@ -205,8 +207,10 @@ def train(
     classifier=None,
     leader_policy=None,
     progress: bool = True,
+    leader_dir: Path | None = None,
 ) -> dict:
-    """Train (or resume) one policy; returns its record (timesteps, wall seconds, backend, curve)."""
+    """Train (or resume) one policy; returns its record (timesteps, wall seconds, backend, curve). A follower's
+    leader is ``<leader_dir>/<leader>.zip`` (default: ``out``)."""
     import torch
     from stable_baselines3 import PPO
 
@@ -219,9 +223,8 @@ def train(
     folder.mkdir(parents=True, exist_ok=True)
     record_path = folder / "record.json"
     # followers learn behind one particular leader: a retrained leader makes them stale
-    leader_digest = (
-        file_digest(require(out / f"{spec.leader}.zip", f"training of {spec.leader}")) if spec.leader else None
-    )
+    leader_file = Path(leader_dir or out) / f"{spec.leader}.zip"
+    leader_digest = file_digest(require(leader_file, f"training of {spec.leader}")) if spec.leader else None
     digest = training_digest(cfg, spec, classifier)
     if record_path.is_file() and (out / f"{spec.name}.zip").is_file():
         record = json.loads(record_path.read_text())
@@ -238,7 +241,7 @@ def train(
         from carl_lib.rl.envs import sumo_vec_env
 
         path = str(classifier.save(folder / "classifier.npz")) if classifier is not None else None
-        leader_path = str(out / f"{spec.leader}.zip") if spec.leader else None
+        leader_path = str(leader_file) if spec.leader else None
         env = sumo_vec_env(cfg, spec.setting, spec.penetration, seed, path, leader_path)
     else:
         raise ValueError(f"rl.backend must be 'twin' or 'libsumo', got {rl.backend!r}")
@@ -312,15 +315,25 @@ def train(
 
 
 def _train_in_worker(
-    cfg_dict: dict, spec: PolicySpec, out: str, timesteps: int, seed: int, classifier_path: str | None
+    cfg_dict: dict,
+    spec: PolicySpec,
+    out: str,
+    timesteps: int,
+    seed: int,
+    classifier_path: str | None,
+    leader_dir: str | None = None,
+    validate: bool = False,
 ) -> dict:
+    """One policy trained in a worker; with ``validate``, its record carries its validation return too."""
     from carl_lib.config import from_dict
     from carl_lib.congestion.classifier import StageClassifier
 
+    cfg = from_dict(cfg_dict)
     classifier = StageClassifier.load(classifier_path) if classifier_path else None
-    leader = load_policy(Path(out) / f"{spec.leader}.zip") if spec.leader else None
-    return train(
-        from_dict(cfg_dict),
+    leader_path = Path(leader_dir or out) / f"{spec.leader}.zip" if spec.leader else None
+    leader = load_policy(leader_path) if leader_path else None
+    record = train(
+        cfg,
         spec,
         Path(out),
         timesteps=timesteps,
@@ -328,7 +341,13 @@ def _train_in_worker(
         classifier=classifier,
         leader_policy=leader,
         progress=False,
+        leader_dir=Path(leader_dir) if leader_dir else None,
     )
+    if not validate:
+        return record
+    from carl_lib.rl.selection import score_candidate
+
+    return score_candidate(training_config(cfg, spec), record, Path(out) / f"{spec.name}.zip", classifier, leader_path)
 
 
 def train_all(
@@ -343,30 +362,42 @@ def train_all(
 ) -> dict[str, dict]:
     """Train (or load) every policy, ``workers`` at a time in separate processes: the policies without a leader
     first, then the followers behind them. Each policy trains as :func:`train` would alone (same seed, same
-    result); returns the records by name, in ``specs`` order."""
+    result); returns the records by name, in ``specs`` order.
+
+    With ``rl.training_seeds`` above 1 each policy is a sweep (:mod:`carl_lib.rl.selection`): one task per
+    training seed, the candidate with the best validation return kept as ``<out>/<name>.zip``."""
     from carl_lib.parallel import worker_pool
     from carl_lib.progress import progress_bar as tqdm
+    from carl_lib.rl.selection import candidate_dir, candidate_seeds, keep_chosen
 
+    out = Path(out).resolve()
+    seeds = candidate_seeds(seed, cfg.rl.training_seeds)
+    sweep = len(seeds) > 1
     records: dict[str, dict] = {}
-    bar = tqdm(total=len(specs), desc="policies")
+    bar = tqdm(total=len(specs) * len(seeds), desc="policies" if not sweep else "policies x seeds")
     with worker_pool(cfg.engine, workers) as pool:  # fresh processes (or Ray tasks): one torch thread each
         for stage in ([s for s in specs if not s.leader], [s for s in specs if s.leader]):
             futures = {
-                s.name: pool.submit(
+                (s.name, k): pool.submit(
                     _train_in_worker,
                     cfg.to_dict(),
                     s,
-                    str(Path(out).resolve()),
+                    str(candidate_dir(out, k) if sweep else out),
                     budgets[s.setting],
-                    seed,
+                    k,
                     classifier_path,
+                    str(out),  # followers drive behind the leader kept, not their own seed's
+                    sweep,
                 )
                 for s in stage
+                for k in seeds
             }
-            for name, fut in futures.items():
-                records[name] = r = fut.result()
-                bar.update()
+            for s in stage:
+                candidates = {k: futures[s.name, k].result() for k in seeds}
+                bar.update(len(seeds))
+                records[s.name] = r = keep_chosen(out, s.name, candidates) if sweep else candidates[seed]
                 how = "loaded, trained before" if r.get("loaded") else f"trained in {r['wall_s']:.0f} s"
-                print(f"{name}: {r['timesteps']} steps, {how}", flush=True)  # one line per policy, in batch too
+                chosen = f", seed {r['selection']['chosen_seed']} of {seeds} kept by validation" if sweep else ""
+                print(f"{s.name}: {r['timesteps']} steps, {how}{chosen}", flush=True)  # one line per policy
     bar.close()
     return {s.name: records[s.name] for s in specs}

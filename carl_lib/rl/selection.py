@@ -1,0 +1,99 @@
+"""Training sweeps: several training seeds per policy, the one kept chosen by its return on held-out episodes.
+
+The original authors picked their checkpoints by hand. Here, with ``rl.training_seeds`` above 1, every policy trains
+once per seed (``seed``, ``seed + 1``, ...), each candidate into ``<out>/seeds/seed_<s>/``, each as one task of
+the engine (worker processes or Ray). Every candidate then drives ``rl.validation_episodes`` training episodes on
+twin rings whose seed no training run uses, deterministically (the Gaussian's mean); the candidate with the
+highest mean return per agent becomes ``<out>/<name>.zip``, and its record says which seed won and what every
+candidate scored. Followers train behind the chosen leader.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from carl_lib.config import Config
+from carl_lib.rl.policies import Policy, load_policy
+from carl_lib.rl.ring_task import RingTask
+
+VALIDATION_SEED = 2**31 - 1
+"""The RingTask seed of the validation episodes: training runs use small seeds, so these episodes are held out."""
+
+
+def candidate_seeds(seed: int, n: int) -> list[int]:
+    """The training seeds of a sweep of ``n`` candidates: ``seed`` itself first, so that one seed is no sweep."""
+    if n < 1:
+        raise ValueError(f"rl.training_seeds must be at least 1, got {n}")
+    return [seed + k for k in range(n)]
+
+
+def candidate_dir(out: Path, seed: int) -> Path:
+    return Path(out) / "seeds" / f"seed_{seed}"
+
+
+def validation_return(
+    cfg: Config,
+    setting: str,
+    penetration: float,
+    policy: Policy,
+    *,
+    episodes: int,
+    classifier=None,
+    leader_policy: Policy | None = None,
+) -> float:
+    """Mean return per agent and episode of ``policy`` over ``episodes`` held-out training episodes, each on
+    ``rl.n_rings`` twin rings (no perturbations, as in training)."""
+    if episodes < 1:
+        raise ValueError(f"rl.validation_episodes must be at least 1, got {episodes}")
+    task = RingTask(cfg, setting, penetration, cfg.rl.n_rings, "twin", VALIDATION_SEED, classifier, leader_policy)
+    returns = []
+    try:
+        for _ in range(episodes):
+            obs, total, done = task.reset(), np.zeros(task.n_agents), False
+            while not done:
+                obs, reward, done = task.step(policy(obs))
+                total += reward
+            returns.append(total.mean())
+    finally:
+        task.close()
+    return float(np.mean(returns))
+
+
+def choose(returns: dict[int, float]) -> int:
+    """The seed with the highest validation return (the lowest such seed on a tie)."""
+    best = max(returns.values())
+    return min(s for s, r in returns.items() if r == best)
+
+
+def keep_chosen(out: Path, name: str, candidates: dict[int, dict]) -> dict:
+    """Copy the best candidate's policy to ``<out>/<name>.zip``; its record gains ``selection``: the seeds, their
+    validation returns and the chosen one."""
+    returns = {s: r["validation_return"] for s, r in candidates.items()}
+    chosen = choose(returns)
+    shutil.copy(candidate_dir(out, chosen) / f"{name}.zip", Path(out) / f"{name}.zip")
+    record = {k: v for k, v in candidates[chosen].items() if k != "validation_return"}
+    record["selection"] = {
+        "rule": "highest mean validation return per agent",
+        "chosen_seed": chosen,
+        "validation_returns": {str(s): r for s, r in sorted(returns.items())},
+        "validation_seed": VALIDATION_SEED,
+    }
+    return record
+
+
+def score_candidate(cfg: Config, record: dict, policy_path: Path, classifier=None, leader_path: Path | None = None):
+    """``record`` with the validation return of the policy at ``policy_path``."""
+    leader = load_policy(leader_path) if leader_path else None
+    score = validation_return(
+        cfg,
+        record["setting"],
+        record["penetration"],
+        load_policy(policy_path),
+        episodes=cfg.rl.validation_episodes,
+        classifier=classifier,
+        leader_policy=leader,
+    )
+    return dict(record, validation_return=score)
