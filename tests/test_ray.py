@@ -61,6 +61,21 @@ def test_ray_engine_writes_the_local_engines_bytes_and_stops_ray(tiny, tmp_path)
     assert run_grid(ray_cfg, tasks, tmp_path / "ray", workers=2, progress=False)["rollouts_run"] == 0
 
 
+def test_a_training_sweep_on_ray_keeps_the_local_engines_policy(tmp_path):
+    from carl_lib.rl.training import PolicySpec, train_all
+
+    cfg = load_profile("smoke").replace(
+        ring={"warmup_steps": 100},
+        rl={"horizon_steps": 40, "n_rings": 2, "n_steps": 32, "batch_size": 32, "training_seeds": 2},
+    )
+    spec = [PolicySpec("wu_p05", "wu", 0.05)]
+    local = train_all(cfg, spec, tmp_path / "local", {"wu": 64}, workers=2)["wu_p05"]
+    ray = train_all(cfg.replace(engine="ray"), spec, tmp_path / "ray", {"wu": 64}, workers=2)["wu_p05"]
+    assert ray["selection"] == local["selection"]
+    assert (tmp_path / "ray" / "wu_p05.zip").read_bytes() == (tmp_path / "local" / "wu_p05.zip").read_bytes()
+    assert ray_processes() == []
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
