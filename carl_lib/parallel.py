@@ -17,6 +17,7 @@ import importlib
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -99,7 +100,20 @@ class LocalPool:
         return self.executor._processes
 
 
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def one_thread_each() -> None:
+    """One OpenMP/BLAS thread in this worker: workers share the cores, and idle OpenMP threads spin. Two rollouts
+    of a policy method side by side on two cores took 45 s each with torch's default threads, 7.7 s with one."""
+    for name in THREAD_VARIABLES:
+        os.environ[name] = "1"  # read when torch or numpy's BLAS loads, which in a fresh worker is after this
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+
+
 def _init_worker(parent: int, modules: tuple[str, ...]) -> None:
+    one_thread_each()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops us; a Ctrl-C must not kill a task half-way
     signal.signal(signal.SIGTERM, _exit_cleanly)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()

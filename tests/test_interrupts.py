@@ -121,3 +121,11 @@ def test_a_pool_that_is_left_by_an_exception_stops_its_workers():
             raise RuntimeError("stop")
     assert _gone(workers, within_s=10.0)
     assert all(f.cancelled() or f.running() or f.done() for f in futures)
+
+
+def test_workers_run_one_openmp_thread_each():
+    # idle OpenMP threads spin: two workers with torch's default threads on two cores ran 6x slower
+    with process_pool(2) as pool:
+        threads = pool.submit(eval, "__import__('torch').get_num_threads()").result()
+        env = pool.submit(eval, "__import__('os').environ['OMP_NUM_THREADS']").result()
+    assert threads == 1 and env == "1"
