@@ -141,7 +141,7 @@ def _train(args: argparse.Namespace) -> int:
         cfg,
         specs,
         Path(args.out),
-        budgets(cfg),
+        {k: args.timesteps for k in budgets(cfg)} if args.timesteps else budgets(cfg),
         seed=cfg.seed,
         classifier_path=note["classifier"],
         workers=args.workers or cfg.rl.workers,
@@ -283,6 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--profile", default="paper")
     tr.add_argument("--policy", nargs="+", help="policy names (e.g. wu_p05 efficiency_leader); default: all twelve")
     tr.add_argument("--training-seeds", type=int, help="seeds per policy; default: the profile's rl.training_seeds")
+    tr.add_argument("--timesteps", type=int, help="training steps per policy; default: the profile's budgets")
     tr.add_argument("--out", required=True, help="output folder (policies trained there before are loaded)")
     tr.add_argument("--workers", type=int, help="parallel processes; default: the profile's rl.workers")
     tr.add_argument("--engine", choices=["local", "ray"], help="worker processes or Ray tasks")

@@ -198,3 +198,23 @@ def test_a_frozen_policy_acts_as_sb3s_predict_bit_for_bit(name):
     clipped = frozen(model)(obs)
     np.testing.assert_array_equal(clipped, model.predict(obs, deterministic=True)[0].reshape(-1))
     assert (clipped == model.action_space.high[0]).any()
+
+
+def test_a_profile_ships_its_own_policies_and_borrows_the_rest_as_pairs(tmp_path, monkeypatch):
+    from carl_lib.products import PRETRAINED_DIR
+    from carl_lib.rl.policies import policy_files, with_trained_policies
+
+    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path))  # no notebook 06 run: the shipped policies
+    own = PRETRAINED_DIR / "original"
+    cfg, note = with_trained_policies(load_profile("original"), "original")
+    assert note["policies"] == str(own) and note["pretrained"]
+    assert "wu_p05" not in note["paper_profile_policies"] and "wu_p20" in note["paper_profile_policies"]
+    assert policy_files(cfg, "wu", 0.05)["policy"] == own / "wu_p05.zip"
+    assert policy_files(cfg, "wu", 0.2)["policy"] == PRETRAINED_DIR / "wu_p20.zip"
+    assert policy_files(cfg, "efficiency", 0.05)["leader"] == own / "efficiency_leader.zip"
+    platoon = policy_files(cfg, "efficiency", 0.2)  # borrowed followers drive behind the leader they trained with
+    assert platoon["followers"] == PRETRAINED_DIR / "efficiency_follower_p20.zip"
+    assert platoon["leader"] == PRETRAINED_DIR / "efficiency_leader.zip"
+    paper_cfg, paper_note = with_trained_policies(load_profile("paper"), "paper")
+    assert paper_note["policies"] == str(PRETRAINED_DIR) and paper_note["paper_profile_policies"] == []
+    assert policy_files(paper_cfg, "wu", 0.05)["policy"] == PRETRAINED_DIR / "wu_p05.zip"

@@ -102,29 +102,51 @@ def policy_files(cfg: Config, method_kind: str, penetration: float) -> dict[str,
     role, from where the profile points (``rl.policy_dir``, ``rl.classifier_path``; empty: the pretrained ones)."""
     policy_dir = Path(cfg.rl.policy_dir or PRETRAINED_DIR)
     if method_kind == "wu":
-        return {"policy": policy_dir / f"{wu_name(penetration)}.zip"}
+        return {"policy": shipped(policy_dir, f"{wu_name(penetration)}.zip")}
     files = {
         "classifier": Path(cfg.rl.classifier_path or PRETRAINED_DIR / "classifier.npz"),
-        "leader": policy_dir / f"{leader_name(method_kind)}.zip",
+        "leader": shipped(policy_dir, f"{leader_name(method_kind)}.zip"),
     }
     if rv_count(cfg.ring.n_vehicles, penetration) > 1:
-        files["followers"] = policy_dir / f"{follower_name(method_kind, penetration)}.zip"
+        files["followers"] = shipped(policy_dir, f"{follower_name(method_kind, penetration)}.zip")
+        if files["followers"].parent != policy_dir:  # followers drive only behind the leader they trained with
+            files["leader"] = files["followers"].parent / files["leader"].name
     return files
+
+
+def shipped(policy_dir: Path, file_name: str) -> Path:
+    """``policy_dir / file_name``; in a profile's own pretrained folder (``carl_lib/pretrained/<profile>``), which
+    holds only the policies trained with that profile's values, a file it lacks is the paper profile's."""
+    path = Path(policy_dir) / file_name
+    if not path.is_file() and Path(policy_dir).parent == PRETRAINED_DIR:
+        return PRETRAINED_DIR / file_name
+    return path
+
+
+def all_policy_names() -> list[str]:
+    """The twelve policies of the paper, by name."""
+    names = [wu_name(p) for p in (0.05, 0.2, 0.4, 0.6)] + [leader_name(k) for k in ("safety", "efficiency")]
+    return names + [follower_name(k, p) for k in ("safety", "efficiency") for p in (0.2, 0.4, 0.6)]
 
 
 def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
     """``cfg`` pointing at notebook 06's policies and notebook 05's classifier of ``profile`` when they exist,
     else at the pretrained ones shipped in ``carl_lib/pretrained``."""
     policies = products.complete(profile, "policies")  # only notebook 06's last complete run
+    borrowed: list[str] = []
     if policies is not None and any(policies.glob("*.zip")):
         # the classifier the policies trained with: notebook 05's, which notebook 06 required
         use_policies, use_classifier = policies, products.require(profile, "classifier")
     else:
-        use_policies, use_classifier = PRETRAINED_DIR, PRETRAINED_DIR / "classifier.npz"
+        own = PRETRAINED_DIR / profile
+        use_policies = own if profile != "paper" and any(own.glob("*.zip")) else PRETRAINED_DIR
+        use_classifier = shipped(use_policies, "classifier.npz")
+        borrowed = [n for n in all_policy_names() if shipped(use_policies, f"{n}.zip").parent != use_policies]
     note = {
         "policies": str(use_policies),
         "classifier": str(use_classifier),
-        "pretrained": use_policies == PRETRAINED_DIR,
+        "pretrained": use_policies.parent == PRETRAINED_DIR or use_policies == PRETRAINED_DIR,
+        "paper_profile_policies": borrowed,  # shipped for this profile by the paper profile's training
     }
     return cfg.replace(rl={"policy_dir": str(use_policies), "classifier_path": str(use_classifier)}), note
 
