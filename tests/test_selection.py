@@ -78,3 +78,21 @@ def test_a_sweep_keeps_the_best_candidate_and_followers_train_behind_it(tmp_path
     again = train_all(cfg, specs, out, {"efficiency": 64, "follower": 64}, classifier_path=str(classifier_path))
     assert all(r["loaded"] for r in again.values())  # a finished sweep resumes to nothing
     assert {n: r["selection"] for n, r in again.items()} == {n: r["selection"] for n, r in records.items()}
+
+
+def test_the_train_command_runs_a_sweep_and_refuses_unknown_policies(tmp_path):
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "carl_lib", "train", "--profile", "smoke", "--out", str(tmp_path)]
+    done = subprocess.run(
+        [*cmd, "--policy", "wu_p05", "--training-seeds", "2", "--timesteps", "64", "--workers", "2"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "validation returns" in done.stdout and (tmp_path / "wu_p05.zip").is_file()
+    assert sorted(p.name for p in (tmp_path / "seeds").iterdir()) == ["seed_0", "seed_1"]
+    bad = subprocess.run([*cmd, "--policy", "wu_p07"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "unknown policy ['wu_p07']" in bad.stderr
