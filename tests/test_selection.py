@@ -96,3 +96,12 @@ def test_the_train_command_runs_a_sweep_and_refuses_unknown_policies(tmp_path):
     assert sorted(p.name for p in (tmp_path / "seeds").iterdir()) == ["seed_0", "seed_1"]
     bad = subprocess.run([*cmd, "--policy", "wu_p07"], capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and "unknown policy ['wu_p07']" in bad.stderr
+
+
+def test_the_authors_leader_is_scored_by_the_same_rule(some_classifier):
+    from carl_lib.authors.drivers import efficiency
+
+    theirs = efficiency(CFG, 0.05, np.random.default_rng(0))
+    score = validation_return(CFG, "efficiency", 0.05, theirs, episodes=1, classifier=some_classifier)
+    assert np.isfinite(score)
+    assert score == validation_return(CFG, "efficiency", 0.05, theirs, episodes=1, classifier=some_classifier)

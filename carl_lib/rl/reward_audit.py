@@ -62,7 +62,7 @@ def reference_policies(cfg: Config) -> dict[str, Policy]:
     }
 
 
-def _act(policy, task: RingTask, obs: np.ndarray) -> np.ndarray:
+def policy_actions(policy, task: RingTask, obs: np.ndarray) -> np.ndarray:
     """The policy's actions: from our observation, or, for a driver of whole rings in its own conventions (the
     authors' policies, ``act_on_rings``), from the ring state; the leader RV is the last column."""
     if hasattr(policy, "act_on_rings"):
@@ -83,7 +83,7 @@ def audit(
         speeds, rv_speeds, gaps, stages = [], [], [], []
         done = False
         while not done:
-            obs, reward, done = task.step(_act(policy, task, obs))
+            obs, reward, done = task.step(policy_actions(policy, task, obs))
             v = task.arrays()[1]
             total += reward
             speeds.append(v.mean())

@@ -45,7 +45,11 @@ def validation_return(
     leader_policy: Policy | None = None,
 ) -> float:
     """Mean return per agent and episode of ``policy`` over ``episodes`` held-out training episodes, each on
-    ``rl.n_rings`` twin rings (no perturbations, as in training)."""
+    ``rl.n_rings`` twin rings (no perturbations, as in training). ``policy`` maps our observations to actions,
+    or drives whole rings in its own conventions (``act_on_rings``: the authors' leaders), so theirs can be scored
+    the same way."""
+    from carl_lib.rl.reward_audit import policy_actions
+
     if episodes < 1:
         raise ValueError(f"rl.validation_episodes must be at least 1, got {episodes}")
     task = RingTask(cfg, setting, penetration, cfg.rl.n_rings, "twin", VALIDATION_SEED, classifier, leader_policy)
@@ -54,7 +58,7 @@ def validation_return(
         for _ in range(episodes):
             obs, total, done = task.reset(), np.zeros(task.n_agents), False
             while not done:
-                obs, reward, done = task.step(policy(obs))
+                obs, reward, done = task.step(policy_actions(policy, task, obs))
                 total += reward
             returns.append(total.mean())
     finally:
