@@ -192,7 +192,8 @@ config:
     condition_seeds: 3         # notebook 07: rollouts per condition of the safety-leader table
   attribution:                 # notebook 07: each paper-vs-code switch towards the original's value, one at a time
     towards: original
-    methods: [idm, fs, piws, bcm, lacc]
+    methods: [idm, fs, piws, bcm, lacc, wu, ours_safety, ours_efficiency, wu_authors, ours_authors_safety,
+              ours_authors_efficiency]   # RL rows: evaluation switches only (their policies stay)
     penetrations: [0.2]
     n_seeds: 2
   sweep:                        # notebook 08, beyond the paper: penetration x density
