@@ -118,16 +118,19 @@ def _parity(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> int:
+    from carl_lib import products
     from carl_lib.rl.training import budgets, paper_policies, train_all
 
-    _, cfg, note = _evaluation_profile(args.profile)
+    name, cfg, note = _evaluation_profile(args.profile)
+    # the classifier the leaders observe: notebook 05's of this profile when it ran, else the shipped one
+    classifier = products.complete(name, "classifier") or note["classifier"]
     if args.address and args.engine == "local":
         raise SystemExit("error: --address joins a Ray cluster; it needs --engine ray (or none)")
     if args.address:
         import os
 
         os.environ["RAY_ADDRESS"] = args.address
-    rl = {"training_seeds": args.training_seeds} if args.training_seeds else {}
+    rl = {"training_seeds": args.training_seeds} if args.training_seeds is not None else {}
     cfg = cfg.replace(rl=rl, engine=args.engine or ("ray" if args.address else cfg.engine))
     specs = paper_policies()
     if args.policy:
@@ -143,7 +146,7 @@ def _train(args: argparse.Namespace) -> int:
         Path(args.out),
         {k: args.timesteps for k in budgets(cfg)} if args.timesteps else budgets(cfg),
         seed=cfg.seed,
-        classifier_path=note["classifier"],
+        classifier_path=str(classifier),
         workers=args.workers or cfg.rl.workers,
     )
     for name, r in records.items():

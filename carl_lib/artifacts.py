@@ -146,6 +146,7 @@ WORKING_MATERIAL = (
     "rollouts_fig4",
     "rollouts_attribution",
     "checkpoints",
+    "seeds",  # a training sweep's candidates; the policy kept is a product
     "tb",
     "synthetic_i24_day.json",
     "summary.json",

@@ -145,6 +145,7 @@ ENGINES = ("local", "ray")
 
 
 def _ray_task(fn, modules: tuple[str, ...], *args):
+    one_thread_each()  # Ray sets OMP_NUM_THREADS for its workers; torch may be loaded already
     for module in modules:
         importlib.import_module(module)
     return fn(*args)

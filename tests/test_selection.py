@@ -19,6 +19,7 @@ CFG = load_profile("smoke").replace(
 def test_one_seed_is_no_sweep_and_seeds_count_up_from_the_profiles():
     assert candidate_seeds(7, 1) == [7]
     assert candidate_seeds(7, 3) == [7, 8, 9]
+    assert candidate_seeds(7, 3, stride=8) == [7, 15, 23]  # SUMO rings are seeded seed + ring: none shared
     with pytest.raises(ValueError, match="at least 1"):
         candidate_seeds(0, 0)
     with pytest.raises(ConfigError, match="rl.training_seeds must be at least 1"):
@@ -78,23 +79,33 @@ def test_a_sweep_keeps_the_best_candidate_and_followers_train_behind_it(tmp_path
     again = train_all(cfg, specs, out, {"efficiency": 64, "follower": 64}, classifier_path=str(classifier_path))
     assert all(r["loaded"] for r in again.values())  # a finished sweep resumes to nothing
     assert {n: r["selection"] for n, r in again.items()} == {n: r["selection"] for n, r in records.items()}
+    kept = json.loads((out / "efficiency_leader" / "record.json").read_text())
+    assert kept["seed"] == records["efficiency_leader"]["selection"]["chosen_seed"] and "selection" in kept
+    # a one-seed run after the sweep loads the kept policy only if it is seed 0's, else trains seed 0
+    single = train_all(CFG, specs[:1], out, {"efficiency": 64}, classifier_path=str(classifier_path))[
+        "efficiency_leader"
+    ]
+    assert single["seed"] == 0 and single["loaded"] == (kept["seed"] == 0)
 
 
 def test_the_train_command_runs_a_sweep_and_refuses_unknown_policies(tmp_path):
+    import os
     import subprocess
     import sys
 
     cmd = [sys.executable, "-m", "carl_lib", "train", "--profile", "smoke", "--out", str(tmp_path)]
+    env = dict(os.environ, CARL_ARTIFACTS=str(tmp_path / "artifacts"))  # no notebook run of this machine's
     done = subprocess.run(
         [*cmd, "--policy", "wu_p05", "--training-seeds", "2", "--timesteps", "64", "--workers", "2"],
         capture_output=True,
         text=True,
         timeout=600,
+        env=env,
     )
     assert done.returncode == 0, done.stderr
     assert "validation returns" in done.stdout and (tmp_path / "wu_p05.zip").is_file()
     assert sorted(p.name for p in (tmp_path / "seeds").iterdir()) == ["seed_0", "seed_1"]
-    bad = subprocess.run([*cmd, "--policy", "wu_p07"], capture_output=True, text=True, timeout=120)
+    bad = subprocess.run([*cmd, "--policy", "wu_p07"], capture_output=True, text=True, timeout=120, env=env)
     assert bad.returncode != 0 and "unknown policy ['wu_p07']" in bad.stderr
 
 

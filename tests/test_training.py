@@ -215,6 +215,22 @@ def test_a_profile_ships_its_own_policies_and_borrows_the_rest_as_pairs(tmp_path
     platoon = policy_files(cfg, "efficiency", 0.2)  # borrowed followers drive behind the leader they trained with
     assert platoon["followers"] == PRETRAINED_DIR / "efficiency_follower_p20.zip"
     assert platoon["leader"] == PRETRAINED_DIR / "efficiency_leader.zip"
+    assert "efficiency_leader (above 5 %, with the paper's followers)" in note["paper_profile_policies"]
     paper_cfg, paper_note = with_trained_policies(load_profile("paper"), "paper")
     assert paper_note["policies"] == str(PRETRAINED_DIR) and paper_note["paper_profile_policies"] == []
     assert policy_files(paper_cfg, "wu", 0.05)["policy"] == PRETRAINED_DIR / "wu_p05.zip"
+
+
+def test_a_profiles_own_followers_without_their_leader_are_refused(tmp_path, monkeypatch):
+    import carl_lib.rl.policies as P
+
+    monkeypatch.setattr(P, "PRETRAINED_DIR", tmp_path)
+    own = tmp_path / "mine"
+    own.mkdir()
+    (own / "efficiency_follower_p20.zip").write_bytes(b"")  # its own followers, the leader only the paper's
+    (tmp_path / "efficiency_leader.zip").write_bytes(b"")
+    cfg = load_profile("paper").replace(rl={"policy_dir": str(own)})
+    with pytest.raises(FileNotFoundError, match="no leader of its own"):
+        P.policy_files(cfg, "efficiency", 0.2)
+    (own / "efficiency_leader.zip").write_bytes(b"")
+    assert P.policy_files(cfg, "efficiency", 0.2)["leader"] == own / "efficiency_leader.zip"

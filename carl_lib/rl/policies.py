@@ -51,15 +51,20 @@ def frozen(model) -> Policy:
 
 def _mlp_actor(policy) -> list | None:
     """The actor of an SB3 MLP policy as torch functions, input to the Gaussian's mean (its mode); None when the
-    policy is of another kind (not flat Box spaces, not Linear/Tanh/ReLU layers, a squashed or other head)."""
+    policy is of another kind (not an actor-critic, image or non-Box spaces, layers other than Linear/Tanh/ReLU,
+    a squashed or other head)."""
     import torch
     from gymnasium import spaces
     from stable_baselines3.common.distributions import DiagGaussianDistribution
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.common.preprocessing import is_image_space
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
     fits = (
-        isinstance(policy.action_dist, DiagGaussianDistribution)
+        isinstance(policy, ActorCriticPolicy)
+        and isinstance(policy.action_dist, DiagGaussianDistribution)
         and isinstance(policy.observation_space, spaces.Box)
+        and not is_image_space(policy.observation_space)  # SB3 scales images; this path does not
         and isinstance(policy.action_space, spaces.Box)
         and isinstance(policy.pi_features_extractor, FlattenExtractor)
         and not policy.squash_output
@@ -109,7 +114,12 @@ def policy_files(cfg: Config, method_kind: str, penetration: float) -> dict[str,
     }
     if rv_count(cfg.ring.n_vehicles, penetration) > 1:
         files["followers"] = shipped(policy_dir, f"{follower_name(method_kind, penetration)}.zip")
-        if files["followers"].parent != policy_dir:  # followers drive only behind the leader they trained with
+        if files["followers"].parent != files["leader"].parent:  # followers drive only behind their own leader
+            if files["followers"].parent == policy_dir:
+                raise FileNotFoundError(
+                    f"{files['followers']} has no leader of its own in {policy_dir} (followers drive only behind "
+                    f"the leader they trained with): add {files['leader'].name} there"
+                )
             files["leader"] = files["followers"].parent / files["leader"].name
     return files
 
@@ -142,6 +152,12 @@ def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
         use_policies = own if profile != "paper" and any(own.glob("*.zip")) else PRETRAINED_DIR
         use_classifier = shipped(use_policies, "classifier.npz")
         borrowed = [n for n in all_policy_names() if shipped(use_policies, f"{n}.zip").parent != use_policies]
+        # a leader of its own still gives way to the paper's above 5 % when the followers are the paper's
+        borrowed += [
+            f"{leader_name(kind)} (above 5 %, with the paper's followers)"
+            for kind in ("safety", "efficiency")
+            if leader_name(kind) not in borrowed and any(follower_name(kind, p) in borrowed for p in (0.2, 0.4, 0.6))
+        ]
     note = {
         "policies": str(use_policies),
         "classifier": str(use_classifier),

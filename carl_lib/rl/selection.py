@@ -10,6 +10,7 @@ candidate scored. Followers train behind the chosen leader.
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -23,11 +24,13 @@ VALIDATION_SEED = 2**31 - 1
 """The RingTask seed of the validation episodes: training runs use small seeds, so these episodes are held out."""
 
 
-def candidate_seeds(seed: int, n: int) -> list[int]:
-    """The training seeds of a sweep of ``n`` candidates: ``seed`` itself first, so that one seed is no sweep."""
+def candidate_seeds(seed: int, n: int, stride: int = 1) -> list[int]:
+    """The training seeds of a sweep of ``n`` candidates, ``stride`` apart: ``seed`` itself first, so that one seed
+    is no sweep. (SUMO training rings are seeded ``seed + ring``: there the stride is the ring count, so that no
+    two candidates share a ring's episodes.)"""
     if n < 1:
         raise ValueError(f"rl.training_seeds must be at least 1, got {n}")
-    return [seed + k for k in range(n)]
+    return [seed + k * stride for k in range(n)]
 
 
 def candidate_dir(out: Path, seed: int) -> Path:
@@ -73,19 +76,23 @@ def choose(returns: dict[int, float]) -> int:
 
 
 def keep_chosen(out: Path, name: str, candidates: dict[int, dict]) -> dict:
-    """Copy the best candidate's policy to ``<out>/<name>.zip``; its record gains ``selection``: the seeds, their
-    validation returns and the chosen one."""
+    """Copy the best candidate's policy to ``<out>/<name>.zip`` and its record to ``<out>/<name>/record.json``,
+    with ``selection`` (the seeds, their validation returns, the chosen one); the wall time is the whole sweep's."""
     returns = {s: r["validation_return"] for s, r in candidates.items()}
     chosen = choose(returns)
     shutil.copy(candidate_dir(out, chosen) / f"{name}.zip", Path(out) / f"{name}.zip")
-    record = {k: v for k, v in candidates[chosen].items() if k != "validation_return"}
+    record = {k: v for k, v in candidates[chosen].items() if k not in ("validation_return", "loaded")}
+    record["wall_s"] = sum(r["wall_s"] for r in candidates.values())
     record["selection"] = {
         "rule": "highest mean validation return per agent",
         "chosen_seed": chosen,
         "validation_returns": {str(s): r for s, r in sorted(returns.items())},
         "validation_seed": VALIDATION_SEED,
     }
-    return record
+    folder = Path(out) / name
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "record.json").write_text(json.dumps(record))  # a later one-seed run sees which seed this is
+    return dict(record, loaded=all(r.get("loaded") for r in candidates.values()))
 
 
 def score_candidate(cfg: Config, record: dict, policy_path: Path, classifier=None, leader_path: Path | None = None):

@@ -228,7 +228,11 @@ def train(
     digest = training_digest(cfg, spec, classifier)
     if record_path.is_file() and (out / f"{spec.name}.zip").is_file():
         record = json.loads(record_path.read_text())
-        same = record.get("leader_sha256") == leader_digest and record.get("config_sha256") == digest
+        same = (
+            record.get("leader_sha256") == leader_digest
+            and record.get("config_sha256") == digest
+            and record.get("seed", seed) == seed  # a sweep may have kept another seed's policy here
+        )
         if record["timesteps"] >= timesteps and same:
             return dict(record, loaded=True)  # trained already to this budget, behind this leader, with these values
     cfg = training_config(cfg, spec)
@@ -371,7 +375,7 @@ def train_all(
     from carl_lib.rl.selection import candidate_dir, candidate_seeds, keep_chosen
 
     out = Path(out).resolve()
-    seeds = candidate_seeds(seed, cfg.rl.training_seeds)
+    seeds = candidate_seeds(seed, cfg.rl.training_seeds, cfg.rl.n_rings if cfg.rl.backend == "libsumo" else 1)
     sweep = len(seeds) > 1
     records: dict[str, dict] = {}
     bar = tqdm(total=len(specs) * len(seeds), desc="policies" if not sweep else "policies x seeds")
