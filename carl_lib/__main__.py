@@ -123,7 +123,7 @@ def _train(args: argparse.Namespace) -> int:
 
     name, cfg, note = _evaluation_profile(args.profile)
     # the classifier the leaders observe: notebook 05's of this profile when it ran, else the shipped one
-    classifier = products.complete(name, "classifier") or note["classifier"]
+    classifier = args.classifier or products.complete(name, "classifier") or note["classifier"]
     if args.address and args.engine == "local":
         raise SystemExit("error: --address joins a Ray cluster; it needs --engine ray (or none)")
     if args.address:
@@ -286,6 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--profile", default="paper")
     tr.add_argument("--policy", nargs="+", help="policy names (e.g. wu_p05 efficiency_leader); default: all twelve")
     tr.add_argument("--training-seeds", type=int, help="seeds per policy; default: the profile's rl.training_seeds")
+    tr.add_argument("--classifier", help="congestion classifier (.npz); default: notebook 05's, else the shipped one")
     tr.add_argument("--timesteps", type=int, help="training steps per policy; default: the profile's budgets")
     tr.add_argument("--out", required=True, help="output folder (policies trained there before are loaded)")
     tr.add_argument("--workers", type=int, help="parallel processes; default: the profile's rl.workers")
