@@ -31,3 +31,27 @@ def test_attribution_reruns_only_the_rows_a_switch_can_move(tmp_path):
     assert idm["fuel_economy_mpg"]["shift"] == 0.0  # which vehicles count for safety leaves fuel alone
     assert idm["ttc_s"]["switched"] <= idm["ttc_s"]["base"]  # the worst case over all vehicles, not vehicle 0
     assert list(ranking(records).index)[0] in chosen
+
+
+def test_the_ranking_change_is_bounded_and_hand_computed():
+    from carl_lib.reporting.attribution import change
+
+    assert list(change([2.0, 0.0, 0.001, -1.0], [3.0, 0.0, 1.0, 1.0])) == pytest.approx(
+        [0.4, 0.0, 1.996, 2.0], abs=1e-3
+    )
+    records = [  # a near-zero base cannot carry a switch to the top
+        {
+            "switch": "tiny base",
+            "method": "m",
+            "penetration": 0.2,
+            "metric": "drac_mps2",
+            "base": 1e-6,
+            "switched": 1.0,
+        },
+        {"switch": "tiny base", "method": "m", "penetration": 0.2, "metric": "ttc_s", "base": 1.0, "switched": 1.0},
+        {"switch": "real move", "method": "m", "penetration": 0.2, "metric": "drac_mps2", "base": 1.0, "switched": 4.0},
+        {"switch": "real move", "method": "m", "penetration": 0.2, "metric": "ttc_s", "base": 1.0, "switched": 0.25},
+    ]
+    table = ranking(records)
+    assert list(table.index) == ["real move", "tiny base"]
+    assert table.loc["real move", "mean"] == pytest.approx((1.2 + 1.2) / 2)

@@ -107,13 +107,23 @@ def attribute(
     return records
 
 
+def change(base, moved):
+    """|moved - base| over the mean of their magnitudes, in [0, 2] (0 when both are 0): unlike the shift relative
+    to ``base`` it stays bounded when a metric starts near zero (a DRAC of 0.001 m/s² that becomes 1 is a change
+    of 2, not of 100,000 %), so that one such cell cannot rank a switch."""
+    base, moved = np.asarray(base, dtype=float), np.asarray(moved, dtype=float)
+    scale = (np.abs(base) + np.abs(moved)) / 2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(scale > 0, np.abs(moved - base) / scale, 0.0)
+
+
 def ranking(records: list[dict]) -> pd.DataFrame:
-    """Switches ranked by the mean absolute relative shift they cause, per metric."""
+    """Switches ranked by the mean bounded relative change (:func:`change`) they cause, per metric."""
     frame = pd.DataFrame(records)
     if frame.empty:
         return frame
-    frame["abs_shift"] = frame["shift"].abs()
-    table = frame.pivot_table(index="switch", columns="metric", values="abs_shift", aggfunc="mean")
+    frame["change"] = change(frame["base"], frame["switched"])
+    table = frame.pivot_table(index="switch", columns="metric", values="change", aggfunc="mean")
     return table.assign(mean=table.mean(axis=1)).sort_values("mean", ascending=False)
 
 
@@ -127,7 +137,7 @@ def export(records: list[dict], folders: list[Path], stem: str = "attribution") 
     fig, ax = figures.figure("single", 2.6)
     if not table.empty:
         table["mean"].iloc[::-1].plot.barh(ax=ax, color="tab:blue")
-    ax.set_xlabel("mean |relative shift| of the Table II metrics")
+    ax.set_xlabel("mean relative change of the Table II metrics\n|switched − base| / mean of the two")
     paths = []
     for folder in folders:
         paths += write_frame(pd.DataFrame(records), folder, stem)
