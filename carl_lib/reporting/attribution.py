@@ -137,7 +137,8 @@ def export(records: list[dict], folders: list[Path], stem: str = "attribution") 
     fig, ax = figures.figure("single", 2.6)
     if not table.empty:
         table["mean"].iloc[::-1].plot.barh(ax=ax, color="tab:blue")
-    ax.set_xlabel("mean relative change of the Table II metrics\n|switched − base| / mean of the two")
+    ax.set_xlabel("mean relative change of the metrics\n(|switched − base| / their mean)")
+    ax.set_ylabel("")  # the bars are named by their switch
     paths = []
     for folder in folders:
         paths += write_frame(pd.DataFrame(records), folder, stem)
