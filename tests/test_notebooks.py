@@ -5,7 +5,7 @@ import json
 import nbformat
 import pytest
 
-from carl_lib.notebooks import discover, run_notebooks
+from carl_lib.notebooks import RUNS_DIR, discover, run_notebooks
 
 pytestmark = pytest.mark.notebook
 
@@ -44,6 +44,44 @@ def test_the_smoke_products_are_those_of_the_manifest(artifact_root, monkeypatch
             run_notebooks("smoke", [notebook], progress=False)
     changed = [str(f) for f in verify("smoke", artifact_root) if f.status != "identical"]
     assert not changed, "products differ from figures/manifests/smoke.json:\n" + "\n".join(changed)
+
+
+def test_one_changed_controller_parameter_names_exactly_the_products_it_feeds(artifact_root, monkeypatch, tmp_path):
+    """make verify after FollowerStopper's desired speed changed: Table II, the attribution (FS rows) and notebook
+    08's sweep differ; every other product (Fig. 4, the parity table, models, policies, 01-06) stays identical."""
+    import shutil
+
+    import yaml
+
+    from carl_lib.config import PARAMS_DIR
+    from carl_lib.verify import verify
+
+    monkeypatch.setenv("CARL_ARTIFACTS", str(artifact_root))
+    for notebook in NOTEBOOKS:
+        if not (artifact_root / "smoke" / notebook / "summary.json").exists():
+            run_notebooks("smoke", [notebook], progress=False)
+    # the smoke profile with one value changed, under a name of its own (a profile's name stands for its values),
+    # starting from the smoke run's products; its products are then checked against the smoke manifest
+    root = tmp_path / "artifacts"
+    shutil.copytree(artifact_root / "smoke", root / "smoke_fs")
+    profile = yaml.safe_load((PARAMS_DIR / "smoke.yaml").read_text())
+    profile["profile"] = "smoke_fs"
+    profile["config"]["follower_stopper"] = {"desired_speed_mps": 5.0}  # paper: 4.55
+    changed_profile = tmp_path / "smoke_fs.yaml"
+    changed_profile.write_text(yaml.safe_dump(profile))
+    monkeypatch.setenv("CARL_ARTIFACTS", str(root))
+    try:
+        run_notebooks(str(changed_profile), ["07", "08"], progress=False)
+    finally:
+        shutil.rmtree(RUNS_DIR / "smoke_fs", ignore_errors=True)
+    (root / "smoke_fs").rename(root / "smoke")
+    changed = {f.product for f in verify("smoke", root) if f.status != "identical"}
+    table = {f"07_results/table2.{x}" for x in ("csv", "md", "tex")}
+    attribution = {f"07_results/attribution.{x}" for x in ("csv", "md")}
+    attribution |= {f"07_results/attribution_ranking.{x}" for x in ("md", "pdf", "png")}
+    sweep = {"08_beyond_the_paper/sweep.csv"}
+    sweep |= {f"08_beyond_the_paper/sweep_{f}.{x}" for f in ("costs", "wave_amplitude") for x in ("pdf", "png")}
+    assert changed == table | attribution | sweep
 
 
 def test_every_exported_figure_is_one_or_two_columns_wide(artifact_root, monkeypatch):
