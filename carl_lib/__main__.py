@@ -35,16 +35,22 @@ def _evaluation_profile(profile: str, methods: list[str] | None = None):
     return name, cfg, notes
 
 
+def _with_engine(cfg, args: argparse.Namespace):
+    """``cfg`` with the engine of ``--engine`` / ``--address`` (an address means Ray)."""
+    if args.address and args.engine == "local":
+        raise SystemExit("error: --address joins a Ray cluster; it needs --engine ray (or none)")
+    if args.engine or args.address:
+        cfg = dataclasses.replace(cfg, engine=args.engine or "ray")
+    return cfg
+
+
 def _rollout(args: argparse.Namespace) -> int:
     from carl_lib.evaluation.grid import grid_tasks, load_metrics, parse_seeds, run_grid
 
     _, cfg, note = _evaluation_profile(args.profile, args.method)
     if args.backend:
         cfg = dataclasses.replace(cfg, rollout=dataclasses.replace(cfg.rollout, backend=args.backend))
-    if args.address and args.engine == "local":
-        raise SystemExit("error: --address joins a Ray cluster; it needs --engine ray (or none)")
-    if args.engine or args.address:
-        cfg = dataclasses.replace(cfg, engine=args.engine or "ray")
+    cfg = _with_engine(cfg, args)
     if note["bc_model"] is None:
         print(
             "note: no behavioural-cloning model for this profile (notebook 03): perturbed HVs at close headway "
@@ -124,14 +130,13 @@ def _train(args: argparse.Namespace) -> int:
     name, cfg, note = _evaluation_profile(args.profile)
     # the classifier the leaders observe: notebook 05's of this profile when it ran, else the shipped one
     classifier = args.classifier or products.complete(name, "classifier") or note["classifier"]
-    if args.address and args.engine == "local":
-        raise SystemExit("error: --address joins a Ray cluster; it needs --engine ray (or none)")
-    if args.address:
+    cfg = _with_engine(cfg, args)
+    if args.address:  # training's pool joins the cluster that RAY_ADDRESS names
         import os
 
         os.environ["RAY_ADDRESS"] = args.address
-    rl = {"training_seeds": args.training_seeds} if args.training_seeds is not None else {}
-    cfg = cfg.replace(rl=rl, engine=args.engine or ("ray" if args.address else cfg.engine))
+    if args.training_seeds is not None:
+        cfg = cfg.replace(rl={"training_seeds": args.training_seeds})
     specs = paper_policies()
     if args.policy:
         known = {s.name: s for s in specs}

@@ -95,9 +95,8 @@ def keep_chosen(out: Path, name: str, candidates: dict[int, dict]) -> dict:
     return dict(record, loaded=all(r.get("loaded") for r in candidates.values()))
 
 
-def score_candidate(cfg: Config, record: dict, policy_path: Path, classifier=None, leader_path: Path | None = None):
-    """``record`` with the validation return of the policy at ``policy_path``."""
-    leader = load_policy(leader_path) if leader_path else None
+def score_candidate(cfg: Config, record: dict, policy_path: Path, classifier=None, leader: Policy | None = None):
+    """``record`` with the validation return of the policy at ``policy_path`` (a follower's behind ``leader``)."""
     score = validation_return(
         cfg,
         record["setting"],

@@ -351,7 +351,7 @@ def _train_in_worker(
         return record
     from carl_lib.rl.selection import score_candidate
 
-    return score_candidate(training_config(cfg, spec), record, Path(out) / f"{spec.name}.zip", classifier, leader_path)
+    return score_candidate(training_config(cfg, spec), record, Path(out) / f"{spec.name}.zip", classifier, leader)
 
 
 def train_all(
