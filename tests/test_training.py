@@ -16,8 +16,11 @@ CFG = load_profile("smoke").replace(
 
 
 def test_the_papers_twelve_policies():
+    from carl_lib.rl.policies import all_policy_names
+
     specs = paper_policies()
     assert len(specs) == 12
+    assert all_policy_names() == [s.name for s in specs]  # the names spelled apart from training stay in step
     assert {s.leader for s in specs if s.setting == "follower"} == {"safety_leader", "efficiency_leader"}
 
 

@@ -133,6 +133,13 @@ def shipped(policy_dir: Path, file_name: str) -> Path:
     return path
 
 
+def all_policy_names() -> list[str]:
+    """The twelve policies of the paper, by name (:func:`carl_lib.rl.training.paper_policies` holds the same as
+    specs; training imports this module, so the names are spelled here from the same naming functions)."""
+    names = [wu_name(p) for p in (0.05, 0.2, 0.4, 0.6)] + [leader_name(k) for k in ("safety", "efficiency")]
+    return names + [follower_name(k, p) for k in ("safety", "efficiency") for p in (0.2, 0.4, 0.6)]
+
+
 def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
     """``cfg`` pointing at notebook 06's policies and notebook 05's classifier of ``profile`` when they exist,
     else at the pretrained ones shipped in ``carl_lib/pretrained``."""
@@ -145,13 +152,13 @@ def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
         own = PRETRAINED_DIR / profile
         use_policies = own if profile != "paper" and any(own.glob("*.zip")) else PRETRAINED_DIR
         use_classifier = shipped(use_policies, "classifier.npz")
-        from carl_lib.rl.training import paper_policies  # training imports this module
-
-        specs = paper_policies()
-        borrowed = [s.name for s in specs if shipped(use_policies, f"{s.name}.zip").parent != use_policies]
+        borrowed = [n for n in all_policy_names() if shipped(use_policies, f"{n}.zip").parent != use_policies]
         # a leader of its own still gives way to the paper's above 5 % when the followers are the paper's
-        leaders = dict.fromkeys(s.leader for s in specs if s.leader and s.name in borrowed)
-        borrowed += [f"{name} (above 5 %, with the paper's followers)" for name in leaders if name not in borrowed]
+        borrowed += [
+            f"{leader_name(kind)} (above 5 %, with the paper's followers)"
+            for kind in ("safety", "efficiency")
+            if leader_name(kind) not in borrowed and any(follower_name(kind, p) in borrowed for p in (0.2, 0.4, 0.6))
+        ]
     note = {
         "policies": str(use_policies),
         "classifier": str(use_classifier),
