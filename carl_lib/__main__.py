@@ -235,7 +235,7 @@ def _book(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from carl_lib.bench import main as bench_main
 
-    return bench_main(args.steps, args.profile, args.grid_seeds, args.i24_mb)
+    return bench_main(args.steps, args.profile, args.sumo_seeds, args.i24_mb)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -329,7 +329,10 @@ def main(argv: list[str] | None = None) -> int:
     be.add_argument("--steps", type=int, default=3000)
     be.add_argument("--profile", default="paper")
     be.add_argument(
-        "--grid-seeds", type=int, default=2, help="seeds of the classical grid timed on SUMO and the twin (0: skip)"
+        "--sumo-seeds",
+        type=int,
+        default=2,
+        help="seeds of the classical grid timed on SUMO; the twin runs the profile's (0: skip the grid)",
     )
     be.add_argument(
         "--i24-mb",

@@ -3,8 +3,8 @@
 1. The 22-vehicle Python-controlled ring loop through libsumo against the same loop through TraCI.
 2. That libsumo loop's cost per step against SUMO stepping the same ring on its own (no Python control).
    Where the loop's microseconds go: reading the state, the fleet's control, setting speeds, SUMO's step.
-3. The classical Table II grid of the paper profile on SUMO and on the twin backend: wall time, the ratio, and how
-   far the twin's metrics lie from SUMO's, rollout by rollout.
+3. The classical Table II grid of the paper profile on the twin backend (all its seeds) and on SUMO (a few seeds,
+   scaled): wall time, the ratio, and how far the twin's metrics lie from SUMO's, rollout by rollout.
 4. RL environment throughput: the twin VecEnv against SUMO environments in SubprocVecEnv, random actions and PPO;
    PPO training steps/s per core of each setting on the twin, and what the original budgets take on 2 cores.
 5. The I-24 reader and car-following filter on generated days of three sizes: against ijson's parse alone, and
@@ -106,21 +106,27 @@ def relative_difference(value, reference) -> float:
     return abs(value - reference) / abs(reference)
 
 
-def grid_comparison(cfg: Config, n_seeds: int) -> None:
-    """The classical grid on SUMO and on the twin, same seeds: the speed-up and the largest metric difference."""
-    sumo = grid_timing(cfg.replace(rollout={"backend": "libsumo"}), n_seeds)
+def grid_comparison(cfg: Config, sumo_seeds: int) -> None:
+    """The classical grid as Table II runs it: the twin with the profile's seeds (a cell's seeds step side by side,
+    which is where its speed comes from), SUMO with ``sumo_seeds`` of them, scaled to the profile's seeds (SUMO
+    rollouts are independent, one per process, so their time grows linearly). Metrics are compared on the seeds
+    both ran: a twin seed's rollout is the same batched or alone."""
+    n_seeds = cfg.rollout.n_seeds
+    sumo = grid_timing(cfg.replace(rollout={"backend": "libsumo"}), sumo_seeds)
     twin = grid_timing(cfg.replace(rollout={"backend": "twin"}), n_seeds)
-    pairs = list(zip(sumo["metrics"], twin["metrics"]))
+    sumo_full_s = sumo["wall_s"] * n_seeds / sumo_seeds
+    common = {(m["method"], m["penetration"], m["seed"]): m for m in twin["metrics"]}
+    pairs = [(s, common[(s["method"], s["penetration"], s["seed"])]) for s in sumo["metrics"]]
     worst = {k: max(relative_difference(t[k], s[k]) for s, t in pairs) for k in METRICS}
     within = sum(all(relative_difference(t[k], s[k]) <= 5e-3 for k in METRICS) for s, t in pairs)
     print(
-        f"classical grid, {sumo['n_rollouts']} rollouts of {cfg.rollout.total_steps} steps ({n_seeds} seeds, "
-        f"{sumo['workers']} workers): SUMO {sumo['wall_s']:.0f} s, twin {twin['wall_s']:.0f} s wall; the twin is "
-        f"{sumo['wall_s'] / twin['wall_s']:.1f}x faster (goal: >= 10x); {cfg.rollout.n_seeds} seeds on SUMO take "
-        f"about {sumo['wall_s'] * cfg.rollout.n_seeds / n_seeds / 60:.1f} min"
+        f"classical grid, {twin['n_rollouts']} rollouts of {cfg.rollout.total_steps} steps ({n_seeds} seeds, "
+        f"{twin['workers']} workers): twin {twin['wall_s']:.0f} s wall; SUMO {sumo['wall_s']:.0f} s for "
+        f"{sumo_seeds} seeds, about {sumo_full_s:.0f} s for {n_seeds}; the twin is {sumo_full_s / twin['wall_s']:.1f}x "
+        "faster (goal: >= 10x)"
     )
     print(
-        f"  rollouts with all four metrics within 0.5 % of SUMO's: {within} of {sumo['n_rollouts']} (goal: all); "
+        f"  rollouts with all four metrics within 0.5 % of SUMO's: {within} of {len(pairs)} (goal: all); "
         "largest difference: " + ", ".join(f"{k} {v:.2%}" for k, v in worst.items())
     )
 
@@ -250,7 +256,7 @@ def classifier_call_us(cfg: Config, calls: int = 5000) -> float:
 
 
 def main(
-    steps: int = 3000, profile: str = "paper", grid_seeds: int = 2, i24_mb: tuple[float, ...] = (50.0, 200.0, 1000.0)
+    steps: int = 3000, profile: str = "paper", sumo_seeds: int = 2, i24_mb: tuple[float, ...] = (50.0, 200.0, 1000.0)
 ) -> int:
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
     cfg = load_profile(profile)
@@ -276,8 +282,8 @@ def main(
     )
     parts = loop_breakdown(cfg, steps)
     print("  where a libsumo step goes: " + ", ".join(f"{k} {v:.0f} us" for k, v in parts.items()))
-    if grid_seeds:
-        grid_comparison(cfg, grid_seeds)
+    if sumo_seeds:
+        grid_comparison(cfg, sumo_seeds)
     print(f"congestion classifier: {classifier_call_us(cfg):.1f} us per call (one RV, one step)")
     rl_throughput(cfg)
     training_throughput(profile="original" if profile == "paper" else profile)  # the original's budgets

@@ -55,6 +55,28 @@ def test_idm_noise_has_flows_scale():
     assert noise.std() == pytest.approx(math.sqrt(0.1) * 0.2, rel=0.01)
 
 
+@pytest.mark.parametrize("n_rings", [1, 3])
+def test_noise_drawn_in_blocks_is_the_step_by_step_stream(n_rings):
+    """A block of steps drawn at once gives every step the numbers it would draw alone, bit for bit, across a
+    block's edge too (a rollout's noise generators draw nothing else)."""
+    from carl_lib.config import load_profile
+    from carl_lib.sim.control import FleetController
+    from carl_lib.sim.ring import make_fleet
+    from carl_lib.sim.twin_ring import stack_fleets
+
+    cfg = load_profile("smoke")
+    fleet = make_fleet(cfg.ring.n_vehicles, 0.0, "idm")
+    fleet = stack_fleets(fleet, n_rings) if n_rings > 1 else fleet
+    n = len(fleet.ids)
+    noise = {}
+    for block in (1, 4):
+        ctrl = FleetController(cfg, fleet, [np.random.default_rng(s) for s in range(n_rings)], noise_block=block)
+        noise[block] = np.array([ctrl._noise(n).copy() for _ in range(10)])
+    assert noise[1].shape == (10, n) and np.array_equal(noise[4], noise[1])
+    with pytest.raises(ValueError, match="at least 1"):
+        FleetController(cfg, fleet, np.random.default_rng(0), noise_block=0)
+
+
 def test_follower_stopper_regions():
     p = FollowerStopperParams(desired_speed_mps=4.55)
     # equal speeds 4: dv_- = 0, thresholds 4.5, 5.25, 6.0; v = min(4, U) = 4

@@ -144,6 +144,24 @@ def test_filter_finds_the_leader_ahead_in_both_directions(tmp_path):
     assert (c.time_s - C["timestamp"][0]).max() < 8.0
 
 
+def test_samples_do_not_depend_on_chunk_or_bucket_sizes(tmp_path):
+    """Many scratch chunks scanned bucket by bucket through their frame statistics, runs carried over bucket
+    edges: the same samples as one chunk and one bucket."""
+    docs = [
+        make_doc("a" * 24, -1, 10000.0, 20.0, 30.0, seconds=30),
+        make_doc("b" * 24, -1, 10000.0 - 30 / FEET_TO_M, 20.0, 30.0, seconds=30),
+        make_doc("c" * 24, -1, 10000.0 + 25 / FEET_TO_M, 20.0, 30.0, seconds=30, lost=(8.0, 8.5)),
+    ]
+    day = docs_file(tmp_path, docs)
+    tables = {}
+    for name, cfg in {"one": I24Config(), "many": I24Config(chunk_points=200, bucket_s=7.0)}.items():
+        counts = filter_day(day, tmp_path / f"{name}.parquet", cfg, progress=False)
+        tables[name] = pq.read_table(tmp_path / f"{name}.parquet").to_pandas()
+        assert counts["samples"] == len(tables[name]) > 1000
+    one, many = (t.sort_values(["vehicle_id", "time_s"]).reset_index(drop=True) for t in tables.values())
+    assert one.equals(many)
+
+
 def test_carl_compat_reproduces_the_originals_wrong_side_leader(tmp_path):
     A = make_doc("a" * 24, -1, 10000.0, 20.0, 30.0)
     B = make_doc("b" * 24, -1, 10000.0 - 30 / FEET_TO_M, 20.0, 30.0)

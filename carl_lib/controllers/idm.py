@@ -22,8 +22,9 @@ def idm(nb: Neighbourhood, p: IDMParams, memory: None = None, dt: float = 0.1) -
     return p.a * (1.0 - (v / p.v0) ** p.delta - (s_star / s) ** 2), memory
 
 
-def idm_noise(rng: np.random.Generator, n: int, p: IDMParams, dt: float) -> np.ndarray:
-    """FLOW's noise: sqrt(dt) * N(0, sigma) per vehicle and step (std 0.0632 m/s^2 at sigma 0.2, dt 0.1)."""
+def idm_noise(rng: np.random.Generator, n: int | tuple[int, int], p: IDMParams, dt: float) -> np.ndarray:
+    """FLOW's noise: sqrt(dt) * N(0, sigma) per vehicle and step (std 0.0632 m/s^2 at sigma 0.2, dt 0.1); ``n``
+    vehicles, or (steps, vehicles)."""
     return np.sqrt(dt) * rng.normal(0.0, p.noise_sigma, size=n)
 
 

@@ -131,7 +131,8 @@ def simulate_batch(
     hvs = np.flatnonzero(~fleet.is_rv)
     schedules = [sample_schedule(perturbation, hvs, n, ring.step_s, r[1]) if perturb else None for r in rngs]
     batch_fleet = fleet if n_rings == 1 else stack_fleets(fleet, n_rings)
-    controller = FleetController(cfg, batch_fleet, [r[0] for r in rngs], schedules, bc_model)
+    # the noise generators draw nothing else: a block of steps at once is the same stream, cheaper
+    controller = FleetController(cfg, batch_fleet, [r[0] for r in rngs], schedules, bc_model, noise_block=500)
     drivers = [spec.driver(cfg, penetration, r[2]) for r in rngs] if spec.driver else None
     total = cfg.rollout.total_steps
     shape = (total + 1 - record_from, n_rings * n)

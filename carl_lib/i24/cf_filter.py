@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import shutil
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -90,30 +91,64 @@ def kinematics(doc: dict, cfg: I24Config, kernels: tuple | None = None) -> dict 
     }
 
 
+STAGE_COLUMNS = ("vehicle", "frame", "s_m", "speed", "accel", "lane", "direction", "cls", "length_m")
+"""Columns of the scratch chunks of stage 1."""
+
+
+class PointStager:
+    """Stage 1's second half: kinematics of each document, written in chunk files of about ``chunk_points`` rows,
+    sorted by frame. Memory holds one chunk of arrays."""
+
+    def __init__(self, cfg: I24Config, folder: Path) -> None:
+        self.cfg, self.folder = cfg, Path(folder)
+        self.kernels = savgol_kernels(cfg)
+        self.parts: list[Path] = []
+        self.counts = {"points_with_kinematics": 0}
+        self._cols: dict[str, list] = {n: [] for n in STAGE_COLUMNS}
+        self._pending = 0
+
+    def add(self, number: int, doc: dict) -> None:
+        """Stage document ``doc`` (validated, its samples arrays) as vehicle ``number``."""
+        kin = kinematics(doc, self.cfg, self.kernels)
+        if kin is None:
+            return
+        n = len(kin["frame"])
+        for key in ("frame", "s_m", "speed", "accel", "lane"):
+            self._cols[key].append(kin[key])
+        self._cols["vehicle"].append(np.full(n, number, dtype=np.int32))
+        self._cols["direction"].append(np.full(n, doc["direction"], dtype=np.int8))
+        self._cols["cls"].append(np.full(n, doc["coarse_vehicle_class"], dtype=np.int8))
+        self._cols["length_m"].append(np.full(n, doc["length"] * FEET_TO_M))
+        self.counts["points_with_kinematics"] += n
+        self._pending += n
+        if self._pending >= self.cfg.chunk_points:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the staged rows as one chunk file."""
+        if self._pending:
+            table = pa.table({k: np.concatenate(v) for k, v in self._cols.items()}).sort_by("frame")
+            part = self.folder / f"part-{len(self.parts):05d}.parquet"
+            # scratch: speed over size (no compression, no dictionaries); frame statistics let the buckets' scans
+            # skip the row groups outside them
+            pq.write_table(
+                table, part, row_group_size=65536, compression="none", use_dictionary=False, write_statistics=["frame"]
+            )
+            self.parts.append(part)
+            first, last = int(table.column("frame")[0].as_py()), int(table.column("frame")[-1].as_py())
+            self.counts["frame_min"] = min(self.counts.get("frame_min", first), first)
+            self.counts["frame_max"] = max(self.counts.get("frame_max", last), last)
+        self._cols, self._pending = {n: [] for n in STAGE_COLUMNS}, 0
+
+
 def stage_points(path: Path, cfg: I24Config, folder: Path, counts: dict, ids: list[str]) -> list[Path]:
     """Stage 1: stream the day file and write kinematics chunks of about ``chunk_points`` rows, sorted by frame.
 
     Each document is reduced to arrays as soon as it is parsed, so memory holds one chunk of arrays, not of
-    parsed documents. Vehicles are numbered in file order (``ids`` receives their ObjectIds), so that matching
-    sorts integers.
+    parsed documents. Vehicles are numbered in file order (``ids`` receives their ObjectIds), so that matching sorts
+    integers.
     """
-    kernels = savgol_kernels(cfg)
-    parts: list[Path] = []
-    names = ("vehicle", "frame", "s_m", "speed", "accel", "lane", "direction", "cls", "length_m")
-    cols: dict[str, list] = {n: [] for n in names}
-    pending = 0
-
-    def flush() -> None:
-        nonlocal cols, pending
-        if pending:
-            table = pa.table({k: np.concatenate(v) for k, v in cols.items()}).sort_by("frame")
-            part = folder / f"part-{len(parts):05d}.parquet"
-            pq.write_table(table, part, row_group_size=65536, compression="none")  # scratch: speed over size
-            parts.append(part)
-            counts["frame_min"] = min(counts.get("frame_min", np.inf), int(table.column("frame")[0].as_py()))
-            counts["frame_max"] = max(counts.get("frame_max", -np.inf), int(table.column("frame")[-1].as_py()))
-        cols, pending = {n: [] for n in names}, 0
-
+    stager = PointStager(cfg, folder)
     seen: set[str] = set()
     for doc in iter_documents(path):
         counts["documents"] += 1
@@ -126,22 +161,10 @@ def stage_points(path: Path, cfg: I24Config, folder: Path, counts: dict, ids: li
         ids.append(oid)
         counts["synthetic_documents"] += bool(doc.get("synthetic", False))
         counts["points"] += len(doc["timestamp"])
-        kin = kinematics(doc, cfg, kernels)
-        if kin is None:
-            continue
-        n = len(kin["frame"])
-        for key in ("frame", "s_m", "speed", "accel", "lane"):
-            cols[key].append(kin[key])
-        cols["vehicle"].append(np.full(n, number, dtype=np.int32))
-        cols["direction"].append(np.full(n, doc["direction"], dtype=np.int8))
-        cols["cls"].append(np.full(n, doc["coarse_vehicle_class"], dtype=np.int8))
-        cols["length_m"].append(np.full(n, doc["length"] * FEET_TO_M))
-        counts["points_with_kinematics"] += n
-        pending += n
-        if pending >= cfg.chunk_points:
-            flush()
-    flush()
-    return parts
+        stager.add(number, doc)
+    stager.flush()
+    counts.update(stager.counts)
+    return stager.parts
 
 
 def match_leaders(points: pa.Table) -> dict[str, np.ndarray]:
@@ -167,6 +190,24 @@ def match_leaders(points: pa.Table) -> dict[str, np.ndarray]:
     out["headway"] = out["spacing"] - p["length_m"][lead]  # the bumper-to-bumper gap, which the criteria use
     out["n_in_lane"] = np.array([len(order)])
     return out
+
+
+def matched_buckets(parts: list[str], starts: range, bucket: int) -> Iterator[dict[str, np.ndarray]]:
+    """The matched bucket of each start, in order. The next bucket is read in a background thread (arrow's scan
+    releases the GIL) while this one is matched."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    dataset = ds.dataset(list(parts), format="parquet")
+
+    def read(start: int) -> pa.Table:
+        return dataset.to_table(filter=(ds.field("frame") >= start) & (ds.field("frame") < start + bucket))
+
+    with ThreadPoolExecutor(1, thread_name_prefix="i24-buckets") as reader:
+        ahead = reader.submit(read, starts[0]) if len(starts) else None
+        for i in range(len(starts)):
+            table = ahead.result()
+            ahead = reader.submit(read, starts[i + 1]) if i + 1 < len(starts) else None
+            yield match_leaders(table)
 
 
 def _runs(vehicle: np.ndarray, frame: np.ndarray, leader: np.ndarray, lane: np.ndarray) -> np.ndarray:
@@ -252,6 +293,7 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
         ids: list[str] = []
         try:
             parts = stage_points(Path(path), cfg, work, counts, ids)
+            pa.default_memory_pool().release_unused()  # the chunks' buffers, before the buckets need theirs
         except I24FormatError as err:
             kept = out.with_name(out.name + ".partial")
             shutil.rmtree(kept, ignore_errors=True)
@@ -259,7 +301,7 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
             raise I24FormatError(
                 f"{err.reason}; the chunks read before it are kept in {kept}", err.document, err.offset
             ) from None
-        id_array = np.array(ids, dtype=object)
+        id_array = pa.array(ids, pa.string())  # taken by index: no Python strings per sample
         tmp_out = work / "samples.parquet"
         schema = pa.schema(
             [
@@ -278,14 +320,12 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
         source = "SYNTHETIC stand-in, not I-24 MOTION data" if counts["synthetic_documents"] else "I-24 MOTION"
         writer = pq.ParquetWriter(tmp_out, schema)
         if parts:
-            dataset = ds.dataset([str(p) for p in parts], format="parquet")
             lo, hi = counts.pop("frame_min"), counts.pop("frame_max") + 1
             carry = None
             starts = range(lo, hi, bucket)
-            for start in tqdm(starts, desc="time buckets", disable=not progress):
+            matched = matched_buckets([str(p) for p in parts], starts, bucket)
+            for start, m in tqdm(zip(starts, matched), total=len(starts), desc="time buckets", disable=not progress):
                 end = start + bucket
-                table = dataset.to_table(filter=(ds.field("frame") >= start) & (ds.field("frame") < end))
-                m = match_leaders(table)
                 counts["in_lane"] += int(m.pop("n_in_lane")[0])
                 counts["with_leader"] += len(m["frame"])
                 # overlapping fragments of one vehicle under other ids give a "leader" at or behind the ego
@@ -318,8 +358,8 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
                     writer.write_table(
                         pa.table(
                             {
-                                "vehicle_id": id_array[g["vehicle"]],
-                                "leader_id": id_array[g["leader"]],
+                                "vehicle_id": id_array.take(g["vehicle"]),
+                                "leader_id": id_array.take(g["leader"]),
                                 "time_s": g["frame"] * FRAME_S,
                                 "ego_speed_mps": g["speed"],
                                 "leader_speed_mps": g["leader_speed"],
@@ -333,6 +373,7 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
                         )
                     )
         writer.close()
+        pa.default_memory_pool().release_unused()  # the buckets' buffers, before the copy needs its own
         check_samples(counts)  # nothing is published (an older result stays) when there is nothing to publish
         # the counts are known only now: the metadata of the file says what every stage kept
         final = work / "final.parquet"

@@ -48,6 +48,10 @@ class FleetController:
     bc_model : callable, optional
         Behavioural-cloning model for perturbed HVs at close headway; without it the sampled intensity is used
         there too, and a warning says so once.
+    noise_block : int
+        Steps of noise drawn at once (1: every step). Only for generators that draw nothing else: a block draws
+        the same numbers as that many steps one by one (numpy's generators fill arrays in order), but ahead of
+        time, so another draw from the same generator in between would see a different stream.
     """
 
     def __init__(
@@ -57,6 +61,7 @@ class FleetController:
         rng: np.random.Generator | Sequence[np.random.Generator],
         schedule: PerturbationSchedule | Sequence[PerturbationSchedule] | None = None,
         bc_model: CloseHeadwayModel | None = None,
+        noise_block: int = 1,
     ) -> None:
         self.cfg = cfg
         self.fleet = fleet
@@ -67,6 +72,11 @@ class FleetController:
         if self.schedules and len(self.schedules) != self.n_rings:
             raise ValueError(f"{len(self.schedules)} perturbation schedules for {self.n_rings} rings")
         self.bc_model = bc_model
+        if noise_block < 1:
+            raise ValueError(f"noise_block must be at least 1, got {noise_block}")
+        self.noise_block = noise_block
+        self._noise_rows: np.ndarray | None = None
+        self._noise_next = 0
         if cfg.failsafe.scope not in FAILSAFE_SCOPES:
             raise ValueError(f"failsafe.scope must be one of {FAILSAFE_SCOPES}, got {cfg.failsafe.scope!r}")
         self.spec = get_controller(fleet.controller) if fleet.controller else None
@@ -83,10 +93,20 @@ class FleetController:
         return int(self.bc_calls_per_ring.sum())
 
     def _noise(self, n: int) -> np.ndarray:
+        if self.noise_block == 1:
+            return self._draw_noise(n, None)
+        if self._noise_rows is None or self._noise_next == len(self._noise_rows):
+            self._noise_rows, self._noise_next = self._draw_noise(n, self.noise_block), 0
+        self._noise_next += 1
+        return self._noise_rows[self._noise_next - 1]
+
+    def _draw_noise(self, n: int, steps: int | None) -> np.ndarray:
+        """Noise of every vehicle for one step (``steps`` None) or for ``steps`` steps (one row each)."""
         idm, dt = self.cfg.idm, self.cfg.ring.step_s
+        size = lambda k: k if steps is None else (steps, k)  # noqa: E731
         if self.n_rings == 1:
-            return idm_noise(self.rngs[0], n, idm, dt)
-        return np.concatenate([idm_noise(r, n // self.n_rings, idm, dt) for r in self.rngs])
+            return idm_noise(self.rngs[0], size(n), idm, dt)
+        return np.concatenate([idm_noise(r, size(n // self.n_rings), idm, dt) for r in self.rngs], axis=-1)
 
     def _perturbations(self, step: int) -> np.ndarray | None:
         """Active intensities of every vehicle at ``step`` (NaN: not perturbed), or None when none can be."""
