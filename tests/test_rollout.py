@@ -66,6 +66,25 @@ def test_parquet_schema_and_no_collision_for_idm_baseline(tiny, tmp_path):
         assert key in saved
 
 
+@pytest.mark.parametrize(
+    "codes, labels",
+    [
+        ([1, 0, 1, 1, 0], ["hv", "rv"]),  # the second label first
+        ([0, 0, 1, 1], ["idm", "idm"]),  # a repeated label
+        ([2, 2, 2], ["a", "b", "c"]),  # labels that never occur
+        ([3, 1, 0, 2, 3, 1], ["v0", "v1", "v2", "v3"]),
+    ],
+)
+def test_dictionary_columns_equal_arrows_own_encoding(codes, labels):
+    import pyarrow as pa
+
+    from carl_lib.evaluation.rollout import dictionary_column
+
+    built = dictionary_column(np.array(codes), labels)
+    expected = pa.array(np.array(labels)[codes]).dictionary_encode()
+    assert built.type == expected.type and built.equals(expected)
+
+
 def test_rv_controller_switches_on_after_warmup(tiny, tmp_path):
     run_rollout(tiny, "fs", 0.2, 1, tmp_path / "fs")
     frame = pq.read_table(tmp_path / "fs" / "trajectory.parquet").to_pandas()

@@ -22,9 +22,10 @@ def follower_stopper(
     U = p.desired_speed_mps
     v = np.minimum(np.maximum(nb.leader_speed, 0.0), U)
     v_third = v_ego if p.third_branch_uses_ego_speed else v
-    v_cmd = np.select(
-        [dx <= x1, dx <= x2, dx <= x3],
-        [0.0, v * (dx - x1) / (x2 - x1), v + (U - v_third) * (dx - x2) / (x3 - x2)],
-        default=U,
+    # the first region that holds (np.select's rule, as nested wheres: the same values, a fraction of the cost)
+    v_cmd = np.where(
+        dx <= x1,
+        0.0,
+        np.where(dx <= x2, v * (dx - x1) / (x2 - x1), np.where(dx <= x3, v + (U - v_third) * (dx - x2) / (x3 - x2), U)),
     )
     return (v_cmd - v_ego) / dt, memory

@@ -249,6 +249,22 @@ def speed_series(rec: Recording, every: int = 10) -> dict:
     }
 
 
+def dictionary_column(codes: np.ndarray, labels: list[str]):
+    """The strings ``labels[codes]`` dictionary-encoded as arrow's ``dictionary_encode`` would give them (each
+    distinct string once, in order of first appearance), without a Python string per row."""
+    import pyarrow as pa
+
+    codes = np.asarray(codes).ravel()
+    distinct = list(dict.fromkeys(labels))  # labels may repeat (the IDM baseline's controller is "idm" twice)
+    canonical = np.array([distinct.index(label) for label in labels])[codes]
+    hits = [canonical == k for k in range(len(distinct))]  # few distinct strings: one pass each
+    first = {k: int(hit.argmax()) for k, hit in enumerate(hits) if hit.any()}
+    order = sorted(first, key=first.get)
+    position = np.empty(len(distinct), dtype=np.int32)
+    position[order] = np.arange(len(order), dtype=np.int32)
+    return pa.DictionaryArray.from_arrays(position[canonical], pa.array([distinct[i] for i in order], pa.string()))
+
+
 def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
     """One row per vehicle per step, with the columns of ``trajectory.parquet``. Every column describes the same
     step: ``accel_mps2`` is the realised acceleration into the row's state, and ``perturbed`` says whether a
@@ -268,25 +284,24 @@ def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
         if first
         else rec.perturbed[rows.start - 1 : rows.stop - 1]
     )
-    ids = np.array(rec.fleet.ids)
+    ids = list(rec.fleet.ids)
+    vehicle = np.tile(np.arange(n_v), n_t)
     is_rv = np.broadcast_to(rec.fleet.is_rv, (n_t, n_v))
     rv_on = (steps[:, None] >= ring.warmup_steps) & is_rv
-    controller = np.where(rv_on, rec.fleet.method, "idm")
     leader = np.roll(np.arange(n_v), -1)
-    dictionary = lambda values: pa.array(values.ravel()).dictionary_encode()  # noqa: E731 - small repeated strings
     return pa.table(
         {
             "step": pa.array(np.repeat(steps, n_v).astype(np.int32)),
             "time_s": pa.array(np.repeat(steps * ring.step_s, n_v)),
-            "vehicle_id": dictionary(np.tile(ids, n_t)),
-            "kind": dictionary(np.where(is_rv, "rv", "hv")),
-            "controller": dictionary(controller),
+            "vehicle_id": dictionary_column(vehicle, ids),
+            "kind": dictionary_column(is_rv.astype(np.int8), ["hv", "rv"]),
+            "controller": dictionary_column(rv_on.astype(np.int8), ["idm", rec.fleet.method]),
             "ring_pos_m": pa.array(np.mod(rec.travelled[rows], ring.length_m).ravel()),
             "odometer_m": pa.array((rec.travelled[rows] - rec.travelled[0]).ravel()),
             "speed_mps": pa.array(speed.ravel()),
             "accel_mps2": pa.array(accel.ravel()),
             "gap_m": pa.array(rec.gap[rows].ravel()),
-            "leader_id": dictionary(np.tile(ids[leader], n_t)),
+            "leader_id": dictionary_column(leader[vehicle], ids),
             "leader_speed_mps": pa.array(rec.leader_speed[rows].ravel()),
             "fuel_mg_per_s": pa.array(rec.fuel_mg_per_s[rows].ravel()),
             "perturbed": pa.array(into_perturbed.ravel()),
@@ -364,6 +379,7 @@ def rollout_identity(cfg: Config, method: str, penetration: float, seed: int) ->
 
 def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, seed: int, out_dir: Path) -> dict:
     """Write ``trajectory.parquet`` and ``metrics.json`` into ``out_dir`` in one atomic directory rename."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     out_dir = Path(out_dir)
@@ -386,7 +402,10 @@ def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, 
         scope = cfg.rollout.trajectory
         if scope != "none":
             rows = rec.rows(cfg.rollout.window_start_step, cfg.rollout.window_end_step) if scope == "window" else None
-            pq.write_table(trajectory_table(cfg, rec, rows), tmp_dir / "trajectory.parquet", compression="zstd")
+            table = trajectory_table(cfg, rec, rows)
+            # dictionaries for the string columns only: the numbers' dictionaries cost time and space
+            strings = [f.name for f in table.schema if pa.types.is_dictionary(f.type)]
+            pq.write_table(table, tmp_dir / "trajectory.parquet", compression="zstd", use_dictionary=strings)
         write_json(tmp_dir / "metrics.json", result)
         publish_dir(tmp_dir, out_dir)
     return result
