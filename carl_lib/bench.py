@@ -2,7 +2,8 @@
 
 1. The 22-vehicle Python-controlled ring loop through libsumo against the same loop through TraCI.
 2. That libsumo loop's cost per step against SUMO stepping the same ring on its own (no Python control).
-   Where the loop's microseconds go: reading the state, the fleet's control, setting speeds, SUMO's step.
+   Where the loop's microseconds go: reading the state, the fleet's control, setting speeds, SUMO's step; and the
+   floor of the libsumo calls themselves (set the speeds, step, fetch the subscriptions) with no control.
 3. The classical Table II grid of the paper profile on the twin backend (all its seeds) and on SUMO (a few seeds,
    scaled): wall time, the ratio, and how far the twin's metrics lie from SUMO's, rollout by rollout.
 4. RL environment throughput: the twin VecEnv against SUMO environments in SubprocVecEnv, random actions and PPO;
@@ -51,6 +52,24 @@ def sumo_only_seconds(cfg: Config, steps: int) -> float:
         start = time.perf_counter()
         for _ in range(steps):
             step()
+        return (time.perf_counter() - start) / steps
+
+
+def libsumo_floor_seconds(cfg: Config, steps: int) -> float:
+    """Seconds per step of the libsumo calls a Python-controlled loop cannot avoid, with no control at all: set
+    every vehicle's speed, step, fetch the subscribed variables (road, lane position, speed, fuel)."""
+    fleet = make_fleet(cfg.ring.n_vehicles, 0.0, "idm")
+    with SumoRing(cfg.ring, fleet, max_steps=steps + 1) as ring:
+        state = ring.reset()
+        sim = ring._sim
+        set_speed, step, fetch = sim.vehicle.setSpeed, sim.simulationStep, sim.vehicle.getAllSubscriptionResults
+        speeds = list(zip(fleet.ids, state.speed.tolist()))
+        start = time.perf_counter()
+        for _ in range(steps):
+            for vid, v in speeds:
+                set_speed(vid, v)
+            step()
+            fetch()
         return (time.perf_counter() - start) / steps
 
 
@@ -261,7 +280,7 @@ def main(
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
     cfg = load_profile(profile)
     # interleaved repeats, best of three: the machine's noise only ever adds time
-    lib, traci, own = (
+    lib, traci, own, floor = (
         min(r)
         for r in zip(
             *[
@@ -269,6 +288,7 @@ def main(
                     controlled_loop_seconds(cfg, steps, "libsumo"),
                     controlled_loop_seconds(cfg, max(steps // 10, 200), "traci"),
                     sumo_only_seconds(cfg, steps),
+                    libsumo_floor_seconds(cfg, steps),
                 )
                 for _ in range(3)
             ]
@@ -282,6 +302,11 @@ def main(
     )
     parts = loop_breakdown(cfg, steps)
     print("  where a libsumo step goes: " + ", ".join(f"{k} {v:.0f} us" for k, v in parts.items()))
+    print(
+        f"  the libsumo calls alone (set {cfg.ring.n_vehicles} speeds, step, fetch the subscriptions; no control): "
+        f"{floor * 1e6:.0f} us/step, {floor / own:.2f}x SUMO's own step: no Python-controlled loop through libsumo's "
+        "per-vehicle calls gets below that"
+    )
     if sumo_seeds:
         grid_comparison(cfg, sumo_seeds)
     print(f"congestion classifier: {classifier_call_us(cfg):.1f} us per call (one RV, one step)")

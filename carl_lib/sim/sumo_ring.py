@@ -230,10 +230,10 @@ class SumoRing:
     def _read(self, step: int, previous: RingState | None) -> RingState:
         res = self._sim.vehicle.getAllSubscriptionResults()
         road, lanepos, speed, fuel = self._vars
-        rows = [res[v] for v in self.fleet.ids]
-        pos = np.array([self._lane_offset[r[road]] + r[lanepos] for r in rows])
-        speeds = np.array([r[speed] for r in rows])
-        fuel_mg = np.array([r[fuel] for r in rows])
+        offset = self._lane_offset
+        pos, speeds, fuel_mg = np.array(
+            [(offset[r[road]] + r[lanepos], r[speed], r[fuel]) for r in map(res.__getitem__, self.fleet.ids)]
+        ).T.copy()  # one array built, then three contiguous rows
         reference = self.x0 if previous is None else previous.travelled
         travelled = reference + wrapped_displacement(np.mod(reference, self.ring.length_m), pos, self.ring.length_m)
         return RingState(step=step, travelled=travelled, speed=speeds, fuel_mg_per_s=fuel_mg)
