@@ -59,8 +59,12 @@ def libsumo_floor_seconds(cfg: Config, steps: int) -> float:
     """Seconds per step of the libsumo calls a Python-controlled loop cannot avoid, with no control at all: set
     every vehicle's speed, step, fetch the subscribed variables (road, lane position, speed, fuel)."""
     fleet = make_fleet(cfg.ring.n_vehicles, 0.0, "idm")
-    with SumoRing(cfg.ring, fleet, max_steps=steps + 1) as ring:
+    ctrl = FleetController(cfg, fleet, np.random.default_rng(0))
+    warm = 300  # a moving ring, as the loops above step it (the ring starts at rest in the paper profile)
+    with SumoRing(cfg.ring, fleet, max_steps=steps + warm + 1) as ring:
         state = ring.reset()
+        for k in range(warm):
+            state = ring.step(ctrl.accelerations(k, neighbourhood(state, cfg.ring))[0])
         sim = ring._sim
         set_speed, step, fetch = sim.vehicle.setSpeed, sim.simulationStep, sim.vehicle.getAllSubscriptionResults
         speeds = list(zip(fleet.ids, state.speed.tolist()))
@@ -127,22 +131,30 @@ def relative_difference(value, reference) -> float:
 
 def grid_comparison(cfg: Config, sumo_seeds: int) -> None:
     """The classical grid as Table II runs it: the twin with the profile's seeds (a cell's seeds step side by side,
-    which is where its speed comes from), SUMO with ``sumo_seeds`` of them, scaled to the profile's seeds (SUMO
-    rollouts are independent, one per process, so their time grows linearly). Metrics are compared on the seeds
-    both ran: a twin seed's rollout is the same batched or alone."""
+    which is where its speed comes from), SUMO with ``sumo_seeds`` of them and with one. SUMO's time for the
+    profile's seeds is extrapolated from the difference, the cost of one more seed, so that the pool's start-up is
+    counted once. Metrics are compared on the seeds both ran: a twin seed's rollout is the same batched or alone."""
     n_seeds = cfg.rollout.n_seeds
-    sumo = grid_timing(cfg.replace(rollout={"backend": "libsumo"}), sumo_seeds)
+    sumo_seeds = max(1, min(sumo_seeds, n_seeds))
+    on_sumo = cfg.replace(rollout={"backend": "libsumo"})
+    sumo = grid_timing(on_sumo, sumo_seeds)
     twin = grid_timing(cfg.replace(rollout={"backend": "twin"}), n_seeds)
-    sumo_full_s = sumo["wall_s"] * n_seeds / sumo_seeds
+    if sumo_seeds in (1, n_seeds):
+        sumo_full_s, how = sumo["wall_s"] * n_seeds / sumo_seeds, "scaled"
+    else:
+        one_s = grid_timing(on_sumo, 1)["wall_s"]
+        per_seed = (sumo["wall_s"] - one_s) / (sumo_seeds - 1)
+        sumo_full_s, how = sumo["wall_s"] + per_seed * (n_seeds - sumo_seeds), f"{per_seed:.0f} s a further seed"
     common = {(m["method"], m["penetration"], m["seed"]): m for m in twin["metrics"]}
     pairs = [(s, common[(s["method"], s["penetration"], s["seed"])]) for s in sumo["metrics"]]
     worst = {k: max(relative_difference(t[k], s[k]) for s, t in pairs) for k in METRICS}
     within = sum(all(relative_difference(t[k], s[k]) <= 5e-3 for k in METRICS) for s, t in pairs)
+    measured = "measured" if sumo_seeds == n_seeds else f"extrapolated ({how})"
     print(
         f"classical grid, {twin['n_rollouts']} rollouts of {cfg.rollout.total_steps} steps ({n_seeds} seeds, "
         f"{twin['workers']} workers): twin {twin['wall_s']:.0f} s wall; SUMO {sumo['wall_s']:.0f} s for "
-        f"{sumo_seeds} seeds, about {sumo_full_s:.0f} s for {n_seeds}; the twin is {sumo_full_s / twin['wall_s']:.1f}x "
-        "faster (goal: >= 10x)"
+        f"{sumo_seeds} seeds, {sumo_full_s:.0f} s for {n_seeds} {measured}; the twin is "
+        f"{sumo_full_s / twin['wall_s']:.1f}x faster (goal: >= 10x)"
     )
     print(
         f"  rollouts with all four metrics within 0.5 % of SUMO's: {within} of {len(pairs)} (goal: all); "

@@ -75,6 +75,24 @@ def test_noise_drawn_in_blocks_is_the_step_by_step_stream(n_rings):
     assert noise[1].shape == (10, n) and np.array_equal(noise[4], noise[1])
     with pytest.raises(ValueError, match="at least 1"):
         FleetController(cfg, fleet, np.random.default_rng(0), noise_block=0)
+    ctrl = FleetController(cfg, fleet, [np.random.default_rng(s) for s in range(n_rings)], noise_block=4)
+    with pytest.raises(ValueError, match="read-only"):
+        ctrl._noise(n)[0] = 1.0  # a row is a view into the block: later steps' noise must not change
+    with pytest.raises(ValueError, match="block drawn for"):
+        ctrl._noise(n + 1)
+
+
+def test_next_speed_is_clip_to_the_bit():
+    """v + a dt capped to [0, limit] with np.clip's values, a -0.0 and NaN included."""
+    from carl_lib.config import RingConfig
+    from carl_lib.sim.ring import next_speed
+
+    ring = RingConfig()
+    speed = np.array([-0.0, 0.0, 1.0, 29.0, 5.0, np.nan, 3.0])
+    accel = np.array([-0.0, -5.0, 2.0, 50.0, np.inf, 0.0, -np.inf])
+    ours = next_speed(speed, accel, ring)
+    clipped = np.clip(speed + accel * ring.step_s, 0.0, ring.speed_limit_mps)
+    assert np.array_equal(ours, clipped, equal_nan=True) and np.array_equal(np.signbit(ours), np.signbit(clipped))
 
 
 def test_follower_stopper_regions():

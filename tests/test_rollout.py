@@ -73,6 +73,7 @@ def test_parquet_schema_and_no_collision_for_idm_baseline(tiny, tmp_path):
         ([0, 0, 1, 1], ["idm", "idm"]),  # a repeated label
         ([2, 2, 2], ["a", "b", "c"]),  # labels that never occur
         ([3, 1, 0, 2, 3, 1], ["v0", "v1", "v2", "v3"]),
+        ([], ["hv", "rv"]),  # an empty window
     ],
 )
 def test_dictionary_columns_equal_arrows_own_encoding(codes, labels):
@@ -80,8 +81,9 @@ def test_dictionary_columns_equal_arrows_own_encoding(codes, labels):
 
     from carl_lib.evaluation.rollout import dictionary_column
 
-    built = dictionary_column(np.array(codes), labels)
-    expected = pa.array(np.array(labels)[codes]).dictionary_encode()
+    codes = np.array(codes, dtype=np.int8)
+    built = dictionary_column(codes, labels)
+    expected = pa.array(np.array(labels)[codes], pa.string()).dictionary_encode()
     assert built.type == expected.type and built.equals(expected)
 
 

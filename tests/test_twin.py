@@ -88,6 +88,19 @@ def test_batched_twin_rollouts_equal_single_ones(cfg):
     assert not np.array_equal(batch[0].speed, batch[1].speed)
 
 
+def test_rollouts_drawing_noise_in_blocks_equal_step_by_step_draws(cfg, monkeypatch):
+    """A rollout's noise generator draws nothing but the noise: drawn in blocks, every seed's rollout is the one it
+    is drawn step by step (a new draw from that generator would make this fail)."""
+    import carl_lib.evaluation.rollout as rollout
+
+    blocks = rollout.simulate_batch(cfg, "piws", 0.2, [3, 4], backend="twin")
+    monkeypatch.setattr(rollout, "NOISE_BLOCK_STEPS", 1)
+    steps = rollout.simulate_batch(cfg, "piws", 0.2, [3, 4], backend="twin")
+    assert rollout.NOISE_BLOCK_STEPS == 1 and cfg.rollout.total_steps > 500  # blocks of 500 really had edges
+    for b, s in zip(blocks, steps):
+        assert np.array_equal(b.speed, s.speed) and np.array_equal(b.perturbed, s.perturbed)
+
+
 def test_sumo_backend_refuses_a_batch(cfg):
     from carl_lib.evaluation.rollout import simulate_batch
 

@@ -74,6 +74,11 @@ def check_rollout(cfg: Config, perturb: bool = True) -> None:
         raise RolloutConfigError(f"rollout.trajectory must be one of {TRAJECTORY_SCOPES}, got {r.trajectory!r}")
 
 
+NOISE_BLOCK_STEPS = 500
+"""Steps of IDM noise a rollout draws at once: its noise generators draw nothing else, so a block is the same
+stream as step by step, at a fraction of the calls."""
+
+
 def rollout_rngs(cfg: Config, seed: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
     """Independent generators for the IDM noise, the perturbation schedule and the RV driver (e.g. sampled policy
     actions) of rollout ``seed``. Spawned children do not depend on how many are spawned, so adding one leaves the
@@ -131,8 +136,9 @@ def simulate_batch(
     hvs = np.flatnonzero(~fleet.is_rv)
     schedules = [sample_schedule(perturbation, hvs, n, ring.step_s, r[1]) if perturb else None for r in rngs]
     batch_fleet = fleet if n_rings == 1 else stack_fleets(fleet, n_rings)
-    # the noise generators draw nothing else: a block of steps at once is the same stream, cheaper
-    controller = FleetController(cfg, batch_fleet, [r[0] for r in rngs], schedules, bc_model, noise_block=500)
+    controller = FleetController(
+        cfg, batch_fleet, [r[0] for r in rngs], schedules, bc_model, noise_block=NOISE_BLOCK_STEPS
+    )
     drivers = [spec.driver(cfg, penetration, r[2]) for r in rngs] if spec.driver else None
     total = cfg.rollout.total_steps
     shape = (total + 1 - record_from, n_rings * n)

@@ -289,6 +289,7 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
     bucket = int(round(cfg.bucket_s / FRAME_S))
     out = Path(out)
     work = Path(tempfile.mkdtemp(prefix=".cf_", dir=out.parent if out.parent.exists() else None))
+    matched = None
     try:
         ids: list[str] = []
         try:
@@ -382,5 +383,7 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
         shutil.move(str(final), out)
         shutil.rmtree(out.with_name(out.name + ".partial"), ignore_errors=True)  # an earlier failure's chunks
     finally:
+        if matched is not None:
+            matched.close()  # waits for the bucket being read ahead before its chunk files go
         shutil.rmtree(work, ignore_errors=True)
     return counts

@@ -97,8 +97,12 @@ class FleetController:
             return self._draw_noise(n, None)
         if self._noise_rows is None or self._noise_next == len(self._noise_rows):
             self._noise_rows, self._noise_next = self._draw_noise(n, self.noise_block), 0
+            self._noise_rows.flags.writeable = False  # rows are views: a caller must not change later steps' noise
+        row = self._noise_rows[self._noise_next]
+        if len(row) != n:
+            raise ValueError(f"noise for {n} vehicles asked of a block drawn for {len(row)}")
         self._noise_next += 1
-        return self._noise_rows[self._noise_next - 1]
+        return row
 
     def _draw_noise(self, n: int, steps: int | None) -> np.ndarray:
         """Noise of every vehicle for one step (``steps`` None) or for ``steps`` steps (one row each)."""

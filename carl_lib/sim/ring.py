@@ -141,5 +141,5 @@ def neighbourhood(state: RingState, ring: RingConfig, n_rings: int = 1) -> Neigh
 
 def next_speed(speed: np.ndarray, accel: np.ndarray, ring: RingConfig) -> np.ndarray:
     """Euler speed update as FLOW applies it: v + a dt, floored at 0 and capped at the speed limit."""
-    # np.clip's values, without its wrapper's cost (this runs every step)
-    return np.minimum(np.maximum(speed + accel * ring.step_s, 0.0), ring.speed_limit_mps)
+    # np.clip's values (a -0.0 kept, as clip keeps it), without its wrapper's cost: this runs every step
+    return np.minimum(np.maximum(0.0, speed + accel * ring.step_s), ring.speed_limit_mps)
