@@ -226,6 +226,23 @@ def rl_throughput(cfg: Config, steps: int = 2000, ppo_steps: int = 8192) -> None
     print(f"  twin / SUMO: {tr / sr:.1f}x with random actions, {tp / sp:.1f}x during PPO training (goal: >= 10x)")
 
 
+def authors_checkpoint_steps() -> dict[str, tuple[str, float]]:
+    """Training steps of each of the authors' evaluated checkpoints (facts §8), by policy, with its setting: the
+    checkpoint their shipped model came from (its provenance) looked up in their training curve."""
+    import json
+
+    from carl_lib.authors.drivers import AUTHORS_DIR
+
+    files = json.loads((AUTHORS_DIR / "provenance.json").read_text())["files"]
+    curves = json.loads((AUTHORS_DIR / "curves.json").read_text())
+    steps = {}
+    for name, curve in curves.items():
+        checkpoint = int(files[f"{name}.npz"]["checkpoint"].rsplit("_", 1)[1])
+        setting = "wu" if name.startswith("wu") else name.split("_")[1] if name.endswith("leader") else "follower"
+        steps[name] = (setting, curve["timesteps_total"][checkpoint - 1])  # iteration k's total, from 1
+    return steps
+
+
 def training_throughput(profile: str = "original", steps: int = 16384) -> None:
     """PPO steps/s per core of each setting on the twin (the profile's values and rings), and what the profile's
     budgets for the paper's twelve policies take on two cores (one policy per core, followers after leaders)."""
@@ -258,11 +275,15 @@ def training_throughput(profile: str = "original", steps: int = 16384) -> None:
     budget = budgets(cfg)
     total = sum(budget[s.setting] for s in paper_policies())
     core_seconds = sum(budget[s.setting] / rates[s.setting] for s in paper_policies())
+    authors = authors_checkpoint_steps().values()
+    authors_total = sum(steps for _, steps in authors)
+    authors_core_seconds = sum(steps / rates[setting] for setting, steps in authors)
     print(
         "PPO training on the twin, steps/s per core: "
         + ", ".join(f"{k} {v:.0f}" for k, v in rates.items())
-        + f"; the {profile} budgets ({total / 1e6:.1f} M steps for the twelve policies) take about "
-        f"{core_seconds / 2 / 3600:.1f} h on 2 cores (goal: <= 1 h)"
+        + f"; on 2 cores the authors' evaluated checkpoints ({authors_total / 1e6:.1f} M steps for the twelve "
+        f"policies) take about {authors_core_seconds / 2 / 3600:.2f} h (goal: <= 1 h), the {profile} profile's "
+        f"budgets (each policy at its setting's largest, {total / 1e6:.1f} M steps) {core_seconds / 2 / 3600:.2f} h"
     )
 
 

@@ -406,3 +406,15 @@ def test_wu_observation_by_hand():
     np.testing.assert_allclose(
         wu_observation(X5, V5, 4, 100.0, gap_norm_m=270.0, vehicle_length_m=0.0), [[5 / 15, -4 / 15, 15 / 270]]
     )
+
+
+def test_the_authors_evaluated_checkpoints_add_up_to_facts_budgets():
+    """Facts §8: the evaluated checkpoints' steps, from the shipped provenance and training curves (81.36 M)."""
+    from carl_lib.bench import authors_checkpoint_steps
+
+    steps = authors_checkpoint_steps()
+    assert steps["ours_safety_leader"] == ("safety", 7_560_000)
+    assert steps["ours_efficiency_leader"] == ("efficiency", 4_520_000)
+    assert steps["ours_safety_followers_p40"] == ("follower", 2_700_000)
+    assert steps["wu_p20"] == ("wu", 10_440_000)
+    assert len(steps) == 12 and sum(s for _, s in steps.values()) == 81_359_200
