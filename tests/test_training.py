@@ -58,6 +58,17 @@ def test_checkpoint_resumes_to_the_budget(tmp_path):
     assert bigger["resumed_from"] is None and bigger["timesteps"] == 320  # another budget: a fresh run
 
 
+def test_shipped_provenance_holds_what_notebook_06_records(tmp_path):
+    """The paper's committed provenance has the fields notebook 06 keeps of a training record (less the volatile
+    ones), no more, no fewer: else make reproduce rewrites it and leaves the checkout dirty."""
+    from carl_lib.rl.policies import PRETRAINED_DIR, SUMMARY_RECORD_KEYS, VOLATILE_RECORD_KEYS
+
+    record = train(CFG, PolicySpec("wu_p05", "wu", 0.05), tmp_path, timesteps=64, progress=False)
+    kept = {k for k in SUMMARY_RECORD_KEYS if k in record} - set(VOLATILE_RECORD_KEYS)
+    shipped = json.loads((PRETRAINED_DIR / "provenance.json").read_text())["policies"]
+    assert len(shipped) == 12 and all(set(entry) - {"selection"} == kept for entry in shipped.values()), kept
+
+
 def test_followers_behind_a_retrained_leader_are_retrained(tmp_path, some_classifier):
     leader, follower = PolicySpec("wu_p05", "wu", 0.05), PolicySpec("f_p20", "follower", 0.2, "wu_p05")
     from stable_baselines3 import PPO

@@ -183,4 +183,18 @@ def publish_pretrained(
 
 
 VOLATILE_RECORD_KEYS = ("wall_s", "loaded", "resumed_from", "curve")
+
+SUMMARY_RECORD_KEYS = (
+    "timesteps",
+    "wall_s",
+    "backend",
+    "loaded",
+    "setting",
+    "penetration",
+    "leader",
+    "seed",
+    "selection",
+)
+"""What notebook 06 keeps of each training record (``selection`` only after a sweep); all but the volatile keys
+go into the shipped provenance."""
 """Training record fields that differ between runs that train the same policy."""
