@@ -91,64 +91,34 @@ def kinematics(doc: dict, cfg: I24Config, kernels: tuple | None = None) -> dict 
     }
 
 
-STAGE_COLUMNS = ("vehicle", "frame", "s_m", "speed", "accel", "lane", "direction", "cls", "length_m")
-"""Columns of the scratch chunks of stage 1."""
+def stage_points(path: Path, cfg: I24Config, folder: Path, counts: dict, ids: list[str]) -> list[Path]:
+    """Stage 1: stream the day file and write kinematics chunks of about ``chunk_points`` rows, sorted by frame.
 
+    Each document is reduced to arrays as soon as it is parsed, so memory holds one chunk of arrays, not of
+    parsed documents. Vehicles are numbered in file order (``ids`` receives their ObjectIds), so that matching
+    sorts integers.
+    """
+    kernels = savgol_kernels(cfg)
+    parts: list[Path] = []
+    names = ("vehicle", "frame", "s_m", "speed", "accel", "lane", "direction", "cls", "length_m")
+    cols: dict[str, list] = {n: [] for n in names}
+    pending = 0
 
-class PointStager:
-    """Stage 1's second half: kinematics of each document, written in chunk files of about ``chunk_points`` rows,
-    sorted by frame. Memory holds one chunk of arrays."""
-
-    def __init__(self, cfg: I24Config, folder: Path) -> None:
-        self.cfg, self.folder = cfg, Path(folder)
-        self.kernels = savgol_kernels(cfg)
-        self.parts: list[Path] = []
-        self.counts = {"points_with_kinematics": 0}
-        self._cols: dict[str, list] = {n: [] for n in STAGE_COLUMNS}
-        self._pending = 0
-
-    def add(self, number: int, doc: dict) -> None:
-        """Stage document ``doc`` (validated, its samples arrays) as vehicle ``number``."""
-        kin = kinematics(doc, self.cfg, self.kernels)
-        if kin is None:
-            return
-        n = len(kin["frame"])
-        for key in ("frame", "s_m", "speed", "accel", "lane"):
-            self._cols[key].append(kin[key])
-        self._cols["vehicle"].append(np.full(n, number, dtype=np.int32))
-        self._cols["direction"].append(np.full(n, doc["direction"], dtype=np.int8))
-        self._cols["cls"].append(np.full(n, doc["coarse_vehicle_class"], dtype=np.int8))
-        self._cols["length_m"].append(np.full(n, doc["length"] * FEET_TO_M))
-        self.counts["points_with_kinematics"] += n
-        self._pending += n
-        if self._pending >= self.cfg.chunk_points:
-            self.flush()
-
-    def flush(self) -> None:
-        """Write the staged rows as one chunk file."""
-        if self._pending:
-            table = pa.table({k: np.concatenate(v) for k, v in self._cols.items()}).sort_by("frame")
-            part = self.folder / f"part-{len(self.parts):05d}.parquet"
+    def flush() -> None:
+        nonlocal cols, pending
+        if pending:
+            table = pa.table({k: np.concatenate(v) for k, v in cols.items()}).sort_by("frame")
+            part = folder / f"part-{len(parts):05d}.parquet"
             # scratch: speed over size (no compression, no dictionaries); frame statistics let the buckets' scans
             # skip the row groups outside them
             pq.write_table(
                 table, part, row_group_size=65536, compression="none", use_dictionary=False, write_statistics=["frame"]
             )
-            self.parts.append(part)
-            first, last = int(table.column("frame")[0].as_py()), int(table.column("frame")[-1].as_py())
-            self.counts["frame_min"] = min(self.counts.get("frame_min", first), first)
-            self.counts["frame_max"] = max(self.counts.get("frame_max", last), last)
-        self._cols, self._pending = {n: [] for n in STAGE_COLUMNS}, 0
+            parts.append(part)
+            counts["frame_min"] = min(counts.get("frame_min", np.inf), int(table.column("frame")[0].as_py()))
+            counts["frame_max"] = max(counts.get("frame_max", -np.inf), int(table.column("frame")[-1].as_py()))
+        cols, pending = {n: [] for n in names}, 0
 
-
-def stage_points(path: Path, cfg: I24Config, folder: Path, counts: dict, ids: list[str]) -> list[Path]:
-    """Stage 1: stream the day file and write kinematics chunks of about ``chunk_points`` rows, sorted by frame.
-
-    Each document is reduced to arrays as soon as it is parsed, so memory holds one chunk of arrays, not of
-    parsed documents. Vehicles are numbered in file order (``ids`` receives their ObjectIds), so that matching sorts
-    integers.
-    """
-    stager = PointStager(cfg, folder)
     seen: set[str] = set()
     for doc in iter_documents(path):
         counts["documents"] += 1
@@ -161,10 +131,22 @@ def stage_points(path: Path, cfg: I24Config, folder: Path, counts: dict, ids: li
         ids.append(oid)
         counts["synthetic_documents"] += bool(doc.get("synthetic", False))
         counts["points"] += len(doc["timestamp"])
-        stager.add(number, doc)
-    stager.flush()
-    counts.update(stager.counts)
-    return stager.parts
+        kin = kinematics(doc, cfg, kernels)
+        if kin is None:
+            continue
+        n = len(kin["frame"])
+        for key in ("frame", "s_m", "speed", "accel", "lane"):
+            cols[key].append(kin[key])
+        cols["vehicle"].append(np.full(n, number, dtype=np.int32))
+        cols["direction"].append(np.full(n, doc["direction"], dtype=np.int8))
+        cols["cls"].append(np.full(n, doc["coarse_vehicle_class"], dtype=np.int8))
+        cols["length_m"].append(np.full(n, doc["length"] * FEET_TO_M))
+        counts["points_with_kinematics"] += n
+        pending += n
+        if pending >= cfg.chunk_points:
+            flush()
+    flush()
+    return parts
 
 
 def match_leaders(points: pa.Table) -> dict[str, np.ndarray]:
