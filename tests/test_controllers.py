@@ -66,7 +66,7 @@ def test_noise_drawn_in_blocks_is_the_step_by_step_stream(n_rings):
 
     cfg = load_profile("smoke")
     fleet = make_fleet(cfg.ring.n_vehicles, 0.0, "idm")
-    fleet = stack_fleets(fleet, n_rings) if n_rings > 1 else fleet
+    fleet = stack_fleets([fleet] * n_rings) if n_rings > 1 else fleet
     n = len(fleet.ids)
     noise = {}
     for block in (1, 4):

@@ -212,7 +212,8 @@ def test_resume_is_keyed_on_what_the_rollout_reads(tiny, tmp_path):
     assert made["n_rv"] == 5 and made["identity"]["n_rv"] == 5 and made["identity"]["schema"] >= 2
 
 
-def test_twin_grid_batches_seeds_and_keeps_them_apart_from_sumo_rollouts(tiny, tmp_path):
+def test_twin_grid_batches_seeds_and_keeps_them_apart_from_sumo_rollouts(tiny, tmp_path, monkeypatch):
+    from carl_lib.evaluation import grid
     from carl_lib.evaluation.grid import batches, load_metrics
 
     twin = tiny.replace(rollout={"backend": "twin"})
@@ -220,6 +221,11 @@ def test_twin_grid_batches_seeds_and_keeps_them_apart_from_sumo_rollouts(tiny, t
     assert [len(b) for b in batches(tasks, "twin", 2)] == [3, 3]  # as many cells as workers: cells stay whole
     assert [len(b) for b in batches(tasks[:3], "twin", 2)] == [2, 1]  # one cell: split to keep both busy
     assert [len(b) for b in batches(tasks, "libsumo", 2)] == [1] * 6
+    mixed = grid_tasks(["piws"], [0.2, 0.4], [0, 1, 2])
+    assert batches(mixed, "twin", 1) == [mixed]  # one method's penetrations step together
+    monkeypatch.setattr(grid, "TWIN_BATCH_RINGS", 4)
+    assert [len(b) for b in batches(mixed + tasks[:3], "twin", 1)] == [3, 3, 3]  # at most 4 rings a task
+    monkeypatch.undo()
     assert run_grid(twin, tasks[:3], tmp_path, workers=2, progress=False)["rollouts_run"] == 3  # idm split 2 + 1
     assert run_grid(twin, tasks, tmp_path, workers=2, progress=False)["rollouts_run"] == 3
     batched = load_metrics(tasks, tmp_path)

@@ -88,6 +88,34 @@ def test_batched_twin_rollouts_equal_single_ones(cfg):
     assert not np.array_equal(batch[0].speed, batch[1].speed)
 
 
+def test_rings_of_different_penetrations_step_together_as_each_alone(cfg):
+    """One method's penetrations batched side by side (as the twin grid runs them): each ring's rollout, fleet
+    included, is the one it gives alone."""
+    from carl_lib.evaluation.rollout import simulate_batch
+
+    rings = [(0.05, 3), (0.4, 3), (0.4, 4)]
+    batch = simulate_batch(cfg, "bcm", [p for p, _ in rings], [s for _, s in rings], backend="twin")
+    assert [rec.fleet.n_rv for rec in batch] == [1, 9, 9]
+    for rec, (share, seed) in zip(batch, rings):
+        alone = simulate(cfg, "bcm", share, seed, backend="twin")
+        assert np.array_equal(rec.fleet.is_rv, alone.fleet.is_rv)
+        for key in ("travelled", "speed", "gap", "fuel_mg_per_s", "perturbed"):
+            assert np.array_equal(getattr(rec, key), getattr(alone, key)), (share, seed, key)
+        assert rec.collisions == alone.collisions
+    assert not np.array_equal(batch[0].speed, batch[1].speed)  # same seed, other penetration: another rollout
+
+
+def test_a_batch_needs_one_penetration_or_one_per_seed_and_one_method(cfg):
+    from carl_lib.evaluation.rollout import simulate_batch
+    from carl_lib.sim.ring import make_fleet
+    from carl_lib.sim.twin_ring import stack_fleets
+
+    with pytest.raises(ValueError, match="2 penetrations for 3 seeds"):
+        simulate_batch(cfg, "bcm", [0.2, 0.4], [0, 1, 2], backend="twin")
+    with pytest.raises(ValueError, match="share one method"):
+        stack_fleets([make_fleet(22, 0.2, "bcm", "bcm"), make_fleet(22, 0.2, "fs", "fs")])
+
+
 def test_rollouts_drawing_noise_in_blocks_equal_step_by_step_draws(cfg, monkeypatch):
     """A rollout's noise generator draws nothing but the noise: drawn in blocks, every seed's rollout is the one it
     is drawn step by step (a new draw from that generator would make this fail)."""

@@ -102,27 +102,35 @@ def _run_tasks(cfg_dict: dict, tasks: list[Task], out: str) -> tuple[list[Task],
 
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
     start = time.perf_counter()
-    first = tasks[0]
-    if any((t.method, t.penetration) != (first.method, first.penetration) for t in tasks):
-        raise ValueError("a batch holds the seeds of one method and penetration")
+    method = tasks[0].method
+    if any(t.method != method for t in tasks):
+        raise ValueError("a batch holds the rollouts of one method")
     folders = [t.folder(Path(out)) for t in tasks]
-    run_rollouts(from_dict(cfg_dict), first.method, first.penetration, [t.seed for t in tasks], folders)
+    run_rollouts(from_dict(cfg_dict), method, [t.penetration for t in tasks], [t.seed for t in tasks], folders)
     return tasks, time.perf_counter() - start
 
 
+TWIN_BATCH_RINGS = 40
+"""Rings one twin task steps at most: Table II's four penetrations x ten seeds of one method. A step costs
+little more for 40 rings than for 10 (NumPy's per-call cost dominates), while each ring records every step
+(about 16 MB on the paper's 17,500 steps), so the cap bounds a worker's memory near 0.7 GB."""
+
+
 def batches(tasks: list[Task], backend: str, workers: int) -> list[list[Task]]:
-    """What one worker runs at a time: one rollout on SUMO; on the twin, all seeds of one method and penetration
-    (many rings in one process), split only when there are fewer cells than workers, to keep every core busy."""
+    """What one worker runs at a time: one rollout on SUMO; on the twin, the rollouts of one method (all its
+    penetrations and seeds as rings side by side in one process), in pieces of at most ``TWIN_BATCH_RINGS``, and
+    in more pieces when there are fewer methods than workers, to keep every core busy."""
     if backend != "twin":
         return [[t] for t in tasks]
-    cells: dict[tuple[str, float], list[Task]] = {}
+    groups: dict[str, list[Task]] = {}
     for t in tasks:
-        cells.setdefault((t.method, t.penetration), []).append(t)
-    pieces = max(1, -(-workers // len(cells))) if cells else 1
+        groups.setdefault(t.method, []).append(t)
+    spread = -(-workers // len(groups)) if groups else 1
     out = []
-    for cell in cells.values():
-        size = -(-len(cell) // pieces)
-        out.extend(cell[i : i + size] for i in range(0, len(cell), size))
+    for group in groups.values():
+        pieces = max(spread, -(-len(group) // TWIN_BATCH_RINGS))
+        size = -(-len(group) // pieces)
+        out.extend(group[i : i + size] for i in range(0, len(group), size))
     return out
 
 
@@ -146,8 +154,8 @@ def run_grid(
     address: str | None = None,
 ) -> dict:
     """Run the tasks that are not done yet in ``workers`` worker processes (``cfg.engine``: local processes, or Ray
-    tasks, on the cluster at ``address`` if given): one rollout per task on SUMO, one cell's seeds per task on the
-    twin. On a cluster ``out`` must be a folder every node sees.
+    tasks, on the cluster at ``address`` if given): one rollout per task on SUMO, up to ``TWIN_BATCH_RINGS`` of one
+    method's rollouts per task on the twin. On a cluster ``out`` must be a folder every node sees.
 
     Returns timing: wall seconds, rollouts run and skipped, simulated steps per second of wall time.
     """

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -100,22 +101,30 @@ def simulate(
     return simulate_batch(cfg, method, penetration, [seed], bc_model, perturb, record_from, backend)[0]
 
 
+def per_seed(penetration: float | Sequence[float], seeds: Sequence[int]) -> list[float]:
+    """One penetration per seed, from one for all of them or a sequence of one each."""
+    shares = list(penetration) if isinstance(penetration, Sequence) else [penetration] * len(seeds)
+    if len(shares) != len(seeds):
+        raise ValueError(f"{len(shares)} penetrations for {len(seeds)} seeds: give one, or one per seed")
+    return shares
+
+
 def simulate_batch(
     cfg: Config,
     method: str,
-    penetration: float,
+    penetration: float | Sequence[float],
     seeds: list[int],
     bc_model: CloseHeadwayModel | None = None,
     perturb: bool = True,
     record_from: int = 0,
     backend: str | None = None,
 ) -> list[Recording]:
-    """Rollouts of one method and penetration for several seeds, one per seed.
+    """Rollouts of one method for several seeds, one per seed, at one penetration or at one per seed.
 
     SUMO runs one ring per process, so ``libsumo`` and ``traci`` take one seed; the twin steps all of them as
-    rings side by side. Each ring draws its noise, perturbations and RV driver's randomness from its own seed's
-    generators (and the BC model is called ring by ring), so a seed's rollout is the one it would be alone, bit for
-    bit. ``backend`` defaults to ``cfg.rollout.backend``.
+    rings side by side, whatever their penetrations. Each ring draws its noise, perturbations and RV driver's
+    randomness from its own seed's generators (and the BC model is called ring by ring), so a seed's rollout is the
+    one it would be alone, bit for bit. ``backend`` defaults to ``cfg.rollout.backend``.
     """
     check_rollout(cfg, perturb)
     backend = backend or cfg.rollout.backend
@@ -129,23 +138,27 @@ def simulate_batch(
 
         bc_model = BCModel.load(Path(cfg.perturbation.bc_model_path))
     ring = starting_ring(cfg.ring, spec.family)
-    fleet = make_fleet(ring.n_vehicles, penetration, method, spec.controller)
     n_rings, n = len(seeds), ring.n_vehicles
+    shares = per_seed(penetration, seeds)
+    fleet_of = {p: make_fleet(n, p, method, spec.controller) for p in dict.fromkeys(shares)}
+    fleets = [fleet_of[p] for p in shares]
     rngs = [rollout_rngs(cfg, seed) for seed in seeds]
     perturbation = for_family(cfg.perturbation, spec.family)
-    hvs = np.flatnonzero(~fleet.is_rv)
-    schedules = [sample_schedule(perturbation, hvs, n, ring.step_s, r[1]) if perturb else None for r in rngs]
-    batch_fleet = fleet if n_rings == 1 else stack_fleets(fleet, n_rings)
+    schedules = [
+        sample_schedule(perturbation, np.flatnonzero(~f.is_rv), n, ring.step_s, r[1]) if perturb else None
+        for f, r in zip(fleets, rngs)
+    ]
+    batch_fleet = fleets[0] if n_rings == 1 else stack_fleets(fleets)
     controller = FleetController(
         cfg, batch_fleet, [r[0] for r in rngs], schedules, bc_model, noise_block=NOISE_BLOCK_STEPS
     )
-    drivers = [spec.driver(cfg, penetration, r[2]) for r in rngs] if spec.driver else None
+    drivers = [spec.driver(cfg, p, r[2]) for p, r in zip(shares, rngs)] if spec.driver else None
     total = cfg.rollout.total_steps
     shape = (total + 1 - record_from, n_rings * n)
     rec = {k: np.zeros(shape) for k in ("travelled", "speed", "gap", "leader_speed", "fuel_mg_per_s")}
     perturbed = np.zeros(shape, dtype=bool)
     collisions = np.zeros(n_rings, dtype=int)
-    with make_backend(ring, fleet, backend, total + 1, n_rings) as sim:
+    with make_backend(ring, fleets[0], backend, total + 1, n_rings) as sim:
         state = sim.reset()
         for step in range(total + 1):
             nb = neighbourhood(state, ring, n_rings)
@@ -169,7 +182,7 @@ def simulate_batch(
         Recording(
             steps=np.arange(record_from, total + 1),
             perturbed=perturbed[:, cols],
-            fleet=fleet,
+            fleet=fleets[b],
             schedule=schedules[b],
             collisions=int(collisions[b]),
             bc_calls=int(controller.bc_calls_per_ring[b]),
@@ -383,8 +396,17 @@ def rollout_identity(cfg: Config, method: str, penetration: float, seed: int) ->
     )
 
 
-def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, seed: int, out_dir: Path) -> dict:
-    """Write ``trajectory.parquet`` and ``metrics.json`` into ``out_dir`` in one atomic directory rename."""
+def write_rollout(
+    cfg: Config,
+    rec: Recording,
+    method: str,
+    penetration: float,
+    seed: int,
+    out_dir: Path,
+    made_with: dict | None = None,
+) -> dict:
+    """Write ``trajectory.parquet`` and ``metrics.json`` into ``out_dir`` in one atomic directory rename.
+    ``made_with``: the :func:`~carl_lib.artifacts.provenance` to record (a batch looks it up once)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -399,7 +421,7 @@ def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, 
             "parameters": {k: v for k, v in cfg.to_dict().items() if k != "engine"},  # engine: where, not what
             "inputs": input_digests(cfg, method, penetration),
             "identity": rollout_identity(cfg, method, penetration, seed),
-            "provenance": provenance(),
+            "provenance": made_with or provenance(),
         }
     )
     with deferred_stop(), tempfile.TemporaryDirectory(dir=out_dir.parent, prefix=f".{out_dir.name}.") as tmp:
@@ -409,9 +431,17 @@ def write_rollout(cfg: Config, rec: Recording, method: str, penetration: float, 
         if scope != "none":
             rows = rec.rows(cfg.rollout.window_start_step, cfg.rollout.window_end_step) if scope == "window" else None
             table = trajectory_table(cfg, rec, rows)
-            # dictionaries for the string columns only: the numbers' dictionaries cost time and space
+            # dictionaries for the string columns only (the numbers' cost time and space); the floats' bytes split
+            # by significance, which LZ4 packs smaller than zstd packs them whole and in four fifths of its time
             strings = [f.name for f in table.schema if pa.types.is_dictionary(f.type)]
-            pq.write_table(table, tmp_dir / "trajectory.parquet", compression="zstd", use_dictionary=strings)
+            floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+            pq.write_table(
+                table,
+                tmp_dir / "trajectory.parquet",
+                compression="lz4",
+                use_dictionary=strings,
+                use_byte_stream_split=floats,
+            )
         write_json(tmp_dir / "metrics.json", result)
         publish_dir(tmp_dir, out_dir)
     return result
@@ -429,20 +459,26 @@ def run_rollout(
 def run_rollouts(
     cfg: Config,
     method: str,
-    penetration: float,
+    penetration: float | Sequence[float],
     seeds: list[int],
     out_dirs: list[Path],
     bc_model: CloseHeadwayModel | None = None,
 ) -> list[dict]:
-    """:func:`run_rollout` for several seeds of one cell on ``cfg.rollout.backend`` (the twin runs them at once)."""
+    """:func:`run_rollout` for several seeds of one method, at one penetration or at one per seed, on
+    ``cfg.rollout.backend`` (the twin runs them at once)."""
+    shares = per_seed(penetration, seeds)
     record_from = cfg.rollout.window_start_step if cfg.rollout.trajectory == "window" else 0
     recs = simulate_batch(
         cfg,
         method,
-        penetration,
+        shares,
         seeds,
         bc_model,
         record_from=record_from - 1 if record_from else 0,
         backend=cfg.rollout.backend,
     )
-    return [write_rollout(cfg, rec, method, penetration, seed, out) for rec, seed, out in zip(recs, seeds, out_dirs)]
+    made_with = provenance()
+    return [
+        write_rollout(cfg, rec, method, p, seed, out, made_with)
+        for rec, p, seed, out in zip(recs, shares, seeds, out_dirs)
+    ]

@@ -80,7 +80,7 @@ class RingTask:
     def _new_sim(self):
         fleet = make_fleet(self.cfg.ring.n_vehicles, self.n_rv / self.cfg.ring.n_vehicles, "rl")
         if self.backend == "twin":
-            return TwinRing(self.cfg.ring, self.n_rings, fuel=False), stack_fleets(fleet, self.n_rings)
+            return TwinRing(self.cfg.ring, self.n_rings, fuel=False), stack_fleets([fleet] * self.n_rings)
         from carl_lib.sim.sumo_ring import SumoRing
 
         total = self.cfg.ring.warmup_steps + self.cfg.rl.horizon_steps + 1

@@ -13,6 +13,8 @@ the flat arrays go straight into the vectorised controllers.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from carl_lib.config import RingConfig
@@ -20,10 +22,19 @@ from carl_lib.sim.fuel import hbefa3_fuel_mg_per_s
 from carl_lib.sim.ring import Fleet, RingState, initial_positions, next_speed
 
 
-def stack_fleets(fleet: Fleet, n_rings: int) -> Fleet:
-    """B copies of one ring's fleet as a single flat fleet (ids get a ring prefix)."""
-    ids = tuple(f"r{b}_{vid}" for b in range(n_rings) for vid in fleet.ids)
-    return Fleet(ids=ids, is_rv=np.tile(fleet.is_rv, n_rings), method=fleet.method, controller=fleet.controller)
+def stack_fleets(fleets: Sequence[Fleet]) -> Fleet:
+    """The fleets of B rings (one method, one ring size, any RV shares) as a single flat fleet; ids get a ring
+    prefix."""
+    first = fleets[0]
+    for f in fleets:
+        if (f.method, f.controller, len(f.ids)) != (first.method, first.controller, len(first.ids)):
+            raise ValueError(
+                f"rings side by side share one method, controller and size: {f.method!r}/{f.controller!r} with "
+                f"{len(f.ids)} vehicles beside {first.method!r}/{first.controller!r} with {len(first.ids)}"
+            )
+    ids = tuple(f"r{b}_{vid}" for b, f in enumerate(fleets) for vid in f.ids)
+    is_rv = np.concatenate([f.is_rv for f in fleets])
+    return Fleet(ids=ids, is_rv=is_rv, method=first.method, controller=first.controller)
 
 
 class TwinRing:
