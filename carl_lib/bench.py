@@ -178,8 +178,9 @@ def i24_timing(sizes_mb: tuple[float, ...]) -> None:
         print(
             f"I-24 reader + filter, {mb:.0f} MB stand-in day ({info['documents']} documents, {r['points']} points): "
             f"{r['seconds']:.1f} s, {mb / r['seconds']:.1f} MB/s; ijson alone parses it in {parse:.1f} s, the "
-            f"filter takes {r['seconds'] / parse:.1f}x that (goal: <= 2x); peak memory {r['peak_rss_mb']:.0f} MB "
-            f"(goal: <= 1024 whatever the size)"
+            f"filter takes {r['seconds'] / parse:.2f}x that (goal: <= 2x); peak memory {r['peak_rss_mb']:.0f} MB, "
+            f"its processes together (goal: <= 1024 whatever the size; each one's own peak: {r['own_mb']:.0f} and "
+            f"{r['worker_mb']:.0f} MB)"
         )
     print(f"  peak memory of the largest day / the smallest: {peaks[-1] / peaks[0]:.2f} (constant memory: about 1)")
 

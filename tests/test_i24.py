@@ -9,9 +9,10 @@ import pytest
 
 from carl_lib.config import I24Config
 from carl_lib.i24 import FEET_TO_M
-from carl_lib.i24.cf_filter import OUTPUT_COLUMNS, filter_day, kinematics
+from carl_lib.i24.cf_filter import OUTPUT_COLUMNS, filter_day
 from carl_lib.i24.pipeline import run_filter
 from carl_lib.i24.reader import I24FormatError, iter_documents, validate
+from carl_lib.i24.staging import kinematics
 from carl_lib.i24.synthetic import SyntheticDay, write_day
 
 FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "data" / "i24"
@@ -246,3 +247,95 @@ def test_carl_compat_on_a_real_fixture_says_why_it_keeps_nothing(tmp_path):
     path = fixture("i24motion_inception_2022-11-22_traj_638bb843.json")
     with pytest.raises(NoSamplesError, match="no sedan or midsize car"):
         run_filter(path, tmp_path / "c.parquet", CFG, "carl_compat")
+
+
+def stand_in_with_duplicates(tmp_path):
+    """A stand-in day whose second half repeats an id of the first half twice, and one id of its own."""
+    day = SyntheticDay(minutes=0.3, warmup_s=30.0, road_length_m=600.0, bottleneck_length_m=100.0, demand_vph=3000)
+    write_day(tmp_path / "base.json", day, 3)
+    docs = json.loads((tmp_path / "base.json").read_text())
+    docs += [dict(docs[0], x_position=[x + 40 for x in docs[0]["x_position"]]), docs[1], docs[-1]]
+    path = tmp_path / "day.json"
+    path.write_text("[" + ",\n".join(json.dumps(d) for d in docs) + "]\n")
+    return path, docs
+
+
+def test_two_process_staging_writes_the_one_pass_file_byte_for_byte(tmp_path, monkeypatch):
+    """The day split at a document boundary and staged in two processes: the same samples, row order, counts and
+    metadata as one pass, duplicate ids across the halves included."""
+    import carl_lib.i24.cf_filter as cf
+    import carl_lib.i24.staging as staging
+    from carl_lib.i24.reader import split_offset
+
+    day, docs = stand_in_with_duplicates(tmp_path)
+    comma = split_offset(day)
+    first = list(iter_documents(day, (0, comma)))
+    second = list(iter_documents(day, (comma + 1, day.stat().st_size)))
+    assert len(first) + len(second) == len(docs) and first and second
+    assert [d["_id"] for d in first + second] == [d["_id"] for d in docs]
+    assert {d["_id"]["$oid"] for d in first} & {d["_id"]["$oid"] for d in second[-3:]}  # repeats across the split
+    one = filter_day(day, tmp_path / "one.parquet", CFG, progress=False)
+    monkeypatch.setattr(cf, "PARALLEL_MIN_BYTES", 0)
+    calls, join = [], staging.joined
+    monkeypatch.setattr(staging, "joined", lambda spans: calls.append(len(spans)) or join(spans))
+    two = filter_day(day, tmp_path / "two.parquet", CFG, progress=False)
+    assert calls == [2]  # really two halves
+    assert one == two and one["dropped_duplicate_ids"] == 3 and one["samples"] > 100
+    assert (tmp_path / "one.parquet").read_bytes() == (tmp_path / "two.parquet").read_bytes()
+
+
+def test_a_bad_second_half_is_reported_as_one_pass_reports_it(tmp_path, monkeypatch):
+    import carl_lib.i24.cf_filter as cf
+    from carl_lib.i24.reader import split_offset
+
+    day, docs = stand_in_with_duplicates(tmp_path)
+    docs[-2] = dict(docs[-2], direction=3)
+    day.write_text("[" + ",\n".join(json.dumps(d) for d in docs) + "]\n")
+    assert split_offset(day) is not None  # the two-process pass is tried, and its bad half sends it to one pass
+    errors = {}
+    for name, threshold in (("one", 1 << 40), ("two", 0)):
+        monkeypatch.setattr(cf, "PARALLEL_MIN_BYTES", threshold)
+        with pytest.raises(I24FormatError) as err:
+            filter_day(day, tmp_path / f"{name}.parquet", I24Config(chunk_points=1000), progress=False)
+        errors[name] = str(err.value).replace(f"{name}.parquet", "")
+        assert err.value.document == len(docs) - 2
+        assert not (tmp_path / f"{name}.parquet").exists()
+        assert list((tmp_path / f"{name}.parquet.partial").glob("part-*.parquet"))  # the one pass's chunks
+    assert errors["one"] == errors["two"]
+
+
+def test_a_split_inside_a_document_falls_back_to_one_pass(tmp_path, monkeypatch):
+    """The split pattern can match inside a document (a nested object with an "_id"): both halves then fail to
+    parse, and the file is read in one pass, with the one-pass result."""
+    import carl_lib.i24.cf_filter as cf
+    import carl_lib.i24.staging as staging
+    from carl_lib.i24.reader import split_offset
+
+    day, docs = stand_in_with_duplicates(tmp_path)
+    middle = len(docs) // 2
+    docs[middle] = dict(docs[middle], fragments=[{"_id": k} for k in range(20000)])  # where the split falls
+    day.write_text("[" + ",\n".join(json.dumps(d) for d in docs) + "]\n")
+    comma = split_offset(day)
+    text = day.read_bytes()
+    assert text.index(b'"fragments"') < comma < text.index(b'"fragments"') + 200_000  # inside that document
+    one = filter_day(day, tmp_path / "one.parquet", CFG, progress=False)
+    monkeypatch.setattr(cf, "PARALLEL_MIN_BYTES", 0)
+    calls, join = [], staging.joined
+    monkeypatch.setattr(staging, "joined", lambda spans: calls.append(len(spans)) or join(spans))
+    assert filter_day(day, tmp_path / "two.parquet", CFG, progress=False) == one
+    assert calls == [1]  # the halves were given up for one pass
+    assert (tmp_path / "one.parquet").read_bytes() == (tmp_path / "two.parquet").read_bytes()
+
+
+def test_bucket_order_is_the_four_key_lexsort():
+    from carl_lib.i24.cf_filter import bucket_order
+
+    rng = np.random.default_rng(0)
+    n = 5000
+    s = rng.choice(np.arange(30.0), n)  # many ties in every key
+    lane = rng.integers(0, 5, n).astype(np.int8)
+    direction = rng.choice(np.array([-1, 1], dtype=np.int8), n)
+    for frame in (1_700_000_000 * 25 + rng.integers(0, 50, n), rng.integers(0, 3, n) << 33):  # packed; apart
+        expected = np.lexsort((s, frame, lane, direction))
+        assert np.array_equal(bucket_order(s, frame, lane, direction), expected)
+    assert len(bucket_order(s[:0], frame[:0], lane[:0], direction[:0])) == 0

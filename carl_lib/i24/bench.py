@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -47,9 +48,36 @@ from carl_lib.config import load_profile
 from carl_lib.i24.cf_filter import filter_day
 start = time.perf_counter()
 counts = filter_day(sys.argv[1], sys.argv[2], load_profile("paper").i24, progress=False)
-peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(json.dumps({"seconds": time.perf_counter() - start, "peak_rss_mb": peak_mb, **counts}))
+own_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+worker_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+print(json.dumps({"seconds": time.perf_counter() - start, "own_mb": own_mb, "worker_mb": worker_mb, **counts}))
 """
+
+MEMORY_POLL_S = 0.05
+"""How often :func:`measure` samples the resident memory of the filter's processes."""
+
+
+def tree_rss_mb(pid: int) -> float | None:
+    """Resident memory of a process and all its descendants together, MB; None without Linux's /proc."""
+    proc = Path("/proc")
+    if not (proc / str(pid)).is_dir():
+        return None
+    children: dict[int, list[int]] = {}
+    for stat in proc.glob("[0-9]*/stat"):
+        try:
+            parent = int(stat.read_text().rsplit(")", 1)[1].split()[1])  # the name in parentheses may hold spaces
+        except (OSError, IndexError, ValueError):
+            continue  # the process ended meanwhile
+        children.setdefault(parent, []).append(int(stat.parent.name))
+    total, todo = 0, [pid]
+    while todo:
+        member = todo.pop()
+        try:
+            total += int((proc / str(member) / "statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+        except (OSError, IndexError, ValueError):
+            pass
+        todo.extend(children.get(member, []))
+    return total / 2**20
 
 
 def parse_seconds(day: Path) -> float:
@@ -64,9 +92,20 @@ def parse_seconds(day: Path) -> float:
 
 
 def measure(day: Path, out: Path) -> dict:
-    """Filter ``day`` in a child process; seconds, counts and the child's own peak resident memory (MB)."""
+    """Filter ``day`` in a child process; seconds, counts and peak resident memory (MB): ``peak_rss_mb`` of the
+    filter's processes together (sampled every ``MEMORY_POLL_S``; where that cannot be read, the peaks of the
+    filter's process and of its worker added), ``own_mb`` and ``worker_mb`` each one's own peak."""
     start = time.perf_counter()
-    res = subprocess.run([sys.executable, "-c", _CHILD, str(day), str(out)], check=True, capture_output=True, text=True)
-    result = json.loads(res.stdout.strip().splitlines()[-1])
+    cmd = [sys.executable, "-c", _CHILD, str(day), str(out)]
+    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    sampled = 0.0
+    while child.poll() is None:
+        sampled = max(sampled, tree_rss_mb(child.pid) or 0.0)
+        time.sleep(MEMORY_POLL_S)
+    stdout, stderr = child.communicate()
+    if child.returncode:
+        raise subprocess.CalledProcessError(child.returncode, cmd, stdout, stderr)
+    result = json.loads(stdout.strip().splitlines()[-1])
+    result["peak_rss_mb"] = sampled or result["own_mb"] + result["worker_mb"]
     result["wall_s"] = time.perf_counter() - start
     return result

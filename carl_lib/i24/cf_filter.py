@@ -1,14 +1,15 @@
 """The car-following filter (paper §Data processing), corrected mode, streaming over a whole day file.
 
-1. Kinematics per document: along-travel position s = direction * x (m), so that speeds are positive in both
-   directions; frames on the native 25 Hz grid; speed and acceleration from a Savitzky-Golay fit (window
-   ``smoothing_window_s``, order ``smoothing_order``) over each gap-free stretch of the track (stretches shorter
-   than the window are dropped); lane from the |y| bands. Written in chunk files, sorted by frame.
+1. Kinematics per document, staged in chunk files by direction (:mod:`carl_lib.i24.staging`).
 2. Leaders per time bucket: in each (direction, lane, frame), the leader is the nearest vehicle *ahead* (larger
    s), of any class; space headway front to front (back-centre positions), gap = headway minus the leader's
    length (:data:`SAMPLE_COLUMNS`).
 3. The paper's criteria: the ego is a car (classes 0, 1) with a leader, speed > 10 % of the limit and headway
    < 124 m, and keeps the same leader and lane for >= 5 s; runs crossing a bucket edge are carried over.
+
+No vehicle follows one of the other direction, so stages 2 and 3 run per direction (on a large day, the two in
+two processes, as stage 1's halves), and the samples of both are merged bucket by bucket into the order one
+pass gives them.
 """
 
 from __future__ import annotations
@@ -17,16 +18,21 @@ import json
 import shutil
 import tempfile
 from collections.abc import Iterator
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from carl_lib.config import I24Config
-from carl_lib.i24 import FEET_TO_M, FRAME_S
-from carl_lib.i24.reader import I24FormatError, iter_documents
+from carl_lib.i24 import FRAME_S
+from carl_lib.i24.reader import I24FormatError
+from carl_lib.i24.staging import DIRECTIONS, Source, stage_day
+
+PARALLEL_MIN_BYTES = 24 * 1024**2
+"""Day files from this size run on two processes: measured on 2 cores, a 31 MB day gains (1.8 s against 1.9 s),
+a 15 MB one loses (1.6 s against 1.4 s) to the second process's start-up."""
 
 SAMPLE_COLUMNS = {
     "vehicle_id": "the following vehicle (the file's ObjectId)",
@@ -44,109 +50,14 @@ SAMPLE_COLUMNS = {
 OUTPUT_COLUMNS = list(SAMPLE_COLUMNS)
 
 
-def lane_of(y_ft: np.ndarray, edges_ft: tuple[float, ...]) -> np.ndarray:
-    """Lane 1 (leftmost) .. n from |y| bands; -1 outside every band."""
-    lane = np.searchsorted(np.asarray(edges_ft), np.abs(y_ft), side="right")
-    return np.where((lane >= 1) & (lane < len(edges_ft)), lane, -1).astype(np.int8)
-
-
-def savgol_kernels(cfg: I24Config) -> tuple[np.ndarray, np.ndarray, int]:
-    """Savitzky-Golay convolution kernels for the first and second derivative, and the window length."""
-    from scipy.signal import savgol_coeffs
-
-    window = int(round(cfg.smoothing_window_s / FRAME_S)) | 1  # odd
-    d1 = savgol_coeffs(window, cfg.smoothing_order, deriv=1, delta=FRAME_S, use="conv")
-    d2 = savgol_coeffs(window, cfg.smoothing_order, deriv=2, delta=FRAME_S, use="conv")
-    return d1, d2, window
-
-
-def kinematics(doc: dict, cfg: I24Config, kernels: tuple | None = None) -> dict | None:
-    """Per-sample frame, s, speed, acceleration and lane of one document (None if no stretch is long enough).
-
-    Derivatives come from centred Savitzky-Golay windows only: the half window at each end of a gap-free stretch
-    is dropped rather than extrapolated.
-    """
-    d1, d2, window = kernels or savgol_kernels(cfg)
-    t = np.asarray(doc["timestamp"], dtype=float)
-    frame = np.rint(t / FRAME_S).astype(np.int64)
-    s = doc["direction"] * np.asarray(doc["x_position"], dtype=float) * FEET_TO_M
-    half = window // 2
-    breaks = np.flatnonzero(np.diff(frame) != 1) + 1
-    keep, v, a = [], [], []
-    for seg in np.split(np.arange(len(t)), breaks):
-        if len(seg) < window:
-            continue
-        keep.append(seg[half:-half])
-        v.append(np.convolve(s[seg], d1, mode="valid"))
-        a.append(np.convolve(s[seg], d2, mode="valid"))
-    if not keep:
-        return None
-    idx = np.concatenate(keep)
-    return {
-        "frame": frame[idx],
-        "s_m": s[idx],
-        "speed": np.concatenate(v),
-        "accel": np.concatenate(a),
-        "lane": lane_of(np.asarray(doc["y_position"])[idx], cfg.lane_edges_ft),
-    }
-
-
-def stage_points(path: Path, cfg: I24Config, folder: Path, counts: dict, ids: list[str]) -> list[Path]:
-    """Stage 1: stream the day file and write kinematics chunks of about ``chunk_points`` rows, sorted by frame.
-
-    Each document is reduced to arrays as soon as it is parsed, so memory holds one chunk of arrays, not of
-    parsed documents. Vehicles are numbered in file order (``ids`` receives their ObjectIds), so that matching
-    sorts integers.
-    """
-    kernels = savgol_kernels(cfg)
-    parts: list[Path] = []
-    names = ("vehicle", "frame", "s_m", "speed", "accel", "lane", "direction", "cls", "length_m")
-    cols: dict[str, list] = {n: [] for n in names}
-    pending = 0
-
-    def flush() -> None:
-        nonlocal cols, pending
-        if pending:
-            table = pa.table({k: np.concatenate(v) for k, v in cols.items()}).sort_by("frame")
-            part = folder / f"part-{len(parts):05d}.parquet"
-            # scratch: speed over size (no compression, no dictionaries); frame statistics let the buckets' scans
-            # skip the row groups outside them
-            pq.write_table(
-                table, part, row_group_size=65536, compression="none", use_dictionary=False, write_statistics=["frame"]
-            )
-            parts.append(part)
-            counts["frame_min"] = min(counts.get("frame_min", np.inf), int(table.column("frame")[0].as_py()))
-            counts["frame_max"] = max(counts.get("frame_max", -np.inf), int(table.column("frame")[-1].as_py()))
-        cols, pending = {n: [] for n in names}, 0
-
-    seen: set[str] = set()
-    for doc in iter_documents(path):
-        counts["documents"] += 1
-        oid = doc["_id"]["$oid"]
-        if oid in seen:  # a second document under one id would make the vehicle its own leader: keep the first
-            counts["dropped_duplicate_ids"] += 1
-            continue
-        seen.add(oid)
-        number = len(ids)
-        ids.append(oid)
-        counts["synthetic_documents"] += bool(doc.get("synthetic", False))
-        counts["points"] += len(doc["timestamp"])
-        kin = kinematics(doc, cfg, kernels)
-        if kin is None:
-            continue
-        n = len(kin["frame"])
-        for key in ("frame", "s_m", "speed", "accel", "lane"):
-            cols[key].append(kin[key])
-        cols["vehicle"].append(np.full(n, number, dtype=np.int32))
-        cols["direction"].append(np.full(n, doc["direction"], dtype=np.int8))
-        cols["cls"].append(np.full(n, doc["coarse_vehicle_class"], dtype=np.int8))
-        cols["length_m"].append(np.full(n, doc["length"] * FEET_TO_M))
-        counts["points_with_kinematics"] += n
-        pending += n
-        if pending >= cfg.chunk_points:
-            flush()
-    flush()
-    return parts
+def bucket_order(s_m: np.ndarray, frame: np.ndarray, lane: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """``np.lexsort((s_m, frame, lane, direction))`` in two passes of the sort instead of four: direction, lane
+    (0-127) and frame offset packed into one integer, the offset in its lowest 32 bits (a bucket spans far fewer
+    frames; if not, the four keys are sorted apart)."""
+    if not len(frame) or frame.max() - frame.min() >= 1 << 32:
+        return np.lexsort((s_m, frame, lane, direction))
+    packed = (((direction > 0).astype(np.int64) << 7) + lane.astype(np.int64)) << 32 | (frame - frame.min())
+    return np.lexsort((s_m, packed))
 
 
 def match_leaders(points: pa.Table) -> dict[str, np.ndarray]:
@@ -154,7 +65,7 @@ def match_leaders(points: pa.Table) -> dict[str, np.ndarray]:
     p = {name: points.column(name).to_numpy() for name in points.column_names}
     in_lane = p["lane"] >= 0
     p = {k: v[in_lane] for k, v in p.items()}
-    order = np.lexsort((p["s_m"], p["frame"], p["lane"], p["direction"]))
+    order = bucket_order(p["s_m"], p["frame"], p["lane"], p["direction"])
     p = {k: v[order] for k, v in p.items()}
     same = np.zeros(len(order), dtype=bool)
     if len(order) > 1:
@@ -174,15 +85,30 @@ def match_leaders(points: pa.Table) -> dict[str, np.ndarray]:
     return out
 
 
-def matched_buckets(parts: list[str], starts: range, bucket: int) -> Iterator[dict[str, np.ndarray]]:
-    """The matched bucket of each start, in order. The next bucket is read in a background thread (arrow's scan
-    releases the GIL) while this one is matched."""
+def matched_buckets(
+    sources: list[Source], direction: int, starts: range, bucket: int
+) -> Iterator[dict[str, np.ndarray]]:
+    """The matched bucket of each start, in order, of one direction's points read from the sources in file order.
+    The next bucket is read in a background thread (arrow's scan releases the GIL) while this one is matched."""
     from concurrent.futures import ThreadPoolExecutor
 
-    dataset = ds.dataset(list(parts), format="parquet")
+    import pyarrow.compute as pc
+    import pyarrow.dataset as ds
+
+    datasets = [(ds.dataset(s.parts[direction], format="parquet"), s) for s in sources if s.parts[direction]]
 
     def read(start: int) -> pa.Table:
-        return dataset.to_table(filter=(ds.field("frame") >= start) & (ds.field("frame") < start + bucket))
+        window = (ds.field("frame") >= start) & (ds.field("frame") < start + bucket)
+        tables = []
+        for dataset, source in datasets:
+            keep = window & ~ds.field("vehicle").isin(source.dropped) if source.dropped else window
+            table = dataset.to_table(filter=keep)
+            if source.offset:  # the span's vehicle numbers, as the whole file numbers them
+                at = table.schema.get_field_index("vehicle")
+                numbers = pc.add(table.column(at), pa.scalar(source.offset, pa.int32()))
+                table = table.set_column(at, "vehicle", numbers)
+            tables.append(table)
+        return pa.concat_tables(tables)
 
     with ThreadPoolExecutor(1, thread_name_prefix="i24-buckets") as reader:
         ahead = reader.submit(read, starts[0]) if len(starts) else None
@@ -231,83 +157,75 @@ def check_samples(counts: dict) -> None:
 ROW_GROUP_ROWS = 1 << 20
 """Rows per row group of the samples file (pyarrow's default)."""
 
+CRITERIA_COUNTS = (
+    "in_lane",
+    "with_leader",
+    "dropped_nonpositive_gap",
+    "ego_car",
+    "above_min_speed",
+    "below_max_headway",
+    "samples",
+)
+"""What stages 2 and 3 count, in the order the samples file's metadata lists them (after stage 1's counts)."""
 
-def copy_with_metadata(source: Path, target: Path, metadata: dict[str, str]) -> None:
-    """Rewrite a parquet file with schema metadata, one row group at a time (memory independent of its size)."""
-    reader = pq.ParquetFile(source)
-    schema = reader.schema_arrow.with_metadata(metadata)
-    with pq.ParquetWriter(target, schema) as writer:
-        # the staging file has one small row group per time bucket: regroup into groups of ROW_GROUP_ROWS
-        for batch in reader.iter_batches(batch_size=ROW_GROUP_ROWS):
-            writer.write_table(pa.Table.from_batches([batch], schema=schema), row_group_size=ROW_GROUP_ROWS)
+FOLLOWED_SCHEMA = pa.schema(
+    [
+        ("vehicle", pa.int32()),
+        ("leader", pa.int32()),
+        ("frame", pa.int64()),
+        ("speed", pa.float64()),
+        ("leader_speed", pa.float64()),
+        ("spacing", pa.float64()),
+        ("headway", pa.float64()),
+        ("accel", pa.float64()),
+        ("lane", pa.int8()),
+        ("direction", pa.int8()),
+    ]
+)
+"""One direction's samples before the merge: vehicles by number, time by frame."""
+
+SAMPLES_SCHEMA = pa.schema(
+    [
+        ("vehicle_id", pa.string()),
+        ("leader_id", pa.string()),
+        ("time_s", pa.float64()),
+        ("ego_speed_mps", pa.float64()),
+        ("leader_speed_mps", pa.float64()),
+        ("space_headway_m", pa.float64()),
+        ("space_gap_m", pa.float64()),
+        ("accel_mps2", pa.float64()),
+        ("lane", pa.int8()),
+        ("direction", pa.int8()),
+    ]
+)
 
 
-def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> dict:
-    """Run reader and filter on a day file and write the car-following samples to ``out`` (parquet).
-
-    Returns the counts at each stage.
-    """
+def follow(
+    sources: list[Source], direction: int, frames: tuple[int, int], cfg: I24Config, out: Path, progress: bool = False
+) -> tuple[dict[str, int], list[int]]:
+    """Stages 2 and 3 for one direction, bucket by bucket over ``frames`` = (first, last + 1). Writes its samples
+    to ``out`` (:data:`FOLLOWED_SCHEMA`), one row group per bucket that kept some; returns the counts of
+    :data:`CRITERIA_COUNTS` and the bucket index of each row group."""
     from carl_lib.progress import progress_bar as tqdm
 
-    counts = dict.fromkeys(
-        (
-            "documents",
-            "dropped_duplicate_ids",
-            "synthetic_documents",
-            "points",
-            "points_with_kinematics",
-            "in_lane",
-            "with_leader",
-            "dropped_nonpositive_gap",
-            "ego_car",
-            "above_min_speed",
-            "below_max_headway",
-            "samples",
-        ),
-        0,
-    )
     min_speed = cfg.min_speed_fraction * cfg.speed_limit_mps
     min_frames = int(round(cfg.min_follow_s / FRAME_S))
     bucket = int(round(cfg.bucket_s / FRAME_S))
-    out = Path(out)
-    work = Path(tempfile.mkdtemp(prefix=".cf_", dir=out.parent if out.parent.exists() else None))
-    matched = None
+    lo, hi = frames
+    starts = range(lo, hi, bucket)
+    counts = dict.fromkeys(CRITERIA_COUNTS, 0)
+    groups: list[int] = []
+    if not any(s.parts[direction] for s in sources):
+        return counts, groups
+    carry = None
+    matched = matched_buckets(sources, direction, starts, bucket)
     try:
-        ids: list[str] = []
-        try:
-            parts = stage_points(Path(path), cfg, work, counts, ids)
-            pa.default_memory_pool().release_unused()  # the chunks' buffers, before the buckets need theirs
-        except I24FormatError as err:
-            kept = out.with_name(out.name + ".partial")
-            shutil.rmtree(kept, ignore_errors=True)
-            shutil.move(str(work), kept)
-            raise I24FormatError(
-                f"{err.reason}; the chunks read before it are kept in {kept}", err.document, err.offset
-            ) from None
-        id_array = pa.array(ids, pa.string())  # taken by index: no Python strings per sample
-        tmp_out = work / "samples.parquet"
-        schema = pa.schema(
-            [
-                ("vehicle_id", pa.string()),
-                ("leader_id", pa.string()),
-                ("time_s", pa.float64()),
-                ("ego_speed_mps", pa.float64()),
-                ("leader_speed_mps", pa.float64()),
-                ("space_headway_m", pa.float64()),
-                ("space_gap_m", pa.float64()),
-                ("accel_mps2", pa.float64()),
-                ("lane", pa.int8()),
-                ("direction", pa.int8()),
-            ]
-        )
-        source = "SYNTHETIC stand-in, not I-24 MOTION data" if counts["synthetic_documents"] else "I-24 MOTION"
-        writer = pq.ParquetWriter(tmp_out, schema)
-        if parts:
-            lo, hi = counts.pop("frame_min"), counts.pop("frame_max") + 1
-            carry = None
-            starts = range(lo, hi, bucket)
-            matched = matched_buckets([str(p) for p in parts], starts, bucket)
-            for start, m in tqdm(zip(starts, matched), total=len(starts), desc="time buckets", disable=not progress):
+        # scratch, read once by the merge: no compression, dictionaries or statistics
+        with pq.ParquetWriter(
+            out, FOLLOWED_SCHEMA, compression="none", use_dictionary=False, write_statistics=False
+        ) as writer:
+            buckets = tqdm(zip(starts, matched), total=len(starts), desc="time buckets", disable=not progress)
+            for index, (start, m) in enumerate(buckets):
                 end = start + bucket
                 counts["in_lane"] += int(m.pop("n_in_lane")[0])
                 counts["with_leader"] += len(m["frame"])
@@ -337,35 +255,113 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
                 carry = {k: v[~done] for k, v in rows.items()}
                 if good.any():
                     g = {k: v[good] for k, v in rows.items()}
-                    counts["samples"] += int(good.sum())
+                    counts["samples"] += len(g["frame"])
                     writer.write_table(
-                        pa.table(
-                            {
-                                "vehicle_id": id_array.take(g["vehicle"]),
-                                "leader_id": id_array.take(g["leader"]),
-                                "time_s": g["frame"] * FRAME_S,
-                                "ego_speed_mps": g["speed"],
-                                "leader_speed_mps": g["leader_speed"],
-                                "space_headway_m": g["spacing"],
-                                "space_gap_m": g["headway"],
-                                "accel_mps2": g["accel"],
-                                "lane": g["lane"],
-                                "direction": g["direction"],
-                            },
-                            schema=schema,
-                        )
+                        pa.table({name: g[name] for name in FOLLOWED_SCHEMA.names}, schema=FOLLOWED_SCHEMA),
+                        row_group_size=len(g["frame"]),  # one row group per bucket: the merge reads it whole
                     )
-        writer.close()
-        pa.default_memory_pool().release_unused()  # the buckets' buffers, before the copy needs its own
+                    groups.append(index)
+    finally:
+        matched.close()  # waits for the bucket being read ahead before its chunk files go
+    return counts, groups
+
+
+def write_samples(followed: list[tuple[Path, list[int]]], ids: list[str], out: Path, metadata: dict) -> None:
+    """Merge the directions' samples bucket by bucket, each bucket's rows ordered by vehicle and frame (as one pass
+    over both directions orders them), into ``out`` (:data:`SAMPLES_SCHEMA`) in row groups of
+    :data:`ROW_GROUP_ROWS`, with ``metadata``."""
+    id_array = pa.array(ids, pa.string())  # taken by index: no Python strings per sample
+    files = [(pq.ParquetFile(path), {b: i for i, b in enumerate(groups)}) for path, groups in followed if groups]
+    held: list[pa.Table] = []
+    n_held = 0
+
+    with pq.ParquetWriter(out, SAMPLES_SCHEMA.with_metadata(metadata)) as writer:
+
+        def write(n: int) -> None:
+            nonlocal held, n_held
+            rows = pa.concat_tables(held)
+            writer.write_table(rows.slice(0, n).combine_chunks(), row_group_size=ROW_GROUP_ROWS)
+            held, n_held = [rows.slice(n)], n_held - n
+
+        for bucket in sorted(set().union(*(at for _, at in files))):
+            part = pa.concat_tables([f.read_row_group(at[bucket]) for f, at in files if bucket in at])
+            g = {name: part.column(name).to_numpy() for name in FOLLOWED_SCHEMA.names}
+            order = np.lexsort((g["frame"], g["vehicle"]))
+            g = {k: v[order] for k, v in g.items()}
+            held.append(
+                pa.table(
+                    {
+                        "vehicle_id": id_array.take(g["vehicle"]),
+                        "leader_id": id_array.take(g["leader"]),
+                        "time_s": g["frame"] * FRAME_S,
+                        "ego_speed_mps": g["speed"],
+                        "leader_speed_mps": g["leader_speed"],
+                        "space_headway_m": g["spacing"],
+                        "space_gap_m": g["headway"],
+                        "accel_mps2": g["accel"],
+                        "lane": g["lane"],
+                        "direction": g["direction"],
+                    },
+                    schema=SAMPLES_SCHEMA,
+                )
+            )
+            n_held += len(order)
+            while n_held >= ROW_GROUP_ROWS:
+                write(ROW_GROUP_ROWS)
+        if n_held:
+            write(n_held)
+
+
+def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> dict:
+    """Run reader and filter on a day file and write the car-following samples to ``out`` (parquet).
+
+    A day file of ``PARALLEL_MIN_BYTES`` or more runs on two processes (stage 1 by halves of the file, stages 2
+    and 3 by direction); the result is the same file. Returns the counts at each stage.
+    """
+    out = Path(out)
+    work = Path(tempfile.mkdtemp(prefix=".cf_", dir=out.parent if out.parent.exists() else None))
+    large = Path(path).stat().st_size >= PARALLEL_MIN_BYTES
+    try:
+        if large:
+            from carl_lib.parallel import process_pool
+
+            workers = process_pool(1)
+        else:
+            workers = nullcontext()
+        with workers as pool:
+            try:
+                sources, counts, ids = stage_day(Path(path), cfg, work, pool)
+                pa.default_memory_pool().release_unused()  # the chunks' buffers, before the buckets need theirs
+            except I24FormatError as err:
+                kept = out.with_name(out.name + ".partial")
+                shutil.rmtree(kept, ignore_errors=True)
+                shutil.move(str(work), kept)
+                raise I24FormatError(
+                    f"{err.reason}; the chunks read before it are kept in {kept}", err.document, err.offset
+                ) from None
+            frames = (counts.pop("frame_min"), counts.pop("frame_max") + 1) if "frame_min" in counts else None
+            counts.update(dict.fromkeys(CRITERIA_COUNTS, 0))
+            files = {d: work / f"followed{d:+d}.parquet" for d in DIRECTIONS}
+            followed = []
+            if frames:
+                later = pool.submit(follow, sources, DIRECTIONS[1], frames, cfg, files[DIRECTIONS[1]]) if pool else None
+                for d in DIRECTIONS if later is None else DIRECTIONS[:1]:
+                    followed.append((d, *follow(sources, d, frames, cfg, files[d], progress)))
+                if later is not None:
+                    followed.append((DIRECTIONS[1], *later.result()))
+            for _, direction_counts, _ in followed:
+                for key, n in direction_counts.items():
+                    counts[key] += n
+        pa.default_memory_pool().release_unused()  # the buckets' buffers, before the merge needs its own
         check_samples(counts)  # nothing is published (an older result stays) when there is nothing to publish
         # the counts are known only now: the metadata of the file says what every stage kept
+        source = "SYNTHETIC stand-in, not I-24 MOTION data" if counts["synthetic_documents"] else "I-24 MOTION"
         final = work / "final.parquet"
-        copy_with_metadata(tmp_out, final, {"source": source, "counts": json.dumps(counts)})
+        merged = [(files[d], groups) for d, _, groups in followed]
+        write_samples(merged, ids, final, {"source": source, "counts": json.dumps(counts)})
         out.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(final), out)
         shutil.rmtree(out.with_name(out.name + ".partial"), ignore_errors=True)  # an earlier failure's chunks
     finally:
-        if matched is not None:
-            matched.close()  # waits for the bucket being read ahead before its chunk files go
         shutil.rmtree(work, ignore_errors=True)
     return counts

@@ -8,6 +8,9 @@ before that stay on disk.
 
 from __future__ import annotations
 
+import io
+import os
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +40,9 @@ class I24FormatError(ValueError):
         where = f"document {document}" + (f" (near byte {offset})" if offset is not None else "")
         super().__init__(f"{where}: {reason}")
         self.document, self.offset, self.reason = document, offset, reason
+
+    def __reduce__(self):  # rebuilt from its parts in the process it is sent to (a staging worker's error)
+        return type(self), (self.reason, self.document, self.offset)
 
 
 def validate(doc: Any) -> str | None:
@@ -90,12 +96,64 @@ def _check_start(f, path: Path) -> None:
         raise I24FormatError(f"the file must hold a JSON array of trajectory documents; it starts with {found!r}", 0, 0)
 
 
-def iter_documents(path: Path) -> Iterator[dict]:
-    """Validated trajectory documents of ``path``, one at a time."""
+class ArraySpan(io.RawIOBase):
+    """Bytes ``start`` to ``end`` of a day file read as a JSON array of its own: ``[`` before a span that starts at a
+    document, ``]`` after one that ends before a separating comma."""
+
+    def __init__(self, f, start: int, end: int) -> None:
+        self.f, self.end = f, end
+        f.seek(start)
+        self.head = b"[" if start else b""
+        self.tail = b"]" if end < os.fstat(f.fileno()).st_size else b""
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer) -> int:
+        if not len(buffer):
+            return 0
+        if self.head:
+            data, self.head = self.head, b""
+        else:
+            data = self.f.read(min(len(buffer), self.end - self.f.tell()))
+            if not data:
+                data, self.tail = self.tail, b""
+        buffer[: len(data)] = data
+        return len(data)
+
+    def tell(self) -> int:
+        return self.f.tell()
+
+
+SPLIT_PATTERN = re.compile(rb',\s*(\{\s*"_id"\s*:)')
+"""A comma, then a document's opening (trajectory documents begin with their ``_id``)."""
+
+
+def split_offset(path: Path, at: float = 0.5, window: int = 1 << 20) -> int | None:
+    """Offset of the separating comma of the first document that starts after fraction ``at`` of the file, or
+    None. A match inside a string or a nested value cannot be told from here: both halves then fail to parse as
+    arrays, which :func:`iter_documents` reports, and the caller reads the file whole instead."""
+    size = Path(path).stat().st_size
+    with open(path, "rb") as f:
+        pos = int(size * at)
+        while pos < size:
+            f.seek(pos)
+            chunk = f.read(window + 64)  # overlap: a pattern across the window's edge is found whole
+            hit = SPLIT_PATTERN.search(chunk)
+            if hit and hit.start() < window:
+                return pos + hit.start()
+            pos += window
+    return None
+
+
+def iter_documents(path: Path, span: tuple[int, int] | None = None) -> Iterator[dict]:
+    """Validated trajectory documents of ``path``, one at a time; of bytes ``span`` = (start, end) only, when
+    given: a document's opening brace to a separating comma (see :func:`split_offset`)."""
     import ijson
 
-    with open(path, "rb") as f:
-        _check_start(f, Path(path))
+    with open(path, "rb") as raw:
+        _check_start(raw, Path(path))
+        f = ArraySpan(raw, *span) if span else raw
         index = 0
         try:
             for doc in ijson.items(f, "item", use_float=True):

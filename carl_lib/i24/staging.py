@@ -1,0 +1,234 @@
+"""Stage 1 of the car-following filter: each document's kinematics, staged in scratch chunk files.
+
+Kinematics per document: along-travel position s = direction * x (m), so that speeds are positive in both
+directions; frames on the native 25 Hz grid; speed and acceleration from a Savitzky-Golay fit (window
+``smoothing_window_s``, order ``smoothing_order``) over each gap-free stretch of the track (stretches shorter than
+the window are dropped); lane from the |y| bands. They are written in chunk files, one per direction, sorted by
+frame, so that the stages after it can take the two directions apart.
+
+A large day file is staged in two processes: split at a document boundary, each half by one process, then
+joined as one pass would have numbered and counted it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from carl_lib.config import I24Config
+from carl_lib.i24 import FEET_TO_M, FRAME_S
+from carl_lib.i24.reader import I24FormatError, iter_documents, split_offset
+
+DIRECTIONS = (-1, 1)
+"""Westbound, eastbound: no vehicle follows one of the other direction."""
+
+
+def lane_of(y_ft: np.ndarray, edges_ft: tuple[float, ...]) -> np.ndarray:
+    """Lane 1 (leftmost) .. n from |y| bands; -1 outside every band."""
+    lane = np.searchsorted(np.asarray(edges_ft), np.abs(y_ft), side="right")
+    return np.where((lane >= 1) & (lane < len(edges_ft)), lane, -1).astype(np.int8)
+
+
+def savgol_kernels(cfg: I24Config) -> tuple[np.ndarray, np.ndarray, int]:
+    """Savitzky-Golay convolution kernels for the first and second derivative, and the window length."""
+    from scipy.signal import savgol_coeffs
+
+    window = int(round(cfg.smoothing_window_s / FRAME_S)) | 1  # odd
+    d1 = savgol_coeffs(window, cfg.smoothing_order, deriv=1, delta=FRAME_S, use="conv")
+    d2 = savgol_coeffs(window, cfg.smoothing_order, deriv=2, delta=FRAME_S, use="conv")
+    return d1, d2, window
+
+
+def kinematics(doc: dict, cfg: I24Config, kernels: tuple | None = None) -> dict | None:
+    """Per-sample frame, s, speed, acceleration and lane of one document (None if no stretch is long enough).
+
+    Derivatives come from centred Savitzky-Golay windows only: the half window at each end of a gap-free stretch
+    is dropped rather than extrapolated.
+    """
+    d1, d2, window = kernels or savgol_kernels(cfg)
+    t = np.asarray(doc["timestamp"], dtype=float)
+    frame = np.rint(t / FRAME_S).astype(np.int64)
+    s = doc["direction"] * np.asarray(doc["x_position"], dtype=float) * FEET_TO_M
+    half = window // 2
+    breaks = np.flatnonzero(np.diff(frame) != 1) + 1
+    keep, v, a = [], [], []
+    for seg in np.split(np.arange(len(t)), breaks):
+        if len(seg) < window:
+            continue
+        keep.append(seg[half:-half])
+        v.append(np.convolve(s[seg], d1, mode="valid"))
+        a.append(np.convolve(s[seg], d2, mode="valid"))
+    if not keep:
+        return None
+    idx = np.concatenate(keep)
+    return {
+        "frame": frame[idx],
+        "s_m": s[idx],
+        "speed": np.concatenate(v),
+        "accel": np.concatenate(a),
+        "lane": lane_of(np.asarray(doc["y_position"])[idx], cfg.lane_edges_ft),
+    }
+
+
+@dataclass
+class Staged:
+    """What stage 1 made of a day file, or of a span of it: its chunk files by direction and, per vehicle
+    (numbered in file order from 0; a second document under one id is counted and skipped), what it contributed."""
+
+    parts: dict[int, list[str]] = field(default_factory=lambda: {d: [] for d in DIRECTIONS})
+    ids: list[str] = field(default_factory=list)
+    """ObjectIds, by vehicle number."""
+    documents: int = 0
+    duplicates: int = 0
+    synthetic: list[bool] = field(default_factory=list)
+    points: list[int] = field(default_factory=list)
+    kinematic_points: list[int] = field(default_factory=list)
+    first_frame: list[int] = field(default_factory=list)
+    last_frame: list[int] = field(default_factory=list)
+    """Frame range of each vehicle's kinematics (0, 0 without any)."""
+
+
+CHUNK_COLUMNS = ("vehicle", "frame", "s_m", "speed", "accel", "lane", "direction", "cls", "length_m")
+
+
+def stage_points(
+    path: Path,
+    cfg: I24Config,
+    folder: Path,
+    span: tuple[int, int] | None = None,
+    prefix: str = "part",
+    kernels: tuple | None = None,
+) -> Staged:
+    """Stream the day file (bytes ``span`` of it, when given) and write kinematics chunks of about
+    ``chunk_points`` rows, each direction's sorted by frame, as ``<prefix>-NNNNN-<direction>.parquet``.
+
+    Each document is reduced to arrays as soon as it is parsed, so memory holds one chunk of arrays, not of
+    parsed documents. Vehicles are numbered in file order, so that matching sorts integers.
+    """
+    kernels = kernels or savgol_kernels(cfg)
+    staged = Staged()
+    cols: dict[int, dict[str, list]] = {}
+    pending = n_chunks = 0
+
+    def flush() -> None:
+        nonlocal cols, pending, n_chunks
+        if pending:
+            for direction, arrays in cols.items():
+                table = pa.table({k: np.concatenate(v) for k, v in arrays.items()}).sort_by("frame")
+                part = Path(folder) / f"{prefix}-{n_chunks:05d}-{'we'[direction > 0]}.parquet"
+                # scratch: speed over size (no compression, no dictionaries); frame statistics let the buckets'
+                # scans skip the row groups outside them
+                pq.write_table(
+                    table,
+                    part,
+                    row_group_size=65536,
+                    compression="none",
+                    use_dictionary=False,
+                    write_statistics=["frame"],
+                )
+                staged.parts[direction].append(str(part))
+            n_chunks += 1
+        cols, pending = {}, 0
+
+    seen: set[str] = set()
+    for doc in iter_documents(path, span):
+        staged.documents += 1
+        oid = doc["_id"]["$oid"]
+        if oid in seen:  # a second document under one id would make the vehicle its own leader: keep the first
+            staged.duplicates += 1
+            continue
+        seen.add(oid)
+        number = len(staged.ids)
+        staged.ids.append(oid)
+        staged.synthetic.append(bool(doc.get("synthetic", False)))
+        staged.points.append(len(doc["timestamp"]))
+        kin = kinematics(doc, cfg, kernels)
+        n = 0 if kin is None else len(kin["frame"])
+        staged.kinematic_points.append(n)
+        staged.first_frame.append(int(kin["frame"].min()) if n else 0)
+        staged.last_frame.append(int(kin["frame"].max()) if n else 0)
+        if not n:
+            continue
+        arrays = cols.setdefault(doc["direction"], {name: [] for name in CHUNK_COLUMNS})
+        for key in ("frame", "s_m", "speed", "accel", "lane"):
+            arrays[key].append(kin[key])
+        arrays["vehicle"].append(np.full(n, number, dtype=np.int32))
+        arrays["direction"].append(np.full(n, doc["direction"], dtype=np.int8))
+        arrays["cls"].append(np.full(n, doc["coarse_vehicle_class"], dtype=np.int8))
+        arrays["length_m"].append(np.full(n, doc["length"] * FEET_TO_M))
+        pending += n
+        if pending >= cfg.chunk_points:
+            flush()
+    flush()
+    return staged
+
+
+@dataclass(frozen=True)
+class Source:
+    """Chunk files of one span by direction, the number of its first vehicle in the whole file, and its vehicles
+    (by their numbers within the span) whose ids an earlier span holds already."""
+
+    parts: dict[int, list[str]]
+    offset: int = 0
+    dropped: tuple[int, ...] = ()
+
+
+def stage_day(path: Path, cfg: I24Config, folder: Path, pool=None) -> tuple[list[Source], dict, list[str]]:
+    """Stage 1 of the whole day file, in two processes when ``pool`` (a :func:`~carl_lib.parallel.process_pool`)
+    is given: the file is split at a document boundary, this process stages the first half and the pool's worker
+    the second. If either half fails to parse, or no boundary is found, the file is staged in one pass, which
+    reports an error as it stands.
+
+    Returns the chunk sources in file order, the stage counts (with the frame range of the kept kinematics) and the
+    ObjectIds by vehicle number.
+    """
+    size = Path(path).stat().st_size
+    comma = split_offset(path) if pool is not None else None
+    kernels = savgol_kernels(cfg)  # computed here: the worker need not import scipy
+    if comma is not None:
+        later = pool.submit(stage_points, Path(path), cfg, Path(folder), (comma + 1, size), "b", kernels)
+        try:
+            first = stage_points(path, cfg, folder, (0, comma), "a", kernels)
+        except I24FormatError:
+            first = None
+        try:
+            second = later.result()
+        except I24FormatError:
+            second = None
+        if first is not None and second is not None:
+            return joined([first, second])
+        for part in Path(folder).glob("*.parquet"):
+            part.unlink()
+    return joined([stage_points(path, cfg, folder, kernels=kernels)])
+
+
+def joined(spans: list[Staged]) -> tuple[list[Source], dict, list[str]]:
+    """Sources, counts and ids of consecutive spans of one file, as one pass over it would number and count them."""
+    sources, ids, kept = [], [], []
+    seen: set[str] = set()
+    for span in spans:
+        dropped = tuple(j for j, oid in enumerate(span.ids) if oid in seen)  # an earlier span's id: keep that one
+        seen.update(span.ids)
+        sources.append(Source(span.parts, len(ids), dropped))
+        ids.extend(span.ids)
+        mask = np.ones(len(span.ids), dtype=bool)
+        mask[list(dropped)] = False
+        kept.append(mask)
+    keep = np.concatenate(kept) if kept else np.zeros(0, dtype=bool)
+    column = lambda name: np.concatenate([np.asarray(getattr(s, name), dtype=np.int64) for s in spans])  # noqa: E731
+    kinematic = column("kinematic_points")[keep]
+    counts = {
+        "documents": sum(s.documents for s in spans),
+        "dropped_duplicate_ids": sum(s.duplicates for s in spans) + int((~keep).sum()),
+        "synthetic_documents": int(column("synthetic")[keep].sum()),
+        "points": int(column("points")[keep].sum()),
+        "points_with_kinematics": int(kinematic.sum()),
+    }
+    if kinematic.any():
+        counts["frame_min"] = int(column("first_frame")[keep][kinematic > 0].min())
+        counts["frame_max"] = int(column("last_frame")[keep][kinematic > 0].max())
+    return sources, counts, ids
