@@ -339,3 +339,12 @@ def test_bucket_order_is_the_four_key_lexsort():
         expected = np.lexsort((s, frame, lane, direction))
         assert np.array_equal(bucket_order(s, frame, lane, direction), expected)
     assert len(bucket_order(s[:0], frame[:0], lane[:0], direction[:0])) == 0
+
+
+def test_vehicle_frame_order_is_the_two_key_lexsort():
+    from carl_lib.i24.cf_filter import vehicle_frame_order
+
+    rng = np.random.default_rng(1)
+    vehicle = rng.integers(0, 40, 5000).astype(np.int32)
+    for frame in (1_700_000_000 * 25 + rng.integers(0, 30, 5000), rng.integers(0, 3, 5000) << 33):  # packed; apart
+        assert np.array_equal(vehicle_frame_order(vehicle, frame), np.lexsort((frame, vehicle)))

@@ -63,25 +63,21 @@ def bucket_order(s_m: np.ndarray, frame: np.ndarray, lane: np.ndarray, direction
 def match_leaders(points: pa.Table) -> dict[str, np.ndarray]:
     """Stage 2 on one bucket: the nearest vehicle ahead in the same direction, lane and frame."""
     p = {name: points.column(name).to_numpy() for name in points.column_names}
-    in_lane = p["lane"] >= 0
-    p = {k: v[in_lane] for k, v in p.items()}
-    order = bucket_order(p["s_m"], p["frame"], p["lane"], p["direction"])
-    p = {k: v[order] for k, v in p.items()}
-    same = np.zeros(len(order), dtype=bool)
-    if len(order) > 1:
-        same[:-1] = (
-            (p["frame"][1:] == p["frame"][:-1])
-            & (p["lane"][1:] == p["lane"][:-1])
-            & (p["direction"][1:] == p["direction"][:-1])
-        )
-    ego = np.flatnonzero(same)
-    lead = ego + 1
+    rows = np.flatnonzero(p["lane"] >= 0)
+    keys = {k: p[k][rows] for k in ("s_m", "frame", "lane", "direction")}
+    rows = rows[bucket_order(keys["s_m"], keys["frame"], keys["lane"], keys["direction"])]  # in lane, sorted
+    frame, lane, direction = p["frame"][rows], p["lane"][rows], p["direction"][rows]
+    same = np.zeros(len(rows), dtype=bool)
+    if len(rows) > 1:
+        same[:-1] = (frame[1:] == frame[:-1]) & (lane[1:] == lane[:-1]) & (direction[1:] == direction[:-1])
+    ego = rows[np.flatnonzero(same)]  # each column is gathered once, straight from the bucket
+    lead = rows[np.flatnonzero(same) + 1]
     out = {k: v[ego] for k, v in p.items()}
     out["leader"] = p["vehicle"][lead]
     out["leader_speed"] = p["speed"][lead]
     out["spacing"] = p["s_m"][lead] - p["s_m"][ego]
     out["headway"] = out["spacing"] - p["length_m"][lead]  # the bumper-to-bumper gap, which the criteria use
-    out["n_in_lane"] = np.array([len(order)])
+    out["n_in_lane"] = np.array([len(rows)])
     return out
 
 
@@ -116,6 +112,14 @@ def matched_buckets(
             table = ahead.result()
             ahead = reader.submit(read, starts[i + 1]) if i + 1 < len(starts) else None
             yield match_leaders(table)
+
+
+def vehicle_frame_order(vehicle: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """``np.lexsort((frame, vehicle))`` in one stable sort of vehicle and frame offset packed into one integer
+    (vehicle numbers below 2^31 above 32 bits of offset; if the frames span more, the two keys are sorted apart)."""
+    if not len(frame) or frame.max() - frame.min() >= 1 << 32 or vehicle.min() < 0:
+        return np.lexsort((frame, vehicle))
+    return np.argsort(vehicle.astype(np.int64) << 32 | (frame - frame.min()), kind="stable")
 
 
 def _runs(vehicle: np.ndarray, frame: np.ndarray, leader: np.ndarray, lane: np.ndarray) -> np.ndarray:
@@ -241,14 +245,14 @@ def follow(
                 rows = {k: v[keep] for k, v in m.items()}
                 if carry is not None:
                     rows = {k: np.concatenate([carry[k], rows[k]]) for k in rows}
-                order = np.lexsort((rows["frame"], rows["vehicle"]))
+                order = vehicle_frame_order(rows["vehicle"], rows["frame"])
                 rows = {k: v[order] for k, v in rows.items()}
                 run = _runs(rows["vehicle"], rows["frame"], rows["leader"], rows["lane"])
                 last = end - 1 if end < hi else None
                 n_runs = run[-1] + 1 if len(run) else 0
                 run_len = np.bincount(run, minlength=n_runs)
-                run_last = np.full(n_runs, -1, dtype=np.int64)
-                np.maximum.at(run_last, run, rows["frame"])
+                # a run's frames step by one: its last row holds its last frame
+                run_last = rows["frame"][np.cumsum(run_len) - 1] if n_runs else np.zeros(0, dtype=np.int64)
                 open_run = (run_last == last) if last is not None else np.zeros(n_runs, dtype=bool)
                 done = (~open_run)[run]
                 good = done & (run_len[run] >= min_frames)
@@ -275,7 +279,16 @@ def write_samples(followed: list[tuple[Path, list[int]]], ids: list[str], out: P
     held: list[pa.Table] = []
     n_held = 0
 
-    with pq.ParquetWriter(out, SAMPLES_SCHEMA.with_metadata(metadata)) as writer:
+    floats = [f.name for f in SAMPLES_SCHEMA if pa.types.is_floating(f.type)]
+    # dictionaries for the ids, lanes and directions only (the floats' cost time and fall back to plain); the
+    # floats' bytes split by significance, which LZ4 then packs a third smaller than snappy packs them whole
+    with pq.ParquetWriter(
+        out,
+        SAMPLES_SCHEMA.with_metadata(metadata),
+        compression="lz4",
+        use_dictionary=[f.name for f in SAMPLES_SCHEMA if f.name not in floats],
+        use_byte_stream_split=floats,
+    ) as writer:
 
         def write(n: int) -> None:
             nonlocal held, n_held
@@ -284,10 +297,14 @@ def write_samples(followed: list[tuple[Path, list[int]]], ids: list[str], out: P
             held, n_held = [rows.slice(n)], n_held - n
 
         for bucket in sorted(set().union(*(at for _, at in files))):
-            part = pa.concat_tables([f.read_row_group(at[bucket]) for f, at in files if bucket in at])
+            parts = [f.read_row_group(at[bucket]) for f, at in files if bucket in at]
+            part = pa.concat_tables(parts)
             g = {name: part.column(name).to_numpy() for name in FOLLOWED_SCHEMA.names}
-            order = np.lexsort((g["frame"], g["vehicle"]))
-            g = {k: v[order] for k, v in g.items()}
+            if len(parts) > 1:
+                # each part is ordered by (vehicle, frame) and no vehicle is in both: a stable sort by vehicle
+                # gives the (vehicle, frame) order of one pass
+                order = np.argsort(g["vehicle"], kind="stable")
+                g = {k: v[order] for k, v in g.items()}
             held.append(
                 pa.table(
                     {
@@ -305,7 +322,7 @@ def write_samples(followed: list[tuple[Path, list[int]]], ids: list[str], out: P
                     schema=SAMPLES_SCHEMA,
                 )
             )
-            n_held += len(order)
+            n_held += len(g["frame"])
             while n_held >= ROW_GROUP_ROWS:
                 write(ROW_GROUP_ROWS)
         if n_held:

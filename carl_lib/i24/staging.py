@@ -118,7 +118,10 @@ def stage_points(
         nonlocal cols, pending, n_chunks
         if pending:
             for direction, arrays in cols.items():
-                table = pa.table({k: np.concatenate(v) for k, v in arrays.items()}).sort_by("frame")
+                columns = {k: np.concatenate(v) for k, v in arrays.items()}
+                # arrow's sort_by("frame") order (both sorts are stable), faster on the documents' sorted runs
+                order = np.argsort(columns["frame"], kind="stable")
+                table = pa.table({k: v[order] for k, v in columns.items()})
                 part = Path(folder) / f"{prefix}-{n_chunks:05d}-{'we'[direction > 0]}.parquet"
                 # scratch: speed over size (no compression, no dictionaries); frame statistics let the buckets'
                 # scans skip the row groups outside them
