@@ -111,7 +111,9 @@ def matched_buckets(
         for i in range(len(starts)):
             table = ahead.result()
             ahead = reader.submit(read, starts[i + 1]) if i + 1 < len(starts) else None
-            yield match_leaders(table)
+            matched = match_leaders(table)
+            del table  # not held while the caller works on this bucket
+            yield matched
 
 
 def vehicle_frame_order(vehicle: np.ndarray, frame: np.ndarray) -> np.ndarray:
@@ -265,6 +267,7 @@ def follow(
                         row_group_size=len(g["frame"]),  # one row group per bucket: the merge reads it whole
                     )
                     groups.append(index)
+                del m, rows  # this bucket's arrays go before the next one is matched
     finally:
         matched.close()  # waits for the bucket being read ahead before its chunk files go
     return counts, groups

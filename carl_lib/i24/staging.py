@@ -118,10 +118,10 @@ def stage_points(
         nonlocal cols, pending, n_chunks
         if pending:
             for direction, arrays in cols.items():
-                columns = {k: np.concatenate(v) for k, v in arrays.items()}
                 # arrow's sort_by("frame") order (both sorts are stable), faster on the documents' sorted runs
-                order = np.argsort(columns["frame"], kind="stable")
-                table = pa.table({k: v[order] for k, v in columns.items()})
+                order = np.argsort(np.concatenate(arrays["frame"]), kind="stable")
+                # column by column, each document's pieces let go as soon as its column is built
+                table = pa.table({k: np.concatenate(arrays.pop(k))[order] for k in list(arrays)})
                 part = Path(folder) / f"{prefix}-{n_chunks:05d}-{'we'[direction > 0]}.parquet"
                 # scratch: speed over size (no compression, no dictionaries); frame statistics let the buckets'
                 # scans skip the row groups outside them
