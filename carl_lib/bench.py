@@ -149,6 +149,8 @@ def grid_comparison(cfg: Config, sumo_seeds: int) -> None:
     pairs = [(s, common[(s["method"], s["penetration"], s["seed"])]) for s in sumo["metrics"]]
     worst = {k: max(relative_difference(t[k], s[k]) for s, t in pairs) for k in METRICS}
     within = sum(all(relative_difference(t[k], s[k]) <= 5e-3 for k in METRICS) for s, t in pairs)
+    dynamics = [k for k in METRICS if k != "fuel_economy_mpg"]  # positions and speeds alone decide these
+    equal = sum(all(t[k] == s[k] for k in dynamics) for s, t in pairs)
     measured = "measured" if sumo_seeds == n_seeds else f"extrapolated ({how})"
     print(
         f"classical grid, {twin['n_rollouts']} rollouts of {cfg.rollout.total_steps} steps ({n_seeds} seeds, "
@@ -157,8 +159,9 @@ def grid_comparison(cfg: Config, sumo_seeds: int) -> None:
         f"{sumo_full_s / twin['wall_s']:.1f}x faster (goal: >= 10x)"
     )
     print(
-        f"  rollouts with all four metrics within 0.5 % of SUMO's: {within} of {len(pairs)} (goal: all); "
-        "largest difference: " + ", ".join(f"{k} {v:.2%}" for k, v in worst.items())
+        f"  rollouts with all four metrics within 0.5 % of SUMO's: {within} of {len(pairs)} (goal: all); with "
+        f"{', '.join(dynamics)} equal to SUMO's: {equal} of {len(pairs)}; largest difference: "
+        + ", ".join(f"{k} {v:.2g}" for k, v in worst.items())
     )
 
 

@@ -199,6 +199,21 @@ def test_where_a_rollout_runs_is_not_part_of_its_identity(tiny):
     assert rollout_identity(tiny.replace(rollout={"backend": "twin"}), "fs", 0.2, 0) != sumo
 
 
+def test_twin_rollouts_of_an_older_twin_are_redone(tiny, tmp_path):
+    from carl_lib.evaluation.rollout import TWIN_SCHEMA
+
+    twin = tiny.replace(rollout={"backend": "twin"})
+    tasks = grid_tasks(["fs"], [0.2], [0])
+    assert run_grid(twin, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
+    path = tasks[0].folder(tmp_path) / "metrics.json"
+    made = json.loads(path.read_text())
+    assert made["identity"]["twin_schema"] == TWIN_SCHEMA
+    del made["identity"]["twin_schema"]  # as the twin wrote it before it kept positions on arcs
+    path.write_text(json.dumps(made))
+    assert run_grid(twin, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
+    assert run_grid(twin, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 0
+
+
 def test_resume_is_keyed_on_what_the_rollout_reads(tiny, tmp_path):
     tasks = grid_tasks(["bcm"], [0.2], [0])
     assert run_grid(tiny, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1

@@ -1,4 +1,5 @@
-"""The NumPy twin reproduces the SUMO ring: same seed, same initial state, same noise draws."""
+"""The NumPy twin reproduces the SUMO ring: same seed, same initial state, same noise draws; its rollouts keep
+positions on arcs as SUMO does and equal SUMO's bit for bit, fuel aside."""
 
 import numpy as np
 import pytest
@@ -25,12 +26,16 @@ def first_divergence(a, b, tol):
 
 
 def assert_equivalent(cfg, method, penetration, perturb):
+    """Every step's positions, speeds, gaps and perturbations equal SUMO's bit for bit; fuel within 1e-6 where
+    both burn (the coasting cut-off is measured, so a step at its edge may burn on one backend only)."""
     sumo = simulate(cfg, method, penetration, 7, perturb=perturb, backend="libsumo")
     twin = simulate(cfg, method, penetration, 7, perturb=perturb, backend="twin")
-    speed = first_divergence(sumo.speed, twin.speed, 1e-4)
-    pos = first_divergence(sumo.travelled, twin.travelled, 1e-3)
-    assert speed is None, f"{method}: speeds diverge first at {speed}"
-    assert pos is None, f"{method}: positions diverge first at {pos}"
+    for key in ("travelled", "speed", "gap", "leader_speed", "perturbed"):
+        where = first_divergence(getattr(sumo, key).astype(float), getattr(twin, key).astype(float), 0.0)
+        assert where is None, f"{method}: {key} differs first at {where}"
+    burning = (sumo.fuel_mg_per_s > 0) & (twin.fuel_mg_per_s > 0)
+    assert np.mean(burning == (sumo.fuel_mg_per_s > 0)) > 0.999
+    assert np.max(np.abs(twin.fuel_mg_per_s - sumo.fuel_mg_per_s)[burning] / sumo.fuel_mg_per_s[burning]) <= 1e-6
     assert sumo.speed.std() > 0.1  # the runs are not trivially still
 
 
@@ -66,15 +71,30 @@ def test_divergence_is_named():
 
 
 def test_twin_backend_rollout_matches_sumo_metrics(cfg):
-    """One cell on both backends, perturbed: the paper's four metrics within 0.5 % per rollout, fuel included."""
+    """One cell on both backends, perturbed: TTC, DRAC and throughput equal, fuel economy within 1e-4."""
     from carl_lib.evaluation.rollout import rollout_metrics
 
     for method, penetration in [("idm", 0.0), ("piws", 0.2)]:
         sumo = rollout_metrics(cfg, simulate(cfg, method, penetration, 3, backend="libsumo"))
         twin = rollout_metrics(cfg, simulate(cfg, method, penetration, 3, backend="twin"))
-        for key in ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph"):
-            assert twin[key] == pytest.approx(sumo[key], rel=5e-3), (method, key)
+        for key in ("ttc_s", "drac_mps2", "throughput_vph"):
+            assert twin[key] == sumo[key], (method, key)
+        assert twin["fuel_economy_mpg"] == pytest.approx(sumo["fuel_economy_mpg"], rel=1e-4)
         assert np.isfinite(twin["fuel_economy_mpg"])
+
+
+def test_the_training_twin_agrees_with_sumo_to_round_off(cfg, monkeypatch):
+    """Training advances the unwrapped distance itself (its policies were trained so): the same rollout as the
+    arc-keeping twin, and so as SUMO, to round-off over these 3,000 steps, but not bit for bit."""
+    import carl_lib.evaluation.rollout as rollout
+    from carl_lib.sim.twin_ring import TwinRing
+
+    exact = simulate(cfg, "piws", 0.2, 7, perturb=True, backend="twin")
+    monkeypatch.setattr(rollout, "make_backend", lambda ring, fleet, backend, steps, n=1: TwinRing(ring, n))
+    unwrapped = simulate(cfg, "piws", 0.2, 7, perturb=True, backend="twin")
+    assert first_divergence(exact.speed, unwrapped.speed, 1e-4) is None
+    assert first_divergence(exact.travelled, unwrapped.travelled, 1e-3) is None
+    assert not np.array_equal(exact.travelled, unwrapped.travelled)
 
 
 def test_batched_twin_rollouts_equal_single_ones(cfg):

@@ -211,7 +211,7 @@ def make_backend(ring, fleet: Fleet, backend: str, max_steps: int, n_rings: int 
     if backend == "twin":
         from carl_lib.sim.twin_ring import TwinRing
 
-        return TwinRing(ring, n_rings)
+        return TwinRing(ring, n_rings, sumo_positions=True)  # rollouts equal to SUMO's
     return SumoRing(ring, fleet, backend=backend, max_steps=max_steps)
 
 
@@ -340,6 +340,10 @@ def input_digests(cfg: Config, method: str, penetration: float) -> dict[str, str
 ROLLOUT_SCHEMA = 2
 """Version of ``metrics.json``: raise it when a rollout's metrics change, so that older rollouts are redone."""
 
+TWIN_SCHEMA = 2
+"""Version of the twin's rollouts (2: positions kept on arcs as SUMO keeps them, rollouts equal to SUMO's): twin
+rollouts of another version are redone, SUMO's are not touched."""
+
 NOT_READ_BY_ROLLOUTS = {
     "engine",
     "sweep",
@@ -379,12 +383,14 @@ def rollout_identity(cfg: Config, method: str, penetration: float, seed: int) ->
             drop = IGNORED_KEYS.get(section, set())
             values = {k: v for k, v in values.items() if (keep is None or k in keep) and k not in drop}
         params[section] = values
-    if params["rollout"].get("backend") == REFERENCE_BACKEND:
+    backend = params["rollout"].get("backend")
+    if backend == REFERENCE_BACKEND:
         del params["rollout"]["backend"]  # SUMO rollouts made before backends were a choice stay valid
     return json.loads(
         json.dumps(
             {
                 "schema": ROLLOUT_SCHEMA,
+                **({"twin_schema": TWIN_SCHEMA} if backend == "twin" else {}),
                 "method": method,
                 "penetration": penetration,
                 "n_rv": rv_count(cfg.ring.n_vehicles, penetration),

@@ -143,3 +143,37 @@ def next_speed(speed: np.ndarray, accel: np.ndarray, ring: RingConfig) -> np.nda
     """Euler speed update as FLOW applies it: v + a dt, floored at 0 and capped at the speed limit."""
     # np.clip's values (a -0.0 kept, as clip keeps it), without its wrapper's cost: this runs every step
     return np.minimum(np.maximum(0.0, speed + accel * ring.step_s), ring.speed_limit_mps)
+
+
+def wrapped_displacement(before: np.ndarray, after: np.ndarray, length_m: float) -> np.ndarray:
+    """Forward distance from ring position ``before`` to ``after``, in (-L/2, L/2].
+
+    Centred so that round-off (a standing vehicle read back a hair behind itself) is not taken for a lap.
+    """
+    return length_m / 2.0 - np.mod(length_m / 2.0 - (after - before), length_m)
+
+
+SUMO_EDGES = 4
+"""The SUMO ring's arcs, each of length L/4."""
+
+
+def sumo_lane_length(ring: RingConfig) -> float:
+    """The length SUMO gives each arc: L/4 as the network file holds it (netconvert writes six decimals)."""
+    return float(f"{ring.length_m / 4.0:.6f}")
+
+
+def edge_offsets(ring: RingConfig) -> np.ndarray:
+    """Ring position of each arc's start, as the SUMO ring adds it to a lane position."""
+    return np.array([i * ring.length_m / 4.0 for i in range(SUMO_EDGES)])
+
+
+def sumo_placement(x: np.ndarray, ring: RingConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Arc and lane position at which the SUMO ring inserts vehicles at ring positions ``x``."""
+    quarter = ring.length_m / 4.0
+    edge = np.array([min(int(xi // quarter), SUMO_EDGES - 1) for xi in x])
+    return edge, np.array([float(xi - e * quarter) for xi, e in zip(x, edge)])
+
+
+def travelled_from_lanes(reference: np.ndarray, ring_pos: np.ndarray, ring: RingConfig) -> np.ndarray:
+    """Unwrapped positions from ring positions read back from arcs, nearest to ``reference`` (the last ones)."""
+    return reference + wrapped_displacement(np.mod(reference, ring.length_m), ring_pos, ring.length_m)

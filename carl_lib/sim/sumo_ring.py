@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from carl_lib.config import RingConfig
-from carl_lib.sim.ring import Fleet, RingState, initial_positions, next_speed
+from carl_lib.sim.ring import Fleet, RingState, initial_positions, next_speed, travelled_from_lanes
 
 EDGES = ("bottom", "right", "top", "left")
 EMISSION_CLASS = "HBEFA3/PC_G_EU4"
@@ -102,14 +102,6 @@ def sumo_command(net: Path, ring: RingConfig, binary: str = "sumo") -> list[str]
         "--seed",
         "0",
     ]
-
-
-def wrapped_displacement(before: np.ndarray, after: np.ndarray, length_m: float) -> np.ndarray:
-    """Forward distance from ring position ``before`` to ``after``, in (-L/2, L/2].
-
-    Centred so that round-off (a standing vehicle read back a hair behind itself) is not taken for a lap.
-    """
-    return length_m / 2.0 - np.mod(length_m / 2.0 - (after - before), length_m)
 
 
 class SumoRing:
@@ -235,7 +227,7 @@ class SumoRing:
             [(offset[r[road]] + r[lanepos], r[speed], r[fuel]) for r in map(res.__getitem__, self.fleet.ids)]
         ).T.copy()  # one array built, then three contiguous rows
         reference = self.x0 if previous is None else previous.travelled
-        travelled = reference + wrapped_displacement(np.mod(reference, self.ring.length_m), pos, self.ring.length_m)
+        travelled = travelled_from_lanes(reference, pos, self.ring)
         return RingState(step=step, travelled=travelled, speed=speeds, fuel_mg_per_s=fuel_mg)
 
     def step(self, accel: np.ndarray) -> RingState:

@@ -1,11 +1,16 @@
-"""A NumPy twin of the SUMO ring: B independent rings stepped together, for fast training.
+"""A NumPy twin of the SUMO ring: B independent rings stepped together, for fast training and rollouts.
 
-It integrates exactly as SUMO does with the suite's settings (Euler: v' = clip(v + a dt, 0, v_max), then
-x' = x + v' dt; exact lap length; leaders by ring order; the same collision rule, a negative gap) and is driven
-by the same :class:`~carl_lib.sim.control.FleetController` and controller functions. With B = 1 and the same seed it
-reproduces a SUMO run to round-off, fuel included (SUMO's HBEFA3 model in NumPy, :mod:`carl_lib.sim.fuel`). It
-trains the policies and, as ``rollout.backend: twin``, runs evaluation rollouts many at a time; the published
-tables run in SUMO, the reference.
+It integrates as SUMO does with the suite's settings (Euler: v' = clip(v + a dt, 0, v_max), then x' = x + v' dt;
+exact lap length; leaders by ring order; the same collision rule, a negative gap) and is driven by the same
+:class:`~carl_lib.sim.control.FleetController` and controller functions. Fuel is SUMO's HBEFA3 model in NumPy
+(:mod:`carl_lib.sim.fuel`).
+
+Positions are kept one of two ways. With ``sumo_positions`` (evaluation rollouts, ``rollout.backend: twin``) as
+SUMO keeps them: each vehicle's position on its arc, the step's advance added to it and the arc's length taken
+off when it passes the arc's end, and the unwrapped position read back from it as the SUMO ring reads it; a
+rollout then equals SUMO's bit for bit, fuel aside (within 1e-6). Without (training, whose policies were trained
+so), the unwrapped distance itself is advanced, which agrees with SUMO to round-off, a difference chaotic rings
+amplify over thousands of steps.
 
 The B rings are laid side by side as one fleet of B x N vehicles: ring b holds vehicles b N .. b N + N - 1, so
 the flat arrays go straight into the vectorised controllers.
@@ -19,7 +24,16 @@ import numpy as np
 
 from carl_lib.config import RingConfig
 from carl_lib.sim.fuel import hbefa3_fuel_mg_per_s
-from carl_lib.sim.ring import Fleet, RingState, initial_positions, next_speed
+from carl_lib.sim.ring import (
+    Fleet,
+    RingState,
+    edge_offsets,
+    initial_positions,
+    next_speed,
+    sumo_lane_length,
+    sumo_placement,
+    travelled_from_lanes,
+)
 
 
 def stack_fleets(fleets: Sequence[Fleet]) -> Fleet:
@@ -43,13 +57,18 @@ class TwinRing:
     States are flat arrays of B x N entries; :meth:`neighbourhood` computes gaps within each ring.
     """
 
-    def __init__(self, ring: RingConfig, n_rings: int = 1, fuel: bool = True) -> None:
+    def __init__(self, ring: RingConfig, n_rings: int = 1, fuel: bool = True, sumo_positions: bool = False) -> None:
         self.x0 = initial_positions(ring)  # validates the ring
         self.ring = ring
         self.n_rings = n_rings
         self.fuel = fuel
         """Whether to compute fuel (False: NaN, for training, which never reads it)."""
+        self.sumo_positions = sumo_positions
+        """Whether to keep positions on arcs as SUMO does (see the module)."""
+        self._offsets, self._lane_length = edge_offsets(ring), sumo_lane_length(ring)
         self.state: RingState | None = None
+        self._edge: np.ndarray | None = None
+        self._lane_pos: np.ndarray | None = None
 
     def __enter__(self) -> TwinRing:
         return self
@@ -63,10 +82,16 @@ class TwinRing:
     def reset(self) -> RingState:
         n = self.n_rings * self.ring.n_vehicles
         speed = np.full(n, self.ring.initial_speed_mps)
-        self.state = RingState(
-            step=0, travelled=np.tile(self.x0, self.n_rings), speed=speed, fuel_mg_per_s=self._fuel(speed, np.zeros(n))
-        )
+        travelled = np.tile(self.x0, self.n_rings)
+        if self.sumo_positions:
+            edge, lane_pos = sumo_placement(self.x0, self.ring)
+            self._edge, self._lane_pos = np.tile(edge, self.n_rings), np.tile(lane_pos, self.n_rings)
+            travelled = travelled_from_lanes(travelled, self._ring_pos(), self.ring)
+        self.state = RingState(step=0, travelled=travelled, speed=speed, fuel_mg_per_s=self._fuel(speed, np.zeros(n)))
         return self.state
+
+    def _ring_pos(self) -> np.ndarray:
+        return self._offsets[self._edge] + self._lane_pos
 
     def _fuel(self, speed: np.ndarray, accel: np.ndarray) -> np.ndarray:
         return hbefa3_fuel_mg_per_s(speed, accel) if self.fuel else np.full(len(speed), np.nan)
@@ -76,9 +101,17 @@ class TwinRing:
             raise RuntimeError("call reset() before step()")
         v_next = next_speed(self.state.speed, accel, self.ring)
         dt = self.ring.step_s
+        if self.sumo_positions:
+            lane_pos = self._lane_pos + v_next * dt
+            passed = lane_pos > self._lane_length  # onto the next arc, as SUMO moves a vehicle on
+            self._lane_pos = np.where(passed, lane_pos - self._lane_length, lane_pos)
+            self._edge = np.where(passed, (self._edge + 1) % len(self._offsets), self._edge)
+            travelled = travelled_from_lanes(self.state.travelled, self._ring_pos(), self.ring)
+        else:
+            travelled = self.state.travelled + v_next * dt
         self.state = RingState(
             step=self.state.step + 1,
-            travelled=self.state.travelled + v_next * dt,
+            travelled=travelled,
             speed=v_next,
             fuel_mg_per_s=self._fuel(v_next, (v_next - self.state.speed) / dt),
         )
