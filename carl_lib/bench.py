@@ -130,10 +130,11 @@ def relative_difference(value, reference) -> float:
 
 
 def grid_comparison(cfg: Config, sumo_seeds: int) -> None:
-    """The classical grid as Table II runs it: the twin with the profile's seeds (a cell's seeds step side by side,
-    which is where its speed comes from), SUMO with ``sumo_seeds`` of them and with one. SUMO's time for the
-    profile's seeds is extrapolated from the difference, the cost of one more seed, so that the pool's start-up is
-    counted once. Metrics are compared on the seeds both ran: a twin seed's rollout is the same batched or alone."""
+    """The classical grid as Table II runs it: the twin with the profile's seeds (a method's penetrations and seeds
+    step side by side, which is where its speed comes from), SUMO with ``sumo_seeds`` of them and with one. SUMO's
+    time for the profile's seeds is extrapolated from the difference, the cost of one more seed, so that the pool's
+    start-up is counted once. Metrics are compared on the seeds both ran: a twin seed's rollout is the same batched
+    or alone."""
     n_seeds = cfg.rollout.n_seeds
     sumo_seeds = max(1, min(sumo_seeds, n_seeds))
     on_sumo = cfg.replace(rollout={"backend": "libsumo"})

@@ -32,6 +32,7 @@ def test_tree_memory_adds_the_descendants():
 
 
 @needs_proc
+@pytest.mark.sumo  # the stand-in day is simulated
 def test_the_filter_benchmark_reports_time_counts_and_memory(tmp_path):
     day = SyntheticDay(minutes=0.2, warmup_s=30.0, road_length_m=600.0, bottleneck_length_m=100.0, demand_vph=3000)
     write_day(tmp_path / "day.json", day, 1)
@@ -39,4 +40,4 @@ def test_the_filter_benchmark_reports_time_counts_and_memory(tmp_path):
     r = measure(tmp_path / "day.json", tmp_path / "samples.parquet")
     assert 0 < r["seconds"] < r["wall_s"] <= time.perf_counter() - start
     assert r["samples"] > 0 and (tmp_path / "samples.parquet").exists()
-    assert r["peak_rss_mb"] > 50 and r["own_mb"] > 50  # an interpreter with numpy and pyarrow
+    assert r["peak_rss_mb"] >= r["own_mb"] > 50  # an interpreter with numpy and pyarrow

@@ -250,16 +250,18 @@ def test_carl_compat_on_a_real_fixture_says_why_it_keeps_nothing(tmp_path):
 
 
 def stand_in_with_duplicates(tmp_path):
-    """A stand-in day whose second half repeats an id of the first half twice, and one id of its own."""
+    """A stand-in day whose second half repeats two ids of the first half (one of them twice) and one of its own."""
     day = SyntheticDay(minutes=0.3, warmup_s=30.0, road_length_m=600.0, bottleneck_length_m=100.0, demand_vph=3000)
     write_day(tmp_path / "base.json", day, 3)
     docs = json.loads((tmp_path / "base.json").read_text())
-    docs += [dict(docs[0], x_position=[x + 40 for x in docs[0]["x_position"]]), docs[1], docs[-1]]
+    moved = dict(docs[0], x_position=[x + 40 for x in docs[0]["x_position"]])
+    docs += [moved, docs[1], docs[-1], moved]
     path = tmp_path / "day.json"
     path.write_text("[" + ",\n".join(json.dumps(d) for d in docs) + "]\n")
     return path, docs
 
 
+@pytest.mark.sumo  # the stand-in day is simulated
 def test_two_process_staging_writes_the_one_pass_file_byte_for_byte(tmp_path, monkeypatch):
     """The day split at a document boundary and staged in two processes: the same samples, row order, counts and
     metadata as one pass, duplicate ids across the halves included."""
@@ -280,10 +282,11 @@ def test_two_process_staging_writes_the_one_pass_file_byte_for_byte(tmp_path, mo
     monkeypatch.setattr(staging, "joined", lambda spans: calls.append(len(spans)) or join(spans))
     two = filter_day(day, tmp_path / "two.parquet", CFG, progress=False)
     assert calls == [2]  # really two halves
-    assert one == two and one["dropped_duplicate_ids"] == 3 and one["samples"] > 100
+    assert one == two and one["dropped_duplicate_ids"] == 4 and one["samples"] > 100
     assert (tmp_path / "one.parquet").read_bytes() == (tmp_path / "two.parquet").read_bytes()
 
 
+@pytest.mark.sumo  # the stand-in day is simulated
 def test_a_bad_second_half_is_reported_as_one_pass_reports_it(tmp_path, monkeypatch):
     import carl_lib.i24.cf_filter as cf
     from carl_lib.i24.reader import split_offset
@@ -304,6 +307,7 @@ def test_a_bad_second_half_is_reported_as_one_pass_reports_it(tmp_path, monkeypa
     assert errors["one"] == errors["two"]
 
 
+@pytest.mark.sumo  # the stand-in day is simulated
 def test_a_split_inside_a_document_falls_back_to_one_pass(tmp_path, monkeypatch):
     """The split pattern can match inside a document (a nested object with an "_id"): both halves then fail to
     parse, and the file is read in one pass, with the one-pass result."""

@@ -233,14 +233,21 @@ def test_twin_grid_batches_seeds_and_keeps_them_apart_from_sumo_rollouts(tiny, t
 
     twin = tiny.replace(rollout={"backend": "twin"})
     tasks = grid_tasks(["idm", "piws"], [0.2], [0, 1, 2])
-    assert [len(b) for b in batches(tasks, "twin", 2)] == [3, 3]  # as many cells as workers: cells stay whole
-    assert [len(b) for b in batches(tasks[:3], "twin", 2)] == [2, 1]  # one cell: split to keep both busy
+    assert [len(b) for b in batches(tasks, "twin", 2)] == [3, 3]  # as many methods as workers: each one whole
+    assert [len(b) for b in batches(tasks[:3], "twin", 2)] == [2, 1]  # one method: split to keep both busy
     assert [len(b) for b in batches(tasks, "libsumo", 2)] == [1] * 6
     mixed = grid_tasks(["piws"], [0.2, 0.4], [0, 1, 2])
     assert batches(mixed, "twin", 1) == [mixed]  # one method's penetrations step together
     monkeypatch.setattr(grid, "TWIN_BATCH_RINGS", 4)
     assert [len(b) for b in batches(mixed + tasks[:3], "twin", 1)] == [3, 3, 3]  # at most 4 rings a task
     monkeypatch.undo()
+    # one method's two penetrations in one task, written as each alone would be
+    assert run_grid(twin, mixed, tmp_path / "mixed", workers=1, progress=False)["rollouts_run"] == 6
+    together = load_metrics(mixed, tmp_path / "mixed")
+    alone = run_rollout(twin, "piws", 0.4, 2, tmp_path / "alone_p40")
+    assert together[5]["penetration"] == 0.4 and together[5]["n_rv"] == alone["n_rv"] > together[0]["n_rv"]
+    for key in ("fuel_economy_mpg", "ttc_s", "drac_mps2", "collisions", "speed_series", "identity"):
+        assert together[5][key] == alone[key], key
     assert run_grid(twin, tasks[:3], tmp_path, workers=2, progress=False)["rollouts_run"] == 3  # idm split 2 + 1
     assert run_grid(twin, tasks, tmp_path, workers=2, progress=False)["rollouts_run"] == 3
     batched = load_metrics(tasks, tmp_path)

@@ -31,10 +31,11 @@ def assert_equivalent(cfg, method, penetration, perturb):
     sumo = simulate(cfg, method, penetration, 7, perturb=perturb, backend="libsumo")
     twin = simulate(cfg, method, penetration, 7, perturb=perturb, backend="twin")
     for key in ("travelled", "speed", "gap", "leader_speed", "perturbed"):
-        where = first_divergence(getattr(sumo, key).astype(float), getattr(twin, key).astype(float), 0.0)
-        assert where is None, f"{method}: {key} differs first at {where}"
+        ours, theirs = getattr(twin, key), getattr(sumo, key)
+        where = first_divergence(theirs.astype(float), ours.astype(float), 0.0)
+        assert np.array_equal(ours, theirs), f"{method}: {key} differs first at {where}"
     burning = (sumo.fuel_mg_per_s > 0) & (twin.fuel_mg_per_s > 0)
-    assert np.mean(burning == (sumo.fuel_mg_per_s > 0)) > 0.999
+    assert np.mean((sumo.fuel_mg_per_s > 0) == (twin.fuel_mg_per_s > 0)) > 0.999  # either way round
     assert np.max(np.abs(twin.fuel_mg_per_s - sumo.fuel_mg_per_s)[burning] / sumo.fuel_mg_per_s[burning]) <= 1e-6
     assert sumo.speed.std() > 0.1  # the runs are not trivially still
 
@@ -173,3 +174,20 @@ def test_batched_rings_call_the_bc_model_as_each_ring_alone(cfg):
     assert alone_calls and set(alone_calls) <= set(batched_calls)
     assert batch[1].bc_calls == alone.bc_calls == sum(alone_calls)
     assert np.array_equal(batch[1].speed, alone.speed) and np.array_equal(batch[1].perturbed, alone.perturbed)
+
+
+def test_the_twin_wraps_arcs_at_the_length_sumo_reads(tmp_path):
+    """SUMO's arcs are as long as the network file says (six decimals), which for the sweep's rings is not L/4."""
+    import dataclasses
+    import re
+
+    from carl_lib.sim.ring import sumo_lane_length
+    from carl_lib.sim.sumo_ring import write_network
+
+    ring = load_profile("paper").ring
+    for length in (260.0, 22 / 0.070, 22 / 0.085, 22 / 0.100):  # the paper's ring, the sweep's densities
+        sized = dataclasses.replace(ring, length_m=length)
+        net = write_network(sized, tmp_path).read_text()
+        lanes = {float(x) for x in re.findall(r'<lane [^>]*length="([0-9.]+)"', net)}
+        assert lanes == {sumo_lane_length(sized)}, length
+    assert sumo_lane_length(dataclasses.replace(ring, length_m=22 / 0.070)) != 22 / 0.070 / 4

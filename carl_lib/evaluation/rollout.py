@@ -103,7 +103,7 @@ def simulate(
 
 def per_seed(penetration: float | Sequence[float], seeds: Sequence[int]) -> list[float]:
     """One penetration per seed, from one for all of them or a sequence of one each."""
-    shares = list(penetration) if isinstance(penetration, Sequence) else [penetration] * len(seeds)
+    shares = [penetration] * len(seeds) if np.ndim(penetration) == 0 else list(penetration)
     if len(shares) != len(seeds):
         raise ValueError(f"{len(shares)} penetrations for {len(seeds)} seeds: give one, or one per seed")
     return shares

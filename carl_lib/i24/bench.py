@@ -93,19 +93,26 @@ def parse_seconds(day: Path) -> float:
 
 def measure(day: Path, out: Path) -> dict:
     """Filter ``day`` in a child process; seconds, counts and peak resident memory (MB): ``peak_rss_mb`` of the
-    filter's processes together (sampled every ``MEMORY_POLL_S``; where that cannot be read, the peaks of the
-    filter's process and of its worker added), ``own_mb`` and ``worker_mb`` each one's own peak."""
+    filter's processes together (sampled every ``MEMORY_POLL_S`` where Linux's /proc can be read, and never less
+    than either one's own peak), ``own_mb`` and ``worker_mb`` each one's own peak."""
     start = time.perf_counter()
     cmd = [sys.executable, "-c", _CHILD, str(day), str(out)]
-    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     sampled = 0.0
-    while child.poll() is None:
-        sampled = max(sampled, tree_rss_mb(child.pid) or 0.0)
-        time.sleep(MEMORY_POLL_S)
-    stdout, stderr = child.communicate()
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as child:
+        try:
+            while True:
+                try:  # reads the pipes while it waits: a chatty child never blocks on a full pipe
+                    stdout, stderr = child.communicate(timeout=MEMORY_POLL_S)
+                    break
+                except subprocess.TimeoutExpired:
+                    sampled = max(sampled, tree_rss_mb(child.pid) or 0.0)
+        except BaseException:
+            child.kill()
+            raise
     if child.returncode:
         raise subprocess.CalledProcessError(child.returncode, cmd, stdout, stderr)
     result = json.loads(stdout.strip().splitlines()[-1])
-    result["peak_rss_mb"] = sampled or result["own_mb"] + result["worker_mb"]
+    # sampling can miss a short peak: never report less than one process's own
+    result["peak_rss_mb"] = max(sampled, result["own_mb"], result["worker_mb"])
     result["wall_s"] = time.perf_counter() - start
     return result

@@ -114,6 +114,7 @@ def matched_buckets(
             matched = match_leaders(table)
             del table  # not held while the caller works on this bucket
             yield matched
+            del matched  # nor while the next one is matched
 
 
 def vehicle_frame_order(vehicle: np.ndarray, frame: np.ndarray) -> np.ndarray:
@@ -230,8 +231,9 @@ def follow(
         with pq.ParquetWriter(
             out, FOLLOWED_SCHEMA, compression="none", use_dictionary=False, write_statistics=False
         ) as writer:
-            buckets = tqdm(zip(starts, matched), total=len(starts), desc="time buckets", disable=not progress)
-            for index, (start, m) in enumerate(buckets):
+            bar = tqdm(total=len(starts), desc="time buckets", disable=not progress)
+            for index, start in enumerate(starts):
+                m = next(matched)  # pulled by hand: no loop machinery keeps the last bucket alive
                 end = start + bucket
                 counts["in_lane"] += int(m.pop("n_in_lane")[0])
                 counts["with_leader"] += len(m["frame"])
@@ -267,7 +269,10 @@ def follow(
                         row_group_size=len(g["frame"]),  # one row group per bucket: the merge reads it whole
                     )
                     groups.append(index)
+                    del g
                 del m, rows  # this bucket's arrays go before the next one is matched
+                bar.update()
+            bar.close()
     finally:
         matched.close()  # waits for the bucket being read ahead before its chunk files go
     return counts, groups
@@ -279,6 +284,14 @@ def write_samples(followed: list[tuple[Path, list[int]]], ids: list[str], out: P
     :data:`ROW_GROUP_ROWS`, with ``metadata``."""
     id_array = pa.array(ids, pa.string())  # taken by index: no Python strings per sample
     files = [(pq.ParquetFile(path), {b: i for i, b in enumerate(groups)}) for path, groups in followed if groups]
+    try:
+        _merge(files, id_array, out, metadata)
+    finally:
+        for f, _ in files:
+            f.close()
+
+
+def _merge(files: list, id_array: pa.Array, out: Path, metadata: dict) -> None:
     held: list[pa.Table] = []
     n_held = 0
 

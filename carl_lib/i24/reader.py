@@ -131,8 +131,9 @@ SPLIT_PATTERN = re.compile(rb',\s*(\{\s*"_id"\s*:)')
 
 def split_offset(path: Path, at: float = 0.5, window: int = 1 << 20) -> int | None:
     """Offset of the separating comma of the first document that starts after fraction ``at`` of the file, or
-    None. A match inside a string or a nested value cannot be told from here: both halves then fail to parse as
-    arrays, which :func:`iter_documents` reports, and the caller reads the file whole instead."""
+    None. A JSON string cannot hold the pattern's unescaped quotes, but a nested object inside a document can:
+    the first half then ends inside that document and fails to parse as an array, which :func:`iter_documents`
+    reports, and the caller reads the file whole instead."""
     size = Path(path).stat().st_size
     with open(path, "rb") as f:
         pos = int(size * at)

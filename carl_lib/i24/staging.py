@@ -210,7 +210,9 @@ def stage_day(path: Path, cfg: I24Config, folder: Path, pool=None) -> tuple[list
 
 
 def joined(spans: list[Staged]) -> tuple[list[Source], dict, list[str]]:
-    """Sources, counts and ids of consecutive spans of one file, as one pass over it would number and count them."""
+    """Sources, counts and ids of consecutive spans of one file. The counts are one pass's; vehicles are numbered
+    in file order, each span's from the end of the one before, so a vehicle dropped as another span's duplicate
+    leaves its number unused (its rows are filtered out): the order is one pass's, the numbers need not be."""
     sources, ids, kept = [], [], []
     seen: set[str] = set()
     for span in spans:

@@ -16,7 +16,15 @@ from pathlib import Path
 import numpy as np
 
 from carl_lib.config import RingConfig
-from carl_lib.sim.ring import Fleet, RingState, initial_positions, next_speed, travelled_from_lanes
+from carl_lib.sim.ring import (
+    Fleet,
+    RingState,
+    edge_offsets,
+    initial_positions,
+    next_speed,
+    sumo_placement,
+    travelled_from_lanes,
+)
 
 EDGES = ("bottom", "right", "top", "left")
 EMISSION_CLASS = "HBEFA3/PC_G_EU4"
@@ -131,7 +139,7 @@ class SumoRing:
         self.max_steps = max_steps
         self._sim = None
         self._tmp: tempfile.TemporaryDirectory | None = None
-        self._lane_offset = {e: i * ring.length_m / 4.0 for i, e in enumerate(EDGES)}
+        self._lane_offset = dict(zip(EDGES, edge_offsets(ring)))
         self.state: RingState | None = None
         self.sumo_collisions = 0
 
@@ -189,15 +197,13 @@ class SumoRing:
         laps = self._laps_needed()
         for i, edge in enumerate(EDGES):
             sim.route.add(f"from_{edge}", list(EDGES[i:] + EDGES[:i]) * laps)
-        quarter = ring.length_m / 4.0
-        for vid, x in zip(self.fleet.ids, self.x0):
-            edge = min(int(x // quarter), 3)
+        for vid, edge, lane_pos in zip(self.fleet.ids, *sumo_placement(self.x0, ring)):
             sim.vehicle.add(
                 vid,
                 f"from_{EDGES[edge]}",
                 "car",
                 depart="now",
-                departPos=repr(float(x - edge * quarter)),
+                departPos=repr(float(lane_pos)),
                 departSpeed=repr(float(ring.initial_speed_mps)),
             )
             sim.vehicle.setSpeedMode(vid, 0)
