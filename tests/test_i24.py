@@ -352,3 +352,82 @@ def test_vehicle_frame_order_is_the_two_key_lexsort():
     vehicle = rng.integers(0, 40, 5000).astype(np.int32)
     for frame in (1_700_000_000 * 25 + rng.integers(0, 30, 5000), rng.integers(0, 3, 5000) << 33):  # packed; apart
         assert np.array_equal(vehicle_frame_order(vehicle, frame), np.lexsort((frame, vehicle)))
+
+
+def reference_samples(day, cfg):
+    """The corrected filter written plainly with pandas, one bucket for the whole day: every sample of every
+    direction, ordered by vehicle (file order) and time, as the filter orders them within a bucket."""
+    import pandas as pd
+
+    from carl_lib.i24 import FRAME_S
+
+    rows, seen = [], {}
+    for doc in iter_documents(day):
+        if doc["_id"]["$oid"] in seen:
+            continue
+        seen[doc["_id"]["$oid"]] = len(seen)
+        kin = kinematics(doc, cfg)
+        if kin is not None:
+            rows.append(
+                pd.DataFrame(
+                    {
+                        **kin,
+                        "vehicle": seen[doc["_id"]["$oid"]],
+                        "direction": doc["direction"],
+                        "cls": doc["coarse_vehicle_class"],
+                        "length": doc["length"] * FEET_TO_M,
+                    }
+                )
+            )
+    p = pd.concat(rows, ignore_index=True)
+    p = p[p.lane >= 0].sort_values(["direction", "lane", "frame", "s_m"], kind="stable")
+    ahead = p.groupby(["direction", "lane", "frame"]).shift(-1)  # the next vehicle ahead in the same lane and frame
+    p = p.assign(leader=ahead.vehicle, leader_speed=ahead.speed, spacing=ahead.s_m - p.s_m)
+    p = p.assign(gap=p.spacing - ahead.length).dropna(subset=["leader"])
+    keep = (p.gap > 0) & p.cls.isin(cfg.ego_classes) & (p.speed > cfg.min_speed_fraction * cfg.speed_limit_mps)
+    p = p[keep & (p.gap < cfg.max_headway_m)].sort_values(["vehicle", "frame"], kind="stable")
+    new = (p.vehicle.diff() != 0) | (p.leader.diff() != 0) | (p.lane.diff() != 0) | (p.frame.diff() != 1)
+    run = new.cumsum()
+    p = p[run.map(run.value_counts()) >= round(cfg.min_follow_s / FRAME_S)]
+    ids = list(seen)
+    return pd.DataFrame(
+        {
+            "vehicle_id": [ids[v] for v in p.vehicle],
+            "leader_id": [ids[int(v)] for v in p.leader],
+            "time_s": p.frame.to_numpy() * FRAME_S,
+            "ego_speed_mps": p.speed.to_numpy(),
+            "leader_speed_mps": p.leader_speed.to_numpy(),
+            "space_headway_m": p.spacing.to_numpy(),
+            "space_gap_m": p.gap.to_numpy(),
+            "accel_mps2": p.accel.to_numpy(),
+            "lane": p.lane.to_numpy().astype(np.int8),
+            "direction": p.direction.to_numpy().astype(np.int8),
+        }
+    )
+
+
+@pytest.mark.sumo  # the stand-in day is simulated
+@pytest.mark.parametrize("processes", [1, 2])
+def test_the_filter_is_the_plain_reference_in_content_and_order(tmp_path, monkeypatch, processes):
+    """Both directions, duplicate ids, the two directions matched apart and merged (on one or two processes): the
+    samples of a plain pandas filter, row for row, with one bucket; with buckets of 7 s the same rows."""
+    import carl_lib.i24.cf_filter as cf
+
+    monkeypatch.setattr(cf, "PARALLEL_MIN_BYTES", 0 if processes == 2 else 1 << 40)
+    day, _ = stand_in_with_duplicates(tmp_path)
+    whole = I24Config(bucket_s=1e6)
+    expected = reference_samples(day, whole)
+    assert len(expected) > 1000 and set(expected.direction) == {-1, 1}
+    filter_day(day, tmp_path / "one_bucket.parquet", whole, progress=False)
+    got = pq.read_table(tmp_path / "one_bucket.parquet").to_pandas()
+    import pandas.testing as pd_testing
+
+    pd_testing.assert_frame_equal(got, expected, check_exact=True)
+    filter_day(day, tmp_path / "buckets.parquet", I24Config(bucket_s=7.0), progress=False)
+    bucketed = pq.read_table(tmp_path / "buckets.parquet").to_pandas()
+    order = ["vehicle_id", "time_s"]
+    pd_testing.assert_frame_equal(
+        bucketed.sort_values(order, kind="stable").reset_index(drop=True),
+        got.sort_values(order, kind="stable").reset_index(drop=True),
+        check_exact=True,
+    )
