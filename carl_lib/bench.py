@@ -4,8 +4,8 @@
 2. That libsumo loop's cost per step against SUMO stepping the same ring on its own (no Python control).
    Where the loop's microseconds go: reading the state, the fleet's control, setting speeds, SUMO's step; and the
    floor of the libsumo calls themselves (set the speeds, step, fetch the subscriptions) with no control.
-3. The classical Table II grid of the paper profile on the twin backend (all its seeds) and on SUMO (a few seeds,
-   scaled): wall time, the ratio, and how far the twin's metrics lie from SUMO's, rollout by rollout.
+3. The classical Table II grid of the paper profile on the twin backend (all its seeds) and on SUMO (one and two seeds,
+   extrapolated): wall time, the ratio, and how far the twin's metrics lie from SUMO's, rollout by rollout.
 4. RL environment throughput: the twin VecEnv against SUMO environments in SubprocVecEnv, random actions and PPO;
    PPO training steps/s per core of each setting on the twin, and what the original budgets take on 2 cores.
 5. The I-24 reader and car-following filter on generated days of three sizes: against ijson's parse alone, and

@@ -1,9 +1,10 @@
-"""The rollout grid: methods x penetrations x seeds, in parallel worker processes, resumable.
+"""The rollout grid: methods x penetrations x seeds, in local worker processes or Ray tasks, resumable: one rollout
+per task on SUMO, up to ``TWIN_BATCH_RINGS`` of one method's rollouts per task on the twin.
 
 Each rollout lands in ``<out>/<method>/p<percent>/seed_<k>/`` by one directory rename once it is complete, so a
 grid that was interrupted resumes by skipping the rollouts whose ``metrics.json`` exists and was made with the
 same parameters and input files (a rollout made with other parameters, or with a model or policy since retrained,
-is redone).
+or a twin rollout of another ``twin_schema``, is redone).
 """
 
 from __future__ import annotations

@@ -1,9 +1,10 @@
 """Streaming reader of I-24 MOTION day files (a JSON array of trajectory documents).
 
-Documents are parsed one at a time with ijson's C backend, validated against the schema, and flattened into
-point chunks (one row per vehicle per sample), so memory stays constant in the file size. A malformed document
-or a truncated file raises :class:`I24FormatError` with the document index and byte offset; chunks written
-before that stay on disk.
+Documents are parsed one at a time with ijson's C backend and validated against the schema, from the whole file
+or from a byte span of it that starts and ends at a document boundary (:func:`split_offset`, for the filter's two
+processes); :func:`flatten` and :func:`iter_chunks` give ``carl_compat`` its point chunks. A malformed document or
+a truncated file raises :class:`I24FormatError` with the document index and byte offset (the filter keeps the
+chunks it staged before it).
 """
 
 from __future__ import annotations

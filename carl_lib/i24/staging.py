@@ -7,7 +7,8 @@ the window are dropped); lane from the |y| bands. They are written in chunk file
 frame, so that the stages after it can take the two directions apart.
 
 A large day file is staged in two processes: split at a document boundary, each half by one process, then
-joined as one pass would have numbered and counted it.
+joined so that the counts and the order of the vehicles are one pass's (a duplicate dropped across the halves
+leaves its number unused). If a half fails to parse, or no boundary is found, the file is staged in one pass.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """The ring road in SUMO, driven from Python through libsumo (or TraCI, for debugging and benchmarks).
 
 As in FLOW, SUMO only integrates: every vehicle has speed mode 0 and receives its next speed v + a dt each step,
-so its own car-following model never acts. The network has four arc edges of exactly L / 4 and no internal
-links, so a lap is exactly L metres.
+so its own car-following model never acts. The network has four arc edges of L / 4 as netconvert writes it
+(six decimals, :func:`~carl_lib.sim.ring.sumo_lane_length`; exact for the 260 m ring) and no internal links.
 """
 
 from __future__ import annotations

@@ -1,16 +1,17 @@
 """A NumPy twin of the SUMO ring: B independent rings stepped together, for fast training and rollouts.
 
 It integrates as SUMO does with the suite's settings (Euler: v' = clip(v + a dt, 0, v_max), then x' = x + v' dt;
-exact lap length; leaders by ring order; the same collision rule, a negative gap) and is driven by the same
+leaders by ring order; the same collision rule, a negative gap) and is driven by the same
 :class:`~carl_lib.sim.control.FleetController` and controller functions. Fuel is SUMO's HBEFA3 model in NumPy
 (:mod:`carl_lib.sim.fuel`).
 
 Positions are kept one of two ways. With ``sumo_positions`` (evaluation rollouts, ``rollout.backend: twin``) as
 SUMO keeps them: each vehicle's position on its arc, the step's advance added to it and the arc's length taken
 off when it passes the arc's end, and the unwrapped position read back from it as the SUMO ring reads it; a
-rollout then equals SUMO's bit for bit, fuel aside (within 1e-6). Without (training, whose policies were trained
-so), the unwrapped distance itself is advanced, which agrees with SUMO to round-off, a difference chaotic rings
-amplify over thousands of steps.
+rollout then equals SUMO's bit for bit, fuel aside (within 1e-6 where both burn; a step at the coasting
+cut-off's edge can burn on one backend only), on arcs as long as SUMO reads them. Without (training, whose
+policies were trained so), the unwrapped distance itself is advanced on a lap of exactly L, which agrees with
+SUMO to round-off, a difference chaotic rings amplify over thousands of steps.
 
 The B rings are laid side by side as one fleet of B x N vehicles: ring b holds vehicles b N .. b N + N - 1, so
 the flat arrays go straight into the vectorised controllers.
