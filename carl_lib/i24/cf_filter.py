@@ -18,7 +18,7 @@ import json
 import shutil
 import tempfile
 from collections.abc import Iterator
-from contextlib import nullcontext
+from contextlib import ExitStack, nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -283,28 +283,26 @@ def write_samples(followed: list[tuple[Path, list[int]]], ids: list[str], out: P
     over both directions orders them), into ``out`` (:data:`SAMPLES_SCHEMA`) in row groups of
     :data:`ROW_GROUP_ROWS`, with ``metadata``."""
     id_array = pa.array(ids, pa.string())  # taken by index: no Python strings per sample
-    files = [(pq.ParquetFile(path), {b: i for i, b in enumerate(groups)}) for path, groups in followed if groups]
-    try:
-        _merge(files, id_array, out, metadata)
-    finally:
-        for f, _ in files:
-            f.close()
-
-
-def _merge(files: list, id_array: pa.Array, out: Path, metadata: dict) -> None:
     held: list[pa.Table] = []
     n_held = 0
-
     floats = [f.name for f in SAMPLES_SCHEMA if pa.types.is_floating(f.type)]
     # dictionaries for the ids, lanes and directions only (the floats' cost time and fall back to plain); the
     # floats' bytes split by significance, which LZ4 then packs a third smaller than snappy packs them whole
-    with pq.ParquetWriter(
-        out,
-        SAMPLES_SCHEMA.with_metadata(metadata),
-        compression="lz4",
-        use_dictionary=[f.name for f in SAMPLES_SCHEMA if f.name not in floats],
-        use_byte_stream_split=floats,
-    ) as writer:
+    with (
+        ExitStack() as opened,
+        pq.ParquetWriter(
+            out,
+            SAMPLES_SCHEMA.with_metadata(metadata),
+            compression="lz4",
+            use_dictionary=[f.name for f in SAMPLES_SCHEMA if f.name not in floats],
+            use_byte_stream_split=floats,
+        ) as writer,
+    ):
+        files = [
+            (opened.enter_context(pq.ParquetFile(path)), {b: i for i, b in enumerate(groups)})
+            for path, groups in followed
+            if groups
+        ]
 
         def write(n: int) -> None:
             nonlocal held, n_held
