@@ -16,7 +16,7 @@ $(STAMP): environment.lock pyproject.toml
 	$(PY) -m pip install --quiet torch==2.13.0
 	$(PY) -m pip install --quiet -r environment.lock
 	$(PY) -m pip install --quiet --no-deps -e .
-	$(PY) -m ipykernel install --sys-prefix --name python3 --display-name "Python 3 (carl)" > /dev/null
+	$(PY) -m carl_lib.kernel --install > /dev/null  # the kernel pins the numeric platform first
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -6,6 +6,13 @@ Subpackages by concern: ``sim`` (the ring, SUMO through libsumo, its NumPy twin,
 the attribution), ``rl`` (settings, environments, training, policies, parity), ``authors`` (the original authors'
 models), ``i24`` (the I-24 MOTION pipeline); ``config`` (profiles), ``products`` (where products live),
 ``artifacts``, ``parallel``, ``verify``, ``notebooks`` (the papermill runner).
+
+Importing it pins the numeric platform first (:mod:`carl_lib.numeric_platform`): the same profile gives the
+same bytes on any x86-64 CPU that runs AVX2.
 """
+
+from carl_lib import numeric_platform
+
+numeric_platform.pin()
 
 __version__ = "0.1.0"

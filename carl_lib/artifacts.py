@@ -13,6 +13,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from carl_lib import numeric_platform
 from carl_lib.config import REPO_ROOT
 
 PROVENANCE_PACKAGES = ("numpy", "eclipse-sumo", "libsumo", "torch", "stable-baselines3", "pandas", "pyarrow")
@@ -114,14 +115,19 @@ def stable_provenance() -> dict[str, Any]:
 
 
 def provenance() -> dict[str, Any]:
-    """Git commit, Python and package versions."""
+    """Git commit, Python and package versions, and the numeric platform the process runs on."""
     versions = {}
     for name in PROVENANCE_PACKAGES:
         try:
             versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             versions[name] = None
-    return {"git_commit": git_commit(), "python": platform.python_version(), "packages": versions}
+    return {
+        "git_commit": git_commit(),
+        "python": platform.python_version(),
+        "packages": versions,
+        "numeric_platform": numeric_platform.describe(),
+    }
 
 
 def write_meta(folder: Path, parameters: dict[str, Any], seed: int | None = None) -> Path:

@@ -24,6 +24,8 @@ from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 
+from carl_lib import numeric_platform
+
 PARENT_POLL_S = 1.0
 """How often a worker checks that its parent is still alive."""
 
@@ -144,10 +146,13 @@ def process_pool(workers: int, modules: tuple[str, ...] | list[str] = ()) -> Ite
 ENGINES = ("local", "ray")
 
 
-def _ray_task(fn, modules: tuple[str, ...], *args):
+def _ray_task(fn, modules: tuple[str, ...], platform_id: str, *args):
     one_thread_each()  # Ray sets OMP_NUM_THREADS for its workers; torch may be loaded already
     for module in modules:
         importlib.import_module(module)
+    here = numeric_platform.describe()["id"]
+    if here != platform_id:  # a node of another CPU kind would make other bits than the driver's
+        raise RuntimeError(f"a Ray worker runs on numeric platform {here}, the driver on {platform_id}")
     return fn(*args)
 
 
@@ -159,10 +164,11 @@ class RayPool:
 
         self._remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
         self.modules = modules
+        self.platform_id = numeric_platform.describe()["id"]
         self.refs: list = []
 
     def submit(self, fn, *args):
-        ref = self._remote.remote(fn, self.modules, *args)
+        ref = self._remote.remote(fn, self.modules, self.platform_id, *args)
         self.refs.append(ref)
         return ref.future()
 
@@ -186,6 +192,8 @@ def ray_pool(workers: int, modules: tuple[str, ...] | list[str] = (), address: s
         include_dashboard=False,
         configure_logging=False,
         log_to_driver=False,
+        # workers load NumPy before any task runs: they get the pinned kernels from their environment
+        runtime_env={"env_vars": numeric_platform.pinned_environment()},
     )
     pool = RayPool(tuple(modules))
     try:

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from carl_lib import numeric_platform
 from carl_lib.artifacts import file_digest, provenance, publish_dir, write_json
 from carl_lib.config import Config, RolloutConfig, choices
 from carl_lib.evaluation import metrics as m
@@ -393,6 +394,7 @@ def rollout_identity(cfg: Config, method: str, penetration: float, seed: int) ->
             {
                 "schema": ROLLOUT_SCHEMA,
                 **({"twin_schema": TWIN_SCHEMA} if backend == "twin" else {}),
+                "numeric_platform": numeric_platform.describe()["id"],  # other kernels, other bits
                 "method": method,
                 "penetration": penetration,
                 "n_rv": rv_count(cfg.ring.n_vehicles, penetration),

@@ -2,9 +2,10 @@
 
 Kinematics per document: along-travel position s = direction * x (m), so that speeds are positive in both
 directions; frames on the native 25 Hz grid; speed and acceleration from a Savitzky-Golay fit (window
-``smoothing_window_s``, order ``smoothing_order``) over each gap-free stretch of the track (stretches shorter than
-the window are dropped); lane from the |y| bands. They are written in chunk files, one per direction, sorted by
-frame, so that the stages after it can take the two directions apart.
+``smoothing_window_s``, order ``smoothing_order``; exact taps summed tap by tap, the same bits on every CPU) over
+each gap-free stretch of the track (stretches shorter than the window are dropped); lane from the |y| bands. They
+are written in chunk files, one per direction, sorted by frame, so that the stages after it can take the two
+directions apart.
 
 A large day file is staged in two processes: split at a document boundary, each half by one process, then
 joined so that the counts and the order of the vehicles are one pass's (a duplicate dropped across the halves
@@ -23,6 +24,7 @@ import pyarrow.parquet as pq
 from carl_lib.config import I24Config
 from carl_lib.i24 import FEET_TO_M, FRAME_S
 from carl_lib.i24.reader import I24FormatError, iter_documents, split_offset
+from carl_lib.i24.smoothing import correlate_valid, savgol_taps
 
 DIRECTIONS = (-1, 1)
 """Westbound, eastbound: no vehicle follows one of the other direction."""
@@ -34,14 +36,11 @@ def lane_of(y_ft: np.ndarray, edges_ft: tuple[float, ...]) -> np.ndarray:
     return np.where((lane >= 1) & (lane < len(edges_ft)), lane, -1).astype(np.int8)
 
 
-def savgol_kernels(cfg: I24Config) -> tuple[np.ndarray, np.ndarray, int]:
-    """Savitzky-Golay convolution kernels for the first and second derivative, and the window length."""
-    from scipy.signal import savgol_coeffs
-
+def savgol_kernels(cfg: I24Config) -> tuple[np.ndarray, int]:
+    """Savitzky-Golay taps of the first and second derivative (two rows, correlation order), and the window."""
     window = int(round(cfg.smoothing_window_s / FRAME_S)) | 1  # odd
-    d1 = savgol_coeffs(window, cfg.smoothing_order, deriv=1, delta=FRAME_S, use="conv")
-    d2 = savgol_coeffs(window, cfg.smoothing_order, deriv=2, delta=FRAME_S, use="conv")
-    return d1, d2, window
+    taps = np.stack([savgol_taps(window, cfg.smoothing_order, deriv, FRAME_S) for deriv in (1, 2)])
+    return taps, window
 
 
 def kinematics(doc: dict, cfg: I24Config, kernels: tuple | None = None) -> dict | None:
@@ -50,27 +49,23 @@ def kinematics(doc: dict, cfg: I24Config, kernels: tuple | None = None) -> dict 
     Derivatives come from centred Savitzky-Golay windows only: the half window at each end of a gap-free stretch
     is dropped rather than extrapolated.
     """
-    d1, d2, window = kernels or savgol_kernels(cfg)
+    taps, window = kernels or savgol_kernels(cfg)
     t = np.asarray(doc["timestamp"], dtype=float)
     frame = np.rint(t / FRAME_S).astype(np.int64)
     s = doc["direction"] * np.asarray(doc["x_position"], dtype=float) * FEET_TO_M
     half = window // 2
     breaks = np.flatnonzero(np.diff(frame) != 1) + 1
-    keep, v, a = [], [], []
-    for seg in np.split(np.arange(len(t)), breaks):
-        if len(seg) < window:
-            continue
-        keep.append(seg[half:-half])
-        v.append(np.convolve(s[seg], d1, mode="valid"))
-        a.append(np.convolve(s[seg], d2, mode="valid"))
+    keep = [seg[half:-half] for seg in np.split(np.arange(len(t)), breaks) if len(seg) >= window]
     if not keep:
         return None
     idx = np.concatenate(keep)
+    # over the whole track at once: a centre whose window lies inside one stretch sums only that stretch's points
+    v, a = correlate_valid(s, taps)[:, idx - half]
     return {
         "frame": frame[idx],
         "s_m": s[idx],
-        "speed": np.concatenate(v),
-        "accel": np.concatenate(a),
+        "speed": v,
+        "accel": a,
         "lane": lane_of(np.asarray(doc["y_position"])[idx], cfg.lane_edges_ft),
     }
 
