@@ -28,10 +28,8 @@ from carl_lib.authors import (
 )
 from carl_lib.authors.convert import convert_all, read_torch_layers
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "carl_original"
-needs_data = pytest.mark.skipif(
-    not DATA.is_dir(), reason=f"the authors' models are not at {DATA} (a copy of shared/data/carl_original)"
-)
+DATA = Path(__file__).resolve().parent / "data" / "carl_original"
+"""The authors' raw checkpoints and models (MIT, their LICENSE beside them), shipped with the tests."""
 
 # Written out independently of convert.POLICIES: folder -> (checkpoint, policy id, network, timesteps_total)
 EXPECTED = {
@@ -52,8 +50,6 @@ EXPECTED = {
 
 @pytest.fixture(scope="module")
 def converted(tmp_path_factory):
-    if not DATA.is_dir():
-        pytest.skip(f"the authors' models are not at {DATA} (a copy of shared/data/carl_original)")
     pytest.importorskip("torch")
     out = tmp_path_factory.mktemp("authors")
     return out, convert_all(DATA, out)
@@ -69,7 +65,6 @@ def _one_line_naming(err: pytest.ExceptionInfo, *parts: str) -> None:
 # --------------------------------------------------------------------------------------------- conversion
 
 
-@needs_data
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_converted_policy_equals_raw_checkpoint(converted, name):
     out, provenance = converted
@@ -107,7 +102,6 @@ def test_converted_policy_equals_raw_checkpoint(converted, name):
     assert record["source_sha256"] and record["source_path"].startswith("ring/")
 
 
-@needs_data
 def test_tune_metadata_and_layers_ignore_value_net():
     meta = read_tune_metadata(DATA / "policies" / "wu_p40")
     assert (meta["iteration"], meta["timesteps_total"], meta["ray_version"]) == (92, 6_219_200, "0.8.0")
@@ -117,7 +111,6 @@ def test_tune_metadata_and_layers_ignore_value_net():
     assert [w.shape for w, _ in layers] == [(3, 3), (3, 3), (3, 2)]
 
 
-@needs_data
 def test_conversion_is_byte_stable(converted, tmp_path):
     out, provenance = converted
     again = tmp_path / "again"
@@ -142,7 +135,6 @@ def test_save_npz_stable_is_a_plain_npz(tmp_path):
         np.testing.assert_array_equal(npz["c"], np.eye(2))
 
 
-@needs_data
 def test_classifier_and_bc_equal_torch(converted):
     torch = pytest.importorskip("torch")
     out, provenance = converted
@@ -177,7 +169,6 @@ def test_classifier_and_bc_equal_torch(converted):
     np.testing.assert_allclose(bc, [-1.15, -1.34], atol=0.01)
 
 
-@needs_data
 def test_classifier_zone_50_vs_55_on_a_uniform_ring(converted):
     out, _ = converted
     layers, _, _, _ = load_npz_model(out / "classifier.npz")
@@ -233,7 +224,6 @@ def test_policy_save_load_round_trip(tmp_path):
 # --------------------------------------------------------------------------------------------- bad input
 
 
-@needs_data
 def test_missing_folder_and_checkpoint(tmp_path):
     with pytest.raises(AuthorsModelError) as err:
         convert_all(tmp_path / "nowhere", tmp_path / "out")
@@ -243,7 +233,6 @@ def test_missing_folder_and_checkpoint(tmp_path):
     _one_line_naming(err, "no_policy", "9 -> 64 -> 32 -> 16 -> 2")
 
 
-@needs_data
 def test_truncated_pickles(tmp_path):
     data = (DATA / "policies" / "wu_p05" / "checkpoint-50").read_bytes()
     cut = tmp_path / "checkpoint-50"
@@ -296,7 +285,6 @@ def test_wrong_layer_shapes(tmp_path):
     _one_line_naming(err, str(ckpt), "is 3 -> 4 -> 3 -> 2", "expected network 3 -> 3 -> 3 -> 2")
 
 
-@needs_data
 def test_wrong_network_in_a_copy_stops_conversion(tmp_path):
     src = tmp_path / "carl_original"
     shutil.copytree(DATA, src)
@@ -310,7 +298,6 @@ def test_wrong_network_in_a_copy_stops_conversion(tmp_path):
     assert not (tmp_path / "out").exists()  # nothing is written before every input has been checked
 
 
-@needs_data
 def test_torch_files_wrong_shape_or_module_pickle(tmp_path):
     torch = pytest.importorskip("torch")
     state = torch.load(DATA / "models" / "ring_best_csc_model.pt", weights_only=True)

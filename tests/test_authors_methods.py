@@ -14,7 +14,7 @@ from carl_lib.config import load_profile
 from carl_lib.evaluation.methods import get_method
 from carl_lib.evaluation.rollout import simulate
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "carl_original"
+SHARED = Path(__file__).resolve().parent / "data" / "carl_original"  # the authors' raw files (MIT), shipped
 
 
 def test_the_converted_models_ship_with_the_suite_and_their_licence():
@@ -27,7 +27,6 @@ def test_the_converted_models_ship_with_the_suite_and_their_licence():
     assert prov["files"]["ours_efficiency_leader.npz"]["timesteps_total"] == 4_520_000
 
 
-@pytest.mark.skipif(not SHARED.is_dir(), reason="needs shared/data/carl_original beside the repository")
 def test_the_shipped_files_are_what_the_converter_makes(tmp_path):
     convert_all(SHARED, tmp_path)
     for path in sorted(tmp_path.iterdir()):

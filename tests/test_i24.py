@@ -15,15 +15,12 @@ from carl_lib.i24.reader import I24FormatError, iter_documents, validate
 from carl_lib.i24.staging import kinematics
 from carl_lib.i24.synthetic import SyntheticDay, write_day
 
-FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "data" / "i24"
+FIXTURES = Path(__file__).resolve().parent / "data" / "i24"  # two real documents (I-24 MOTION Data Use Agreement)
 CFG = I24Config()
 
 
 def fixture(name):
-    path = FIXTURES / name
-    if not path.exists():
-        pytest.skip(f"fixture {path} not present")
-    return path
+    return FIXTURES / name
 
 
 @pytest.mark.parametrize(
