@@ -162,23 +162,28 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _verify(args: argparse.Namespace) -> int:
-    from carl_lib.verify import manifest_path, verify, write_manifest
+    from carl_lib.verify import manifest_path, verify_report, write_manifest
 
     root = Path(args.root) if args.root else None
     if args.update:
         print(f"manifest of {args.profile} written: {write_manifest(args.profile, root)}")
         return 0
-    findings = verify(args.profile, root)
+    report = verify_report(args.profile, root)
+    findings = report.findings
     if args.only:
         findings = [f for f in findings if f.product.startswith(tuple(args.only))]
+    print(f"compared by {report.comparison}: {report.why}")
     for f in findings:
         print(f)
-    changed = [f for f in findings if f.status != "identical"]
+    failed = [f for f in findings if f.status not in ("identical", "close")]
+    close = sum(f.status == "close" for f in findings)
     print(
-        f"{len(findings) - len(changed)} of {len(findings)} products identical to {manifest_path(args.profile)}"
-        + (f"; {len(changed)} not: make verify UPDATE=1 to accept them" if changed else "")
+        f"{len(findings) - len(failed)} of {len(findings)} products "
+        + (f"identical or within tolerance ({close} by number)" if report.comparison == "numbers" else "identical")
+        + f" to {manifest_path(args.profile)}"
+        + (f"; {len(failed)} not: make verify UPDATE=1 to accept them" if failed else "")
     )
-    return 1 if changed else 0
+    return 1 if failed else 0
 
 
 def _compare(args: argparse.Namespace) -> int:

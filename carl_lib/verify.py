@@ -1,11 +1,16 @@
 """A manifest of every product of a profile's run, and a check of a run against it, product by product.
 
 The manifest (``figures/manifests/<profile>.json``, committed) holds the SHA-256 of every product, the package
-versions of the run that made it, and the text of small tables, so that a differing table names its first
-differing cell. Products: for the ``paper`` and ``original`` profiles the committed results (``figures/`` and
+versions and the numeric platform (:mod:`carl_lib.numeric_platform`) of the run that made it, and what a
+comparison by number needs: the text of small tables, summary statistics of arrays, the size of figures.
+Products: for the ``paper`` and ``original`` profiles the committed results (``figures/`` and
 ``carl_lib/pretrained/``); for any other profile the deterministic products under ``artifacts/<profile>/``
 (figures, tables, models, samples, policies; not summaries, logs or rollouts, which hold wall times).
-Updating the manifest is deliberate: ``make verify UPDATE=1``.
+
+A run made on the manifest's platform is compared byte for byte. A run made on another (arm64, an x86-64 without
+AVX2, ``CARL_NUMERIC_PLATFORM=native``) cannot give the same bits, and is compared by number instead, within the
+tolerance of :data:`TOLERANCE`, and the report says so. Updating the manifest is deliberate: ``make verify
+UPDATE=1``.
 """
 
 from __future__ import annotations
@@ -13,9 +18,15 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
+import re
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from carl_lib import numeric_platform
 from carl_lib.artifacts import artifacts_root, file_digest, product_files, stable_provenance, write_json
 from carl_lib.config import REPO_ROOT
 
@@ -26,7 +37,17 @@ COMMITTED = {
 }
 """Profiles whose products are committed, as globs under the repository."""
 MAX_TABLE_BYTES = 200_000
-"""CSV products up to this size keep their text in the manifest."""
+"""Text products (tables, JSON) up to this size keep their text in the manifest."""
+TEXT_SUFFIXES = (".csv", ".md", ".tex", ".json")
+TOLERANCE = 0.05
+"""A comparison by number accepts ``|a - b| <= TOLERANCE * max(|a|, |b|, scale)``, ``scale`` being the largest
+magnitude of the reference's column (a table's column, a text table's n-th number on each line, an array's
+statistics), so that a number near zero in a column of large ones (a shift, a spread) is judged by its column.
+Other CPUs' kernels round differently and the chaotic ring and the training amplify it: between this machine's
+native AVX-512 kernels and the pinned AVX2 ones, the smoke profile's numbers moved by up to 1.1 % of their
+column's scale (Table II's means by up to 0.8 % of their own value; README, "Reproducible to the byte"). Figures
+are compared by their size (their data are the tables and arrays beside them), policies by their entries (their
+numbers show in the tables of their rollouts)."""
 
 
 def manifest_path(profile: str) -> Path:
@@ -47,13 +68,57 @@ def products(profile: str, root: Path | None = None) -> dict[str, Path]:
     return {str(p.relative_to(base)): p for p in product_files(base)}
 
 
+STATISTICS = ("mean", "std", "min", "max")
+"""What the manifest keeps of an array (and of a parquet column) beside its shape and count of finite values."""
+
+
+def _statistics(values) -> dict:
+    a = np.asarray(values, dtype=float).ravel()
+    a = a[np.isfinite(a)]
+    if not len(a):
+        return {"n": 0}
+    return {"n": len(a), "mean": float(a.mean()), "std": float(a.std()), "min": float(a.min()), "max": float(a.max())}
+
+
+def fingerprint(path: Path) -> dict:
+    """What a comparison by number reads of a product, beside its digest."""
+    suffix = path.suffix
+    if suffix in TEXT_SUFFIXES and path.stat().st_size <= MAX_TABLE_BYTES:
+        return {"text": path.read_text()}
+    if suffix == ".npz":
+        with np.load(path, allow_pickle=False) as data:
+            return {
+                "arrays": {
+                    k: {"shape": list(data[k].shape), **_statistics(data[k])}
+                    for k in sorted(data.files)
+                    if data[k].dtype.kind in "fiub"
+                }
+            }
+    if suffix == ".parquet":
+        import pyarrow.parquet as pq
+        import pyarrow.types as pt
+
+        table = pq.read_table(path)
+        columns = {
+            name: _statistics(table.column(name).to_numpy())
+            for name, kind in zip(table.column_names, table.schema.types)
+            if pt.is_integer(kind) or pt.is_floating(kind) or pt.is_boolean(kind)
+        }
+        return {"rows": table.num_rows, "arrays": columns}
+    if suffix == ".png":
+        with path.open("rb") as f:
+            head = f.read(24)
+        return {"size": [int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")]}
+    if suffix == ".zip":
+        with zipfile.ZipFile(path) as z:
+            return {"entries": sorted(z.namelist())}
+    return {}
+
+
 def make_manifest(profile: str, root: Path | None = None) -> dict:
-    entries = {}
-    for name, path in products(profile, root).items():
-        entry = {"sha256": file_digest(path)}
-        if path.suffix == ".csv" and path.stat().st_size <= MAX_TABLE_BYTES:
-            entry["csv"] = path.read_text()
-        entries[name] = entry
+    entries = {
+        name: {"sha256": file_digest(path), **fingerprint(path)} for name, path in products(profile, root).items()
+    }
     return {"profile": profile, "products": entries, **stable_provenance()}
 
 
@@ -65,48 +130,186 @@ def write_manifest(profile: str, root: Path | None = None) -> Path:
 class Finding:
     product: str
     status: str
-    """"identical", "differs", "missing" (in the manifest, not made) or "new" (made, not in the manifest)."""
+    """"identical", "close" (not the same bytes, the same numbers within the tolerances: runs on another
+    platform), "differs", "missing" (in the manifest, not made) or "new" (made, not in the manifest)."""
     detail: str = ""
 
     def __str__(self) -> str:
         return f"{self.status:>9}  {self.product}" + (f"  ({self.detail})" if self.detail else "")
 
 
-def first_cell_difference(reference: str, now: str) -> str:
-    """Where two CSV tables first differ: row, column, both values and, for numbers, by how much."""
+@dataclass(frozen=True)
+class Report:
+    findings: list[Finding]
+    comparison: str
+    """"bytes" or "numbers"."""
+    why: str
+
+    @property
+    def failed(self) -> list[Finding]:
+        return [f for f in self.findings if f.status not in ("identical", "close")]
+
+
+def first_cell_difference(reference: str, now: str, tolerance: float | None = None) -> str:
+    """Where two CSV tables first differ: row, column, both values and, for numbers, by how much. With a
+    ``tolerance`` (see :data:`TOLERANCE`), numbers that close count as equal; "" if nothing differs."""
     old, new = list(csv.reader(io.StringIO(reference))), list(csv.reader(io.StringIO(now)))
     if not old or not new or old[0] != new[0]:
         return "the columns differ"
     header = old[0]
+    scales = [_scale(row[c] for row in old[1:] if c < len(row)) for c in range(len(header))]
     for i, (a, b) in enumerate(zip(old[1:], new[1:]), start=1):
-        for column, x, y in zip(header, a, b):
-            if x != y:
+        for column, x, y, scale in zip(header, a, b, scales):
+            if x != y and not (tolerance is not None and _close_strings(x, y, tolerance, scale)):
                 where = f"row {i} ({', '.join(a[:2])}), column {column}: {x} -> {y}"
                 try:
                     return where + f" (by {float(y) - float(x):+.6g})"
                 except ValueError:
                     return where
-    return f"{len(old) - 1} rows -> {len(new) - 1} rows"
+    if len(old) != len(new):
+        return f"{len(old) - 1} rows -> {len(new) - 1} rows"
+    return ""
 
 
-def verify(profile: str, root: Path | None = None) -> list[Finding]:
-    """Each product of the run beside the committed manifest."""
+def _scale(values) -> float:
+    """The largest finite magnitude among ``values`` (strings or numbers; others ignored), 0 if none."""
+    largest = 0.0
+    for v in values:
+        try:
+            v = abs(float(v))
+        except (TypeError, ValueError):
+            continue
+        if math.isfinite(v):
+            largest = max(largest, v)
+    return largest
+
+
+def _close(a: float, b: float, tolerance: float, scale: float = 0.0) -> bool:
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    if math.isinf(a) or math.isinf(b):
+        return a == b
+    return abs(a - b) <= tolerance * max(abs(a), abs(b), scale)
+
+
+def _close_strings(x: str, y: str, tolerance: float, scale: float = 0.0) -> bool:
+    try:
+        return _close(float(x), float(y), tolerance, scale)
+    except ValueError:
+        return x == y
+
+
+NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+def text_difference(reference: str, now: str, tolerance: float) -> str:
+    """The first place two texts differ beyond ``tolerance`` in their numbers, or "" (the words must be equal).
+    A number's scale is the largest magnitude at its place (its index on the line) over the reference's lines."""
+    old_lines, new_lines = reference.splitlines(), now.splitlines()
+    if len(old_lines) != len(new_lines):
+        return f"{len(old_lines)} lines -> {len(new_lines)} lines"
+    for i, (a, b) in enumerate(zip(old_lines, new_lines), start=1):
+        if NUMBER.split(a) != NUMBER.split(b):
+            return f"the text differs (line {i})"
+    columns: dict[int, list[str]] = {}
+    for line in old_lines:
+        for k, x in enumerate(NUMBER.findall(line)):
+            columns.setdefault(k, []).append(x)
+    scales = {k: _scale(v) for k, v in columns.items()}
+    for a, b in zip(old_lines, new_lines):
+        for k, (x, y) in enumerate(zip(NUMBER.findall(a), NUMBER.findall(b))):
+            if not _close_strings(x, y, tolerance, scales[k]):
+                return f"{x} -> {y}"
+    return ""
+
+
+def numeric_difference(entry: dict, path: Path, tolerance: float = TOLERANCE) -> str:
+    """How a product differs from its manifest entry beyond ``tolerance``, or "" if it does not."""
+    now = fingerprint(path)
+    if "text" in entry:
+        if "text" not in now:
+            return "no longer a small text product"
+        if path.suffix == ".csv":
+            return first_cell_difference(entry["text"], now["text"], tolerance)
+        return text_difference(entry["text"], now["text"], tolerance)
+    if "arrays" in entry:
+        if entry.get("rows") != now.get("rows"):
+            return f"{entry.get('rows')} rows -> {now.get('rows')} rows"
+        if set(entry["arrays"]) != set(now.get("arrays", {})):
+            return "other arrays or columns"
+        for name, stats in entry["arrays"].items():
+            made = now["arrays"][name]
+            if stats.get("shape") != made.get("shape") or stats["n"] != made["n"]:
+                return f"{name}: {stats.get('shape', stats['n'])} -> {made.get('shape', made['n'])} values"
+            scale = _scale(stats[k] for k in STATISTICS if k in stats)
+            for key in STATISTICS:
+                if key in stats and not _close(stats[key], made[key], tolerance, scale):
+                    return f"{name}: {key} {stats[key]:.6g} -> {made[key]:.6g}"
+        return ""
+    for key in ("size", "entries"):
+        if key in entry and entry[key] != now.get(key):
+            return f"{key} {entry[key]} -> {now.get(key)}"
+    return ""
+
+
+def run_platforms(profile: str, root: Path | None = None) -> set[str]:
+    """The numeric platforms the run's notebooks recorded (their ``meta.json``); empty where none ran here."""
+    found = set()
+    for meta in sorted(((root or artifacts_root()) / profile).glob("*/meta.json")):
+        recorded = json.loads(meta.read_text()).get("numeric_platform")
+        found.add(recorded["id"] if recorded else "unrecorded")
+    return found
+
+
+def comparison_for(manifest: dict, profile: str, root: Path | None = None) -> tuple[str, str]:
+    """ "bytes" where the run was made on the manifest's platform, else "numbers"; and why."""
+    expected = (manifest.get("numeric_platform") or {}).get("id", "unrecorded")
+    made_on = run_platforms(profile, root) or ({expected} if profile in COMMITTED else set())
+    if not made_on:
+        made_on = {numeric_platform.describe()["id"]}
+    if made_on == {expected}:
+        return "bytes", f"made on the manifest's platform, {expected}"
+    return "numbers", (
+        f"made on {', '.join(sorted(made_on))}, the manifest on {expected}: other kernels give other bits, so "
+        f"numbers are compared within {TOLERANCE:.0%} of their column's scale; "
+        "figures by their size, policies by their entries"
+    )
+
+
+def verify_report(profile: str, root: Path | None = None) -> Report:
+    """Each product of the run beside the committed manifest, by bytes or by numbers (see :func:`comparison_for`)."""
     path = manifest_path(profile)
     if not path.is_file():
         raise FileNotFoundError(f"no manifest for profile {profile!r} ({path}): make one with make verify UPDATE=1")
-    manifest = json.loads(path.read_text())["products"]
+    try:
+        manifest = json.loads(path.read_text())
+        entries = manifest["products"]
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ValueError(f"{path} is not a manifest ({err}): restore it with git checkout, or remake it") from None
+    comparison, why = comparison_for(manifest, profile, root)
     made = products(profile, root)
     findings = []
-    for name in sorted(set(manifest) | set(made)):
+    for name in sorted(set(entries) | set(made)):
         if name not in made:
             findings.append(Finding(name, "missing"))
-        elif name not in manifest:
+        elif name not in entries:
             findings.append(Finding(name, "new"))
-        elif file_digest(made[name]) == manifest[name]["sha256"]:
+        elif file_digest(made[name]) == entries[name]["sha256"]:
             findings.append(Finding(name, "identical"))
+        elif comparison == "numbers":
+            detail = numeric_difference(entries[name], made[name])
+            findings.append(Finding(name, "differs", detail) if detail else Finding(name, "close"))
         else:
+            entry = entries[name]
             detail = (
-                first_cell_difference(manifest[name]["csv"], made[name].read_text()) if "csv" in manifest[name] else ""
+                first_cell_difference(entry["text"], made[name].read_text())
+                if ("text" in entry and made[name].suffix == ".csv")
+                else ""
             )
             findings.append(Finding(name, "differs", detail))
-    return findings
+    return Report(findings, comparison, why)
+
+
+def verify(profile: str, root: Path | None = None) -> list[Finding]:
+    """The findings of :func:`verify_report`."""
+    return verify_report(profile, root).findings

@@ -36,14 +36,15 @@ def test_notebook_runs_with_smoke_profile(notebook, artifact_root, monkeypatch):
 def test_the_smoke_products_are_those_of_the_manifest(artifact_root, monkeypatch):
     """CI's smoke verification: every product of the smoke run is byte for byte the one in
     figures/manifests/smoke.json (a change that alters a result names it here; accept it with make verify UPDATE=1)."""
-    from carl_lib.verify import verify
+    from carl_lib.verify import verify_report
 
     monkeypatch.setenv("CARL_ARTIFACTS", str(artifact_root))
     for notebook in NOTEBOOKS:
         if not (artifact_root / "smoke" / notebook / "summary.json").exists():
             run_notebooks("smoke", [notebook], progress=False)
-    changed = [str(f) for f in verify("smoke", artifact_root) if f.status != "identical"]
-    assert not changed, "products differ from figures/manifests/smoke.json:\n" + "\n".join(changed)
+    report = verify_report("smoke", artifact_root)  # by bytes on the manifest's platform, else by numbers
+    changed = [str(f) for f in report.failed]
+    assert not changed, f"products differ from figures/manifests/smoke.json ({report.why}):\n" + "\n".join(changed)
 
 
 def test_one_changed_controller_parameter_names_exactly_the_products_it_feeds(artifact_root, monkeypatch, tmp_path):
@@ -53,8 +54,8 @@ def test_one_changed_controller_parameter_names_exactly_the_products_it_feeds(ar
 
     import yaml
 
+    from carl_lib import verify as V
     from carl_lib.config import PARAMS_DIR
-    from carl_lib.verify import verify
 
     monkeypatch.setenv("CARL_ARTIFACTS", str(artifact_root))
     for notebook in NOTEBOOKS:
@@ -75,7 +76,10 @@ def test_one_changed_controller_parameter_names_exactly_the_products_it_feeds(ar
     finally:
         shutil.rmtree(RUNS_DIR / "smoke_fs", ignore_errors=True)
     (root / "smoke_fs").rename(root / "smoke")
-    changed = {f.product for f in verify("smoke", root) if f.status != "identical"}
+    # against a manifest of this session's own smoke run: bytes on any platform
+    monkeypatch.setattr(V, "MANIFEST_DIR", tmp_path / "manifests")
+    V.write_manifest("smoke", artifact_root)
+    changed = {f.product for f in V.verify("smoke", root) if f.status != "identical"}
     table = {f"07_results/table2.{x}" for x in ("csv", "md", "tex")}
     attribution = {f"07_results/attribution.{x}" for x in ("csv", "md")}
     attribution |= {f"07_results/attribution_ranking.{x}" for x in ("md", "pdf", "png")}

@@ -51,3 +51,80 @@ def test_the_committed_profiles_list_their_committed_files():
     names = set(V.products("paper"))
     assert {"figures/table2.csv", "carl_lib/pretrained/wu_p05.zip", "carl_lib/pretrained/authors/LICENSE"} <= names
     assert "figures/original/table2.csv" in set(V.products("original"))
+
+
+def on_another_platform(monkeypatch, root, profile="mine"):
+    """Record the run as made on arm64: the check then compares numbers."""
+    import json
+
+    for folder in (root / profile).iterdir():
+        (folder / "meta.json").write_text(json.dumps({"numeric_platform": {"id": "aarch64/native"}}))
+
+
+def test_a_run_on_another_platform_is_compared_by_number(run, monkeypatch):
+    import numpy as np
+
+    root, out = run
+    np.savez(out / "model.npz", w=np.linspace(0, 1, 50))
+    (out / "notes.md").write_text("| ttc | 3.500 |\n")
+    V.write_manifest("mine", root)
+    on_another_platform(monkeypatch, root)
+    # within the tolerance: other bits, the same numbers
+    (out / "table2.csv").write_text("method,penetration,ttc_s_mean\nfs,0.2,3.51\nbcm,0.2,1.26\n")
+    np.savez(out / "model.npz", w=np.linspace(0, 1, 50) * (1 + 1e-4))
+    (out / "notes.md").write_text("| ttc | 3.502 |\n")
+    report = V.verify_report("mine", root)
+    assert report.comparison == "numbers" and "aarch64/native" in report.why
+    statuses = {f.product: f.status for f in report.findings}
+    assert statuses == {
+        "07_results/table2.csv": "close",
+        "07_results/fig.png": "identical",
+        "07_results/model.npz": "close",
+        "07_results/notes.md": "close",
+    }
+    assert not report.failed
+
+
+def test_numbers_beyond_the_tolerance_name_the_cell_or_array(run, monkeypatch):
+    import numpy as np
+
+    root, out = run
+    np.savez(out / "model.npz", w=np.linspace(0, 1, 50))
+    (out / "notes.md").write_text("| ttc | 3.500 |\n")
+    V.write_manifest("mine", root)
+    on_another_platform(monkeypatch, root)
+    (out / "table2.csv").write_text("method,penetration,ttc_s_mean\nfs,0.2,3.5\nbcm,0.2,1.5\n")
+    np.savez(out / "model.npz", w=np.linspace(0, 2, 50))
+    (out / "notes.md").write_text("| ttc and more | 3.500 |\n")
+    found = {f.product: f for f in V.verify_report("mine", root).failed}
+    assert found["07_results/table2.csv"].detail == "row 2 (bcm, 0.2), column ttc_s_mean: 1.25 -> 1.5 (by +0.25)"
+    assert found["07_results/model.npz"].detail == "w: mean 0.5 -> 1"
+    assert found["07_results/notes.md"].detail == "the text differs (line 1)"
+
+
+def test_the_same_platform_is_compared_by_bytes(run):
+    import json
+
+    root, out = run
+    platform = json.loads(V.manifest_path("mine").read_text())["numeric_platform"]
+    (out / "meta.json").write_text(json.dumps({"numeric_platform": platform}))
+    (out / "table2.csv").write_text("method,penetration,ttc_s_mean\nfs,0.2,3.5000001\nbcm,0.2,1.25\n")
+    report = V.verify_report("mine", root)
+    assert report.comparison == "bytes"
+    assert [f.product for f in report.failed] == ["07_results/table2.csv"]
+
+
+def test_a_malformed_manifest_names_its_file(tmp_path, monkeypatch):
+    monkeypatch.setattr(V, "MANIFEST_DIR", tmp_path)
+    (tmp_path / "mine.json").write_text("{not json")
+    with pytest.raises(ValueError, match="mine.json is not a manifest"):
+        V.verify("mine", tmp_path)
+
+
+@pytest.mark.parametrize("profile", sorted(V.COMMITTED))
+def test_the_committed_products_are_those_of_their_manifest(profile, tmp_path):
+    """What is committed under figures/ and carl_lib/pretrained/ is byte for byte what the profile's manifest
+    lists: a product changed (or a manifest left stale) after the other fails here."""
+    report = V.verify_report(profile, tmp_path)  # no run here: the committed files as they are
+    assert report.comparison == "bytes"
+    assert not report.failed, "\n".join(str(f) for f in report.failed)
