@@ -10,10 +10,13 @@
    PPO training steps/s per core of each setting on the twin, and what the original budgets take on 2 cores.
 5. The I-24 reader and car-following filter on generated days of three sizes: against ijson's parse alone, and
    their peak memory.
+6. What the pinned numeric platform costs: the kernel-sensitive work (a BC-model fit, a classifier fit, PPO
+   updates) in a process on the pinned kernels against one on the CPU's native kernels.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import tempfile
 import time
 import warnings
@@ -312,6 +315,65 @@ def classifier_call_us(cfg: Config, calls: int = 5000) -> float:
     return (time.perf_counter() - start) / calls * 1e6
 
 
+def platform_workload() -> dict[str, float]:
+    """Seconds of the kernel-sensitive work in this process: a BC-model fit, a classifier fit, PPO updates."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from carl_lib.congestion.classifier import train as train_classifier
+    from carl_lib.models.imitation import train_bc
+    from carl_lib.rl.envs import TwinVecEnv
+
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0, 30, size=(20000, 3))
+    y = 0.1 * (X[:, 2] - X[:, 1]) + rng.normal(0, 0.2, len(X))
+    times = {}
+    start = time.perf_counter()
+    train_bc(X, y, epochs=5, seed=0, progress=False)
+    times["bc_fit"] = time.perf_counter() - start
+    cfg = load_profile("paper")
+    Xc, yc = rng.normal(size=(6000, 2 * cfg.congestion.max_rows)), rng.integers(0, 6, 6000)
+    start = time.perf_counter()
+    train_classifier(Xc, yc, dataclasses.replace(cfg.congestion, epochs=5), seed=0, progress=False)
+    times["classifier_fit"] = time.perf_counter() - start
+    model = PPO("MlpPolicy", TwinVecEnv(cfg, "wu", 0.05, seed=0), n_steps=1024, batch_size=256, seed=0, device="cpu")
+    start = time.perf_counter()
+    model.learn(total_timesteps=16384)
+    times["ppo_16k_steps"] = time.perf_counter() - start
+    return times
+
+
+def platform_cost(repeats: int = 2) -> None:
+    """The pinned platform's time over the native one's for :func:`platform_workload`, in fresh processes (the
+    kernels are chosen when the libraries load), interleaved, best of ``repeats``."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from carl_lib import numeric_platform
+
+    if not numeric_platform.can_pin():
+        print(f"numeric platform: this CPU does not run {numeric_platform.LEVEL}; nothing pinned, nothing to compare")
+        return
+    code = "import json, carl_lib.bench as b; print(json.dumps(b.platform_workload()))"
+    best: dict[str, dict[str, float]] = {}
+    for _ in range(repeats):
+        for mode in ("pinned", "native"):
+            env = {**os.environ, numeric_platform.OPT_OUT: mode}
+            for name in (*numeric_platform.PINNED_KERNELS, *numeric_platform.PINNED_THREADS):
+                env.pop(name, None)  # native: what the CPU and the libraries choose by themselves
+            out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+            times = json.loads(out.stdout.strip().splitlines()[-1])
+            best[mode] = {k: min(v, best.get(mode, {}).get(k, v)) for k, v in times.items()}
+    parts = ", ".join(f"{k} {best['pinned'][k] / best['native'][k]:.2f}x" for k in best["pinned"])
+    total = sum(best["pinned"].values()) / sum(best["native"].values())
+    print(
+        f"numeric platform pinned to {numeric_platform.LEVEL} against native kernels: {total:.2f}x the time ({parts})"
+    )
+
+
 def main(
     steps: int = 3000, profile: str = "paper", sumo_seeds: int = 2, i24_mb: tuple[float, ...] = (50.0, 200.0, 1000.0)
 ) -> int:
@@ -352,4 +414,5 @@ def main(
     training_throughput(profile="original" if profile == "paper" else profile)  # the original's budgets
     if i24_mb:
         i24_timing(tuple(i24_mb))
+    platform_cost()
     return 0
