@@ -53,22 +53,26 @@ def test_the_committed_profiles_list_their_committed_files():
     assert "figures/original/table2.csv" in set(V.products("original"))
 
 
-def on_another_platform(monkeypatch, root, profile="mine"):
-    """Record the run as made on arm64: the check then compares numbers."""
+@pytest.fixture()
+def elsewhere(run):
+    """The run with an array and a text table more, in the manifest, then recorded as made on arm64: the check
+    compares numbers."""
     import json
 
-    for folder in (root / profile).iterdir():
-        (folder / "meta.json").write_text(json.dumps({"numeric_platform": {"id": "aarch64/native"}}))
-
-
-def test_a_run_on_another_platform_is_compared_by_number(run, monkeypatch):
     import numpy as np
 
     root, out = run
     np.savez(out / "model.npz", w=np.linspace(0, 1, 50))
     (out / "notes.md").write_text("| ttc | 3.500 |\n")
     V.write_manifest("mine", root)
-    on_another_platform(monkeypatch, root)
+    (out / "meta.json").write_text(json.dumps({"numeric_platform": {"id": "aarch64/native"}}))
+    return root, out
+
+
+def test_a_run_on_another_platform_is_compared_by_number(elsewhere):
+    import numpy as np
+
+    root, out = elsewhere
     # within the tolerance: other bits, the same numbers
     (out / "table2.csv").write_text("method,penetration,ttc_s_mean\nfs,0.2,3.51\nbcm,0.2,1.26\n")
     np.savez(out / "model.npz", w=np.linspace(0, 1, 50) * (1 + 1e-4))
@@ -85,14 +89,10 @@ def test_a_run_on_another_platform_is_compared_by_number(run, monkeypatch):
     assert not report.failed
 
 
-def test_numbers_beyond_the_tolerance_name_the_cell_or_array(run, monkeypatch):
+def test_numbers_beyond_the_tolerance_name_the_cell_or_array(elsewhere):
     import numpy as np
 
-    root, out = run
-    np.savez(out / "model.npz", w=np.linspace(0, 1, 50))
-    (out / "notes.md").write_text("| ttc | 3.500 |\n")
-    V.write_manifest("mine", root)
-    on_another_platform(monkeypatch, root)
+    root, out = elsewhere
     (out / "table2.csv").write_text("method,penetration,ttc_s_mean\nfs,0.2,3.5\nbcm,0.2,1.5\n")
     np.savez(out / "model.npz", w=np.linspace(0, 2, 50))
     (out / "notes.md").write_text("| ttc and more | 3.500 |\n")
