@@ -7,7 +7,7 @@ PROFILE ?= paper
 ONLY ?=
 STAMP := $(VENV)/.installed
 
-.PHONY: setup reproduce test lint verify book bench clean
+.PHONY: setup reproduce test test-fast lint verify book bench clean
 
 $(STAMP): environment.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -27,7 +27,12 @@ reproduce: $(STAMP)
 test: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadgroup  # two workers; the notebooks run in order on one of them
+
+# test-fast: the edit-test loop, everything but the notebook runs (make test runs those too)
+test-fast: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m pytest -q -m "not notebook"
 
 # verify: run the profile (RUN=0: read the run already there), then compare every product with the committed
 # manifest, figures/manifests/<profile>.json; UPDATE=1 accepts the run as the new manifest

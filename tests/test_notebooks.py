@@ -7,7 +7,7 @@ import pytest
 
 from carl_lib.notebooks import RUNS_DIR, discover, run_notebooks
 
-pytestmark = pytest.mark.notebook
+pytestmark = [pytest.mark.notebook, pytest.mark.xdist_group("notebooks")]  # one worker runs them in order
 
 
 NOTEBOOKS = [p.stem for p in discover()]
