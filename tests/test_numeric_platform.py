@@ -63,10 +63,11 @@ def test_kernel_sensitive_steps_give_the_default_bytes_whatever_the_cpu_would_ch
 def test_the_opt_out_really_selects_other_kernels(default_run):
     """Native kernels on the probe's torch steps give other bits (so the test above could fail), and the
     filter's smoothing, which needs no BLAS, the same bits under any OpenBLAS core."""
-    native = [probe(CARL_NUMERIC_PLATFORM="native", OPENBLAS_CORETYPE=core) for core in ("SkylakeX", "Sandybridge")]
-    assert all(n["platform"] == "x86_64/native" for n in native)
-    assert native[0]["filter"] == native[1]["filter"] == default_run["filter"]
-    assert any(n["ppo"] != default_run["ppo"] or n["bc_model"] != default_run["bc_model"] for n in native)
+    old_cpu = probe(("filter", "bc_model", "ppo"), CARL_NUMERIC_PLATFORM="native", **OTHER_CPUS["an older machine"])
+    avx512 = probe(("filter",), CARL_NUMERIC_PLATFORM="native", OPENBLAS_CORETYPE="SkylakeX")
+    assert old_cpu["platform"] == avx512["platform"] == "x86_64/native"
+    assert old_cpu["filter"] == avx512["filter"] == default_run["filter"]
+    assert old_cpu["ppo"] != default_run["ppo"] and old_cpu["bc_model"] != default_run["bc_model"]
 
 
 @needs_pin
