@@ -116,10 +116,30 @@ def fingerprint(path: Path) -> dict:
 
 
 def make_manifest(profile: str, root: Path | None = None) -> dict:
+    """The manifest of the products as they are, naming the platform they were made on: the one the run's
+    notebooks recorded, else (committed products checked without a run here) the one the manifest named before;
+    never merely the platform of the process that writes the manifest."""
     entries = {
         name: {"sha256": file_digest(path), **fingerprint(path)} for name, path in products(profile, root).items()
     }
-    return {"profile": profile, "products": entries, **stable_provenance()}
+    manifest = {"profile": profile, "products": entries, **stable_provenance()}
+    made_on = run_platforms(profile, root)
+    if len(made_on) > 1:
+        raise ValueError(f"the products of {profile} were made on several platforms ({', '.join(sorted(made_on))})")
+    manifest.pop("numeric_platform")
+    if made_on:
+        manifest["numeric_platform"] = _recorded_platform(profile, root)
+    elif manifest_path(profile).is_file():
+        previous = json.loads(manifest_path(profile).read_text())
+        if "numeric_platform" in previous:
+            manifest["numeric_platform"] = previous["numeric_platform"]
+    return manifest
+
+
+def _recorded_platform(profile: str, root: Path | None = None) -> dict:
+    """The numeric platform a run's notebooks recorded (one of their ``meta.json``)."""
+    meta = sorted(((root or artifacts_root()) / profile).glob("*/meta.json"))[0]
+    return json.loads(meta.read_text())["numeric_platform"]
 
 
 def write_manifest(profile: str, root: Path | None = None) -> Path:

@@ -1,8 +1,11 @@
 """The manifest of a run's products and the check of a run against it."""
 
+import json
+
 import pytest
 
 from carl_lib import verify as V
+from carl_lib.numeric_platform import describe
 
 
 @pytest.fixture()
@@ -14,6 +17,7 @@ def run(tmp_path, monkeypatch):
     (out / "table2.csv").write_text("method,penetration,ttc_s_mean\nfs,0.2,3.5\nbcm,0.2,1.25\n")
     (out / "fig.png").write_bytes(b"png")
     (out / "summary.json").write_text("{}")  # not a product: it holds wall times
+    (out / "meta.json").write_text(json.dumps({"numeric_platform": describe()}))  # made here, on this platform
     (out / "rollouts" / "fs").mkdir(parents=True)
     (out / "rollouts" / "fs" / "x.parquet").write_bytes(b"working material")
     V.write_manifest("mine", root)
@@ -128,3 +132,13 @@ def test_the_committed_products_are_those_of_their_manifest(profile, tmp_path):
     report = V.verify_report(profile, tmp_path)  # no run here: the committed files as they are
     assert report.comparison == "bytes"
     assert not report.failed, "\n".join(str(f) for f in report.failed)
+
+
+def test_a_manifest_names_the_platform_the_products_were_made_on(run):
+    root, out = run
+    assert json.loads(V.manifest_path("mine").read_text())["numeric_platform"] == describe()
+    (out / "meta.json").unlink()  # products checked as they are, no run here: the platform named before stays
+    manifest = json.loads(V.manifest_path("mine").read_text())
+    V.write_json(V.manifest_path("mine"), {**manifest, "numeric_platform": {"id": "x86_64/native"}})
+    V.write_manifest("mine", root)
+    assert json.loads(V.manifest_path("mine").read_text())["numeric_platform"] == {"id": "x86_64/native"}
