@@ -275,7 +275,7 @@ def training_throughput(profile: str = "original", steps: int = 16384) -> None:
             if spec.leader:
                 from carl_lib.rl.policies import load_policy
 
-                leader = load_policy(Path(out) / f"{spec.leader}.zip")
+                leader = load_policy(Path(out) / f"{spec.leader}.zip", cfg.rv.accel_bound_mps2)
             record = train(
                 cfg, spec, Path(out), timesteps=steps, classifier=classifier, leader_policy=leader, progress=False
             )

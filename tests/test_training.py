@@ -42,20 +42,25 @@ def test_training_applies_the_entropy_schedule(tmp_path):
     assert model.ent_coef == pytest.approx(entropy_coefficient(cfg, 128))  # set at the last rollout's start
 
 
-def test_checkpoint_resumes_to_the_budget(tmp_path):
+def test_an_interrupted_run_starts_over_and_ends_in_the_uninterrupted_bytes(tmp_path):
     spec = PolicySpec("wu_p05", "wu", 0.05)
-    first = train(CFG, spec, tmp_path, timesteps=256, progress=False)
-    assert first["timesteps"] == 256 and not first["loaded"]
-    folder = tmp_path / "wu_p05"
+    whole = train(CFG, spec, tmp_path / "whole", timesteps=256, progress=False)
+    assert whole["timesteps"] == 256 and not whole["loaded"] and whole["restarted_after"] is None
+    out = tmp_path / "interrupted"
+    train(CFG, spec, out, timesteps=256, progress=False)
+    folder = out / "wu_p05"
     for name in ("record.json", "checkpoints/ckpt_192_steps.zip", "checkpoints/ckpt_256_steps.zip"):
-        (folder / name).unlink()  # as if killed after the checkpoint at 128 steps
-    second = train(CFG, spec, tmp_path, timesteps=256, progress=False)
-    assert second["resumed_from"].endswith("ckpt_128_steps.zip") and second["timesteps"] == 256
-    again = train(CFG, spec, tmp_path, timesteps=256, progress=False)
-    assert again["loaded"]  # trained to this budget already: loaded, not retrained
+        (folder / name).unlink()  # as if stopped after the checkpoint at 128 steps
+    (out / "wu_p05.zip").unlink()
+    with pytest.warns(UserWarning, match="interrupted run .*ckpt_128_steps.zip.* starts over"):
+        again = train(CFG, spec, out, timesteps=256, progress=False)
+    assert again["restarted_after"] == "ckpt_128_steps.zip" and again["timesteps"] == 256
+    assert (out / "wu_p05.zip").read_bytes() == (tmp_path / "whole" / "wu_p05.zip").read_bytes()
+    assert again["curve"] == whole["curve"]
+    assert train(CFG, spec, out, timesteps=256, progress=False)["loaded"]  # trained to this budget already
     (folder / "record.json").unlink()
-    bigger = train(CFG, spec, tmp_path, timesteps=320, progress=False)
-    assert bigger["resumed_from"] is None and bigger["timesteps"] == 320  # another budget: a fresh run
+    bigger = train(CFG, spec, out, timesteps=320, progress=False)
+    assert bigger["restarted_after"] is None and bigger["timesteps"] == 320  # another budget: a fresh run
 
 
 def test_shipped_provenance_holds_what_notebook_06_records(tmp_path):
@@ -84,7 +89,7 @@ def test_followers_behind_a_retrained_leader_are_retrained(tmp_path, some_classi
     (tmp_path / "wu_p05" / "record.json").unlink()
     train(CFG, leader, tmp_path, timesteps=128, progress=False)  # the leader changes
     second = train(CFG, follower, tmp_path, **dict(kw, leader_policy=behind()))
-    assert not second["loaded"] and second["resumed_from"] is None
+    assert not second["loaded"] and second["restarted_after"] is None
     assert second["leader_sha256"] != first["leader_sha256"]
 
 

@@ -21,16 +21,10 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from carl_lib.config import Config
 from carl_lib.rl.policies import Policy, load_policy
+from carl_lib.rl.policy_file import spaces
 from carl_lib.rl.ring_task import RingTask
 from carl_lib.rl.settings import get_setting
 from carl_lib.sim.ring import rv_count
-
-
-def spaces(bound: float, obs_dim: int, n_agents: int | None = None) -> tuple[gym.spaces.Box, gym.spaces.Box]:
-    """Observation and action spaces of one agent, or of ``n_agents`` stacked (shapes (n, obs_dim) and (n,))."""
-    obs_shape, act_shape = ((obs_dim,), (1,)) if n_agents is None else ((n_agents, obs_dim), (n_agents,))
-    obs = gym.spaces.Box(-np.inf, np.inf, shape=obs_shape, dtype=np.float32)
-    return obs, gym.spaces.Box(-bound, bound, shape=act_shape, dtype=np.float32)
 
 
 class _AgentEntries(VecEnv):
@@ -254,7 +248,7 @@ def _make_sumo_env(
     cfg = from_dict(cfg_dict)
     classifier = StageClassifier.load(classifier_path) if classifier_path else None
     if get_setting(setting).needs_leader:
-        return FollowerEnv(cfg, penetration, load_policy(leader_path), classifier, seed)
+        return FollowerEnv(cfg, penetration, load_policy(leader_path, cfg.rv.accel_bound_mps2), classifier, seed)
     if _shared(cfg, setting, penetration):
         return WuSharedEnv(cfg, penetration, seed)
     return SUMO_ENVS[setting](cfg, classifier, seed)

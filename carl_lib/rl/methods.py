@@ -30,7 +30,7 @@ class WuDriver:
     def __init__(self, cfg: Config, penetration: float, rng: np.random.Generator | None = None) -> None:
         self.cfg = cfg
         self.columns = S.agent_columns("wu", cfg.ring.n_vehicles, rv_count(cfg.ring.n_vehicles, penetration))
-        self.policy = load_policy(policy_files(cfg, "wu", penetration)["policy"])
+        self.policy = load_policy(policy_files(cfg, "wu", penetration)["policy"], cfg.rv.accel_bound_mps2)
 
     def __call__(self, state: RingState) -> np.ndarray:
         x, v = state.travelled[None, :], state.speed[None, :]
@@ -45,8 +45,8 @@ class CarlDriver:
         self.cfg = cfg
         self.n_rv = rv_count(cfg.ring.n_vehicles, penetration)
         self.classifier = StageClassifier.load(require(files["classifier"], f"notebook {products.CLASSIFIER}"))
-        self.leader = load_policy(files["leader"])
-        self.followers = load_policy(files["followers"]) if "followers" in files else None
+        self.leader = load_policy(files["leader"], cfg.rv.accel_bound_mps2)
+        self.followers = load_policy(files["followers"], cfg.rv.accel_bound_mps2) if "followers" in files else None
 
     def __call__(self, state: RingState) -> np.ndarray:
         x, v = state.travelled[None, :], state.speed[None, :]

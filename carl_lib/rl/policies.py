@@ -17,6 +17,7 @@ from carl_lib import products
 from carl_lib.artifacts import require, stable_provenance, write_json
 from carl_lib.config import Config
 from carl_lib.products import PRETRAINED_DIR, pct
+from carl_lib.rl.policy_file import load_sb3
 from carl_lib.sim.ring import rv_count
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -83,11 +84,10 @@ def _mlp_actor(policy) -> list | None:
     return layers
 
 
-def load_policy(path: Path) -> Policy:
-    """A saved SB3 policy (zip) as a deterministic policy function."""
-    from stable_baselines3 import PPO
-
-    return frozen(PPO.load(require(Path(path), f"notebook {products.TRAINING}"), device="cpu"))
+def load_policy(path: Path, action_bound: float) -> Policy:
+    """A saved SB3 policy (zip) as a deterministic policy function, read as data
+    (:func:`carl_lib.rl.policy_file.load_sb3`); ``action_bound`` is the profile's RV acceleration bound."""
+    return frozen(load_sb3(require(Path(path), f"notebook {products.TRAINING}"), action_bound))
 
 
 def wu_name(penetration: float) -> str:
@@ -182,7 +182,7 @@ def publish_pretrained(
     return write_json(out / "provenance.json", {"profile": profile, "policies": stable, **stable_provenance()})
 
 
-VOLATILE_RECORD_KEYS = ("wall_s", "loaded", "resumed_from", "curve")
+VOLATILE_RECORD_KEYS = ("wall_s", "loaded", "restarted_after", "curve")
 
 SUMMARY_RECORD_KEYS = (
     "timesteps",

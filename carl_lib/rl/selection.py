@@ -101,7 +101,7 @@ def score_candidate(cfg: Config, record: dict, policy_path: Path, classifier=Non
         cfg,
         record["setting"],
         record["penetration"],
-        load_policy(policy_path),
+        load_policy(policy_path, cfg.rv.accel_bound_mps2),
         episodes=cfg.rl.validation_episodes,
         classifier=classifier,
         leader_policy=leader,

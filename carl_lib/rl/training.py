@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import re
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -209,8 +210,9 @@ def train(
     progress: bool = True,
     leader_dir: Path | None = None,
 ) -> dict:
-    """Train (or resume) one policy; returns its record (timesteps, wall seconds, backend, curve). A follower's
-    leader is ``<leader_dir>/<leader>.zip`` (default: ``out``)."""
+    """Train one policy (an interrupted run starts over; one trained already is loaded); returns its record
+    (timesteps, wall seconds, backend, curve). A follower's leader is ``<leader_dir>/<leader>.zip`` (default:
+    ``out``)."""
     import torch
     from stable_baselines3 import PPO
 
@@ -266,18 +268,24 @@ def train(
         tensorboard_log=str(folder / "tb"),
         policy_kwargs=dict(net_arch=dict(pi=net, vf=net), activation_fn=torch.nn.Tanh),
     )
-    # checkpoints resume only the run they belong to (same budget, seed and leader); others start afresh
+    # An interrupted run starts over: a checkpoint holds the weights and the optimizer, not the environments'
+    # state, the random streams or the rollout buffer, so a run resumed from it would end in other bytes than an
+    # uninterrupted one. Checkpoints are snapshots to look at, never read back.
     run = {"timesteps": timesteps, "seed": seed, "leader_sha256": leader_digest, "config_sha256": digest}
     run_path = folder / "run.json"
-    if not run_path.is_file() or json.loads(run_path.read_text()) != run:
-        for old_ckpt in folder.glob("checkpoints/ckpt_*_steps.zip"):
-            old_ckpt.unlink()
+    interrupted_at = (
+        latest_checkpoint(folder) if run_path.is_file() and json.loads(run_path.read_text()) == run else None
+    )
+    if interrupted_at is not None:
+        warnings.warn(
+            f"{spec.name}: its interrupted run (checkpoint {interrupted_at.name}) starts over, so that it ends in the "
+            "bytes of an uninterrupted run",
+            stacklevel=2,
+        )
+    for old_ckpt in folder.glob("checkpoints/ckpt_*_steps.zip"):
+        old_ckpt.unlink()
     run_path.write_text(json.dumps(run))
-    ckpt = latest_checkpoint(folder)
-    if ckpt is not None:
-        model = PPO.load(ckpt, env=env, device="cpu", tensorboard_log=str(folder / "tb"))
-    else:
-        model = PPO("MlpPolicy", env, **kwargs)
+    model = PPO("MlpPolicy", env, **kwargs)
     from stable_baselines3.common.callbacks import CheckpointCallback
 
     entropy, bar, curve = _callbacks(cfg, timesteps, folder, progress)
@@ -285,20 +293,12 @@ def train(
         save_freq=max(1, rl.checkpoint_every // env.num_envs), save_path=str(folder / "checkpoints"), name_prefix="ckpt"
     )
     start = time.perf_counter()
-    remaining = timesteps - model.num_timesteps
-    if remaining > 0:
-        model.learn(
-            total_timesteps=remaining,
-            callback=[entropy, bar, curve, checkpoint],
-            reset_num_timesteps=ckpt is None,
-            tb_log_name="ppo",
-        )
+    model.learn(total_timesteps=timesteps, callback=[entropy, bar, curve, checkpoint], tb_log_name="ppo")
     wall = time.perf_counter() - start
     model.save(out / f"{spec.name}.zip")
     make_sb3_zip_stable(out / f"{spec.name}.zip")  # equal weights, equal bytes
     env.close()
     curve_path = folder / "curve.json"
-    old = json.loads(curve_path.read_text())["curve"] if (ckpt is not None and curve_path.exists()) else []
     record = {
         "name": spec.name,
         "setting": spec.setting,
@@ -310,8 +310,8 @@ def train(
         "seed": seed,
         "leader_sha256": leader_digest,
         "config_sha256": digest,
-        "resumed_from": str(ckpt) if ckpt else None,
-        "curve": old + getattr(curve, "points", []),
+        "restarted_after": interrupted_at.name if interrupted_at else None,
+        "curve": getattr(curve, "points", []),
     }
     curve_path.write_text(json.dumps({"curve": record["curve"]}))
     record_path.write_text(json.dumps(record))
@@ -335,7 +335,7 @@ def _train_in_worker(
     cfg = from_dict(cfg_dict)
     classifier = StageClassifier.load(classifier_path) if classifier_path else None
     leader_path = Path(leader_dir or out) / f"{spec.leader}.zip" if spec.leader else None
-    leader = load_policy(leader_path) if leader_path else None
+    leader = load_policy(leader_path, cfg.rv.accel_bound_mps2) if leader_path else None
     record = train(
         cfg,
         spec,

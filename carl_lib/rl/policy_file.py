@@ -1,0 +1,182 @@
+"""Reading a saved policy (a stable-baselines3 zip) as data: nothing in the file runs.
+
+SB3's own ``PPO.load`` unpickles the ``:serialized:`` entries of the zip's ``data`` member with cloudpickle, so a
+zip handed to a user can run any code on load. Here every such entry is replaced before SB3 sees it
+(``custom_objects``) by what the suite builds itself: the observation and action spaces (their size from the
+weights, the action bound from the profile), the policy class and its network (the suite trains only MLPs with
+tanh; their layer sizes from the weights). The weights and optimizer state are read by SB3 with
+``torch.load(weights_only=True)``. A zip whose entries would import anything a policy file never needs, or that
+is not a policy file at all, is refused with one line naming the file and what was wrong.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import io
+import json
+import pickletools
+import zipfile
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+ALLOWED_GLOBALS = {
+    ("numpy", "dtype"),
+    ("numpy._core.numeric", "_frombuffer"),
+    ("numpy.random._pickle", "__generator_ctor"),
+    ("numpy.random._pickle", "__bit_generator_ctor"),
+    ("numpy.random._pcg64", "PCG64"),
+    ("numpy.random.bit_generator", "__pyx_unpickle_SeedSequence"),
+    ("numpy.random.bit_generator", "SeedSequence"),
+    ("gymnasium.spaces.box", "Box"),
+    ("stable_baselines3.common.utils", "FloatSchedule"),
+    ("stable_baselines3.common.utils", "ConstantSchedule"),
+    ("stable_baselines3.common.policies", "ActorCriticPolicy"),
+    ("stable_baselines3.common.buffers", "RolloutBuffer"),
+    ("collections", "deque"),
+    ("torch.nn.modules.activation", "Tanh"),
+}
+"""What the pickled entries of the suite's own policy files import (spaces, schedules, buffers, the policy
+class). They are never unpickled; an entry that imports anything else marks a file that is not what it claims."""
+REQUIRED_MEMBERS = ("data", "policy.pth")
+
+
+class PolicyFileError(ValueError):
+    """A policy file that is not one, or carries more than a policy needs; the message names the file."""
+
+
+def spaces(bound: float, obs_dim: int, n_agents: int | None = None) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+    """Observation and action spaces of one agent, or of ``n_agents`` stacked (shapes (n, obs_dim) and (n,))."""
+    obs_shape, act_shape = ((obs_dim,), (1,)) if n_agents is None else ((n_agents, obs_dim), (n_agents,))
+    obs = gym.spaces.Box(-np.inf, np.inf, shape=obs_shape, dtype=np.float32)
+    return obs, gym.spaces.Box(-bound, bound, shape=act_shape, dtype=np.float32)
+
+
+STRING_OPS = ("SHORT_BINUNICODE", "BINUNICODE", "BINUNICODE8", "UNICODE", "STRING", "SHORT_BINSTRING", "BINSTRING")
+
+
+def _pickle_globals(blob: bytes) -> set[tuple[str, str]]:
+    """The (module, name) pairs a pickle imports, read from its opcodes without running it: the stack and the memo
+    are followed symbolically (strings as themselves, anything else as None), as pickle's machine would fill them."""
+    found: set[tuple[str, str]] = set()
+    stack: list = []
+    memo: dict = {}
+    mark = pickletools.markobject
+    for op, arg, _ in pickletools.genops(blob):
+        if op.name == "STACK_GLOBAL":
+            name, module = (stack.pop() if stack else None), (stack.pop() if stack else None)
+            found.add((str(module), str(name)))
+            stack.append(None)
+            continue
+        if op.name in ("GLOBAL", "INST"):
+            module, _, name = str(arg).partition(" ")
+            found.add((module, name))
+        if op.name == "MEMOIZE":
+            memo[len(memo)] = stack[-1] if stack else None
+            continue
+        if op.name in ("PUT", "BINPUT", "LONG_BINPUT"):
+            memo[arg] = stack[-1] if stack else None
+            continue
+        if op.name in ("GET", "BINGET", "LONG_BINGET"):
+            stack.append(memo.get(arg))
+            continue
+        for item in reversed(op.stack_before):  # pop what the opcode takes, to its mark if it takes one
+            if item is mark:
+                while stack and stack[-1] is not mark:
+                    stack.pop()
+            if stack:
+                stack.pop()
+        for item in op.stack_after:
+            stack.append(mark if item is mark else (arg if op.name in STRING_OPS else None))
+    return found
+
+
+def read_data(path: Path) -> dict:
+    """The ``data`` member of a policy zip as JSON, after checking what its pickled entries would import."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such policy file")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            missing = [m for m in REQUIRED_MEMBERS if m not in zf.namelist()]
+            if missing:
+                raise PolicyFileError(f"{path}: not a policy file (no {', '.join(missing)} in the zip)")
+            data = json.loads(zf.read("data"))
+    except (zipfile.BadZipFile, OSError) as err:
+        raise PolicyFileError(f"{path}: not a readable zip ({err}); retrain it or restore it") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise PolicyFileError(f"{path}: its data member is not JSON ({err})") from None
+    if not isinstance(data, dict):
+        raise PolicyFileError(f"{path}: its data member is not a JSON object")
+    for key, value in data.items():
+        if not (isinstance(value, dict) and ":serialized:" in value):
+            continue
+        try:
+            blob = base64.b64decode(value[":serialized:"], validate=True)
+            imported = _pickle_globals(blob)
+        except (binascii.Error, ValueError, TypeError) as err:
+            raise PolicyFileError(f"{path}: entry {key!r} of its data is not a readable pickle ({err})") from None
+        foreign = sorted(f"{m}.{n}" for m, n in imported - ALLOWED_GLOBALS)
+        if foreign:
+            raise PolicyFileError(
+                f"{path}: entry {key!r} of its data would import {', '.join(foreign)[:200]}, which no policy file "
+                "needs: refused (policies load as data; nothing in the file runs)"
+            )
+    return data
+
+
+def _weights(path: Path) -> dict:
+    import torch
+
+    with zipfile.ZipFile(path) as zf:
+        blob = zf.read("policy.pth")
+    try:
+        return torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises its own unpickling errors for anything but tensors
+        raise PolicyFileError(f"{path}: policy.pth holds more than weights ({str(err)[:200]})") from None
+
+
+def _layer_sizes(state: dict, prefix: str) -> list[int]:
+    """Hidden layer widths of one of an SB3 MLP's nets (``mlp_extractor.policy_net`` or ``value_net``)."""
+    layers = sorted(
+        (int(k[len(prefix) :].split(".")[0]), v)
+        for k, v in state.items()
+        if k.startswith(prefix) and k.endswith(".weight")
+    )
+    return [int(w.shape[0]) for _, w in layers]
+
+
+def load_sb3(path: Path, action_bound: float, env=None, n_agents: int | None = None, **kwargs):
+    """A PPO model from a policy zip, built by the suite around the file's weights; nothing in ``data`` is
+    unpickled. ``action_bound`` is the profile's RV acceleration bound (the action space the policy trained in);
+    ``env`` and ``kwargs`` as for ``PPO.load`` (training passes its environment and hyper-parameters)."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    path = Path(path)
+    data = read_data(path)
+    state = _weights(path)
+    if "mlp_extractor.policy_net.0.weight" not in state or "action_net.weight" not in state:
+        raise PolicyFileError(f"{path}: its weights are not an MLP actor-critic's")
+    obs_dim = int(state["mlp_extractor.policy_net.0.weight"].shape[1])
+    observation_space, action_space = spaces(action_bound, obs_dim)
+    if env is not None:
+        observation_space, action_space = env.observation_space, env.action_space
+    arch = dict(pi=_layer_sizes(state, "mlp_extractor.policy_net."), vf=_layer_sizes(state, "mlp_extractor.value_net."))
+    built = {
+        "observation_space": observation_space,
+        "action_space": action_space,
+        "policy_class": ActorCriticPolicy,
+        "policy_kwargs": dict(net_arch=arch, activation_fn=torch.nn.Tanh),
+        "clip_range": kwargs.get("clip_range", 0.2),
+    }
+    serialized = [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v]
+    custom = {key: built.get(key) for key in serialized}  # what is not built (buffers, last observations): None
+    custom.update({k: built[k] for k in ("observation_space", "action_space", "policy_class", "policy_kwargs")})
+    try:
+        return PPO.load(path, env=env, device="cpu", custom_objects=custom, **kwargs)
+    except (RuntimeError, KeyError, ValueError) as err:  # a state dict that does not fit the network it describes
+        raise PolicyFileError(f"{path}: its weights do not fit its network ({str(err)[:200]})") from None
