@@ -1,11 +1,14 @@
 """Rollouts and the grid: schema, determinism, resumption, bad input."""
 
 import json
+import warnings
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from carl_lib.artifacts import file_digest
 from carl_lib.config import load_profile
 from carl_lib.evaluation.grid import Task, grid_tasks, parse_seeds, run_grid
 from carl_lib.evaluation.rollout import run_rollout, simulate
@@ -210,7 +213,11 @@ def test_twin_rollouts_of_an_older_twin_are_redone(tiny, tmp_path):
     assert made["identity"]["twin_schema"] == TWIN_SCHEMA
     del made["identity"]["twin_schema"]  # as the twin wrote it before it kept positions on arcs
     path.write_text(json.dumps(made))
-    assert run_grid(twin, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
+    digests = path.parent / "digests.json"  # a whole rollout of that older twin: its digests as written
+    digests.write_text(json.dumps(dict(json.loads(digests.read_text()), **{"metrics.json": file_digest(path)})))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # redone for its identity alone, not for a damaged file
+        assert run_grid(twin, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
     assert run_grid(twin, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 0
 
 
@@ -271,9 +278,43 @@ def test_a_truncated_metrics_file_is_redone_with_a_warning(tiny, tmp_path):
     run_grid(tiny, tasks, tmp_path, workers=1, progress=False)
     path = tasks[0].folder(tmp_path) / "metrics.json"
     path.write_text(path.read_text()[:100])
-    with pytest.warns(UserWarning, match="unreadable"):
+    with pytest.warns(UserWarning, match="metrics.json is missing or changed since it was written"):
         assert run_grid(tiny, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
     assert json.loads(path.read_text())["method"] == "idm"
+
+
+@pytest.mark.parametrize("damage", ["truncate trajectory", "delete trajectory", "edit metrics", "delete digests"])
+def test_a_rollout_counts_as_done_only_if_its_files_are_as_written(tiny, tmp_path, damage):
+    """Resume checks every file of a rollout against the digests recorded when it was written: a damaged
+    trajectory or a hand-edited metrics file is redone (with a warning naming it), and the redone numbers are the
+    simulated ones, not the edited ones."""
+    tasks = grid_tasks(["idm"], [0.0], [0])
+    run_grid(tiny, tasks, tmp_path, workers=1, progress=False)
+    folder = tasks[0].folder(tmp_path)
+    original = json.loads((folder / "metrics.json").read_text())
+    if damage == "truncate trajectory":
+        data = (folder / "trajectory.parquet").read_bytes()
+        (folder / "trajectory.parquet").write_bytes(data[: len(data) // 2])
+    elif damage == "delete trajectory":
+        (folder / "trajectory.parquet").unlink()
+    elif damage == "edit metrics":
+        edited = dict(original, ttc_s=2 * original["ttc_s"], fuel_economy_mpg=2 * original["fuel_economy_mpg"])
+        (folder / "metrics.json").write_text(json.dumps(edited))
+    else:
+        (folder / "digests.json").unlink()
+    named = {"truncate trajectory": "trajectory.parquet", "delete trajectory": "trajectory.parquet"}
+    with pytest.warns(UserWarning, match=named.get(damage, "metrics.json|digests.json")):
+        assert run_grid(tiny, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
+    redone = json.loads((folder / "metrics.json").read_text())
+    assert redone["ttc_s"] == original["ttc_s"] and redone["fuel_economy_mpg"] == original["fuel_economy_mpg"]
+    assert run_grid(tiny, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 0  # whole again
+
+
+def test_a_rollouts_record_names_no_absolute_path(tiny, tmp_path):
+    tasks = grid_tasks(["idm"], [0.0], [0])
+    run_grid(tiny, tasks, tmp_path, workers=1, progress=False)
+    text = (tasks[0].folder(tmp_path) / "metrics.json").read_text()
+    assert str(Path(__file__).resolve().parents[1]) not in text
 
 
 def test_grid_redoes_rollouts_whose_model_was_retrained(tiny, tmp_path):

@@ -69,17 +69,28 @@ def grid_tasks(methods: Iterable[str], penetrations: Iterable[float], seeds: Ite
 
 
 def is_done(task: Task, out: Path, identity: dict | None = None) -> bool:
-    """The rollout exists and, when ``identity`` (:func:`~carl_lib.evaluation.rollout.rollout_identity`) is
-    given, was made with it; else it is redone. An unreadable ``metrics.json`` is redone, with a warning."""
-    path = task.folder(out) / "metrics.json"
+    """The rollout exists whole and, when ``identity`` (:func:`~carl_lib.evaluation.rollout.rollout_identity`) is
+    given, was made with it; else it is redone. Whole: its metrics and trajectory still have the digests recorded
+    when they were written; a file that is missing, unreadable or changed since is named in a warning."""
+    from carl_lib.artifacts import file_digest, relative_paths
+    from carl_lib.evaluation.rollout import DIGESTS
+
+    folder = task.folder(out)
+    path = folder / "metrics.json"
     if not path.is_file():
         return False
     try:
-        made = json.loads(path.read_text())
+        recorded = json.loads((folder / DIGESTS).read_text())
     except (OSError, ValueError) as err:
-        warnings.warn(f"{path} is unreadable ({err}); the rollout is redone", stacklevel=2)
+        warnings.warn(f"{folder / DIGESTS} is unreadable ({err}); the rollout is redone", stacklevel=2)
         return False
-    return identity is None or made.get("identity") == identity
+    for name in ("metrics.json", *recorded):
+        if name not in recorded or not (folder / name).is_file() or file_digest(folder / name) != recorded[name]:
+            warnings.warn(
+                f"{folder / name} is missing or changed since it was written; the rollout is redone", stacklevel=2
+            )
+            return False
+    return identity is None or json.loads(path.read_text()).get("identity") == relative_paths(identity)
 
 
 class TaskCollisionError(ValueError):

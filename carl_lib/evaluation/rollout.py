@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from carl_lib import numeric_platform
-from carl_lib.artifacts import file_digest, provenance, publish_dir, write_json
+from carl_lib.artifacts import file_digest, provenance, publish_dir, relative_paths, write_json
 from carl_lib.config import Config, RolloutConfig, choices
 from carl_lib.evaluation import metrics as m
 from carl_lib.evaluation.methods import get_method
@@ -406,6 +406,12 @@ def rollout_identity(cfg: Config, method: str, penetration: float, seed: int) ->
     )
 
 
+ROLLOUT_FILES = ("metrics.json", "trajectory.parquet")
+DIGESTS = "digests.json"
+"""A rollout folder's record of its files' SHA-256 as written: a resumed grid counts the rollout done only if its
+files still have them."""
+
+
 def write_rollout(
     cfg: Config,
     rec: Recording,
@@ -424,15 +430,17 @@ def write_rollout(
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     result = rollout_metrics(cfg, rec)
     result.update(
-        {
-            "method": method,
-            "penetration": penetration,
-            "seed": seed,
-            "parameters": {k: v for k, v in cfg.to_dict().items() if k != "engine"},  # engine: where, not what
-            "inputs": input_digests(cfg, method, penetration),
-            "identity": rollout_identity(cfg, method, penetration, seed),
-            "provenance": made_with or provenance(),
-        }
+        relative_paths(
+            {
+                "method": method,
+                "penetration": penetration,
+                "seed": seed,
+                "parameters": {k: v for k, v in cfg.to_dict().items() if k != "engine"},  # engine: where, not what
+                "inputs": input_digests(cfg, method, penetration),
+                "identity": rollout_identity(cfg, method, penetration, seed),
+                "provenance": made_with or provenance(),
+            }
+        )  # paths relative to the repository or the artifacts root: a rollout's bytes do not name the checkout
     )
     with deferred_stop(), tempfile.TemporaryDirectory(dir=out_dir.parent, prefix=f".{out_dir.name}.") as tmp:
         tmp_dir = Path(tmp) / "rollout"
@@ -453,6 +461,10 @@ def write_rollout(
                 use_byte_stream_split=floats,
             )
         write_json(tmp_dir / "metrics.json", result)
+        write_json(
+            tmp_dir / DIGESTS,
+            {name: file_digest(tmp_dir / name) for name in ROLLOUT_FILES if (tmp_dir / name).exists()},
+        )
         publish_dir(tmp_dir, out_dir)
     return result
 
