@@ -370,3 +370,15 @@ def test_every_trajectory_column_describes_the_same_step(tiny):
     residual = accel.ravel() - idm(nb, cfg.idm)[0]
     quiet = ~flags[1:].ravel() & (rec.speed[1:].ravel() > 0)  # no perturbation, not stopped at v = 0
     assert np.median(np.abs(residual[quiet])) == pytest.approx(0.6745 * np.sqrt(0.1) * 0.2, rel=0.15)
+
+
+def test_two_penetrations_never_share_a_rollout_folder(tiny, tmp_path):
+    """0.205 (5 RVs of 22) then 0.2 (4 RVs) into one folder: two folders, neither replaced."""
+    first = grid_tasks(["fs"], [0.205], [0])
+    run_grid(tiny, first, tmp_path, workers=1, progress=False)
+    second = grid_tasks(["fs"], [0.2], [0])
+    run_grid(tiny, second, tmp_path, workers=1, progress=False)
+    assert first[0].folder(tmp_path).name == second[0].folder(tmp_path).name == "seed_0"
+    assert {p.name for p in (tmp_path / "fs").iterdir()} == {"p20.5", "p20"}
+    rvs = [json.loads((t.folder(tmp_path) / "metrics.json").read_text())["identity"]["n_rv"] for t in first + second]
+    assert rvs == [5, 4]

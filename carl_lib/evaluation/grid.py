@@ -1,10 +1,10 @@
 """The rollout grid: methods x penetrations x seeds, in local worker processes or Ray tasks, resumable: one rollout
 per task on SUMO, up to ``TWIN_BATCH_RINGS`` of one method's rollouts per task on the twin.
 
-Each rollout lands in ``<out>/<method>/p<percent>/seed_<k>/`` by one directory rename once it is complete, so a
-grid that was interrupted resumes by skipping the rollouts whose ``metrics.json`` exists and was made with the
-same parameters and input files (a rollout made with other parameters, or with a model or policy since retrained,
-or a twin rollout of another ``twin_schema``, is redone).
+Each rollout lands in ``<out>/<method>/p<percent>/seed_<k>/`` (the exact percent: ``p20``, ``p20.5``) by one
+directory rename once it is complete, so a grid that was interrupted resumes by skipping the rollouts whose files
+are as they were written and were made with the same parameters and input files (a rollout made with other
+parameters, or with a model or policy since retrained, or a twin rollout of another ``twin_schema``, is redone).
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ from pathlib import Path
 from carl_lib.config import Config
 from carl_lib.evaluation.methods import get_method, registering_modules
 from carl_lib.parallel import worker_pool
-from carl_lib.products import pct
 
 
 @dataclass(frozen=True)
@@ -30,7 +29,15 @@ class Task:
     seed: int
 
     def folder(self, out: Path) -> Path:
-        return Path(out) / self.method / pct(self.penetration) / f"seed_{self.seed}"
+        return Path(out) / self.method / penetration_tag(self.penetration) / f"seed_{self.seed}"
+
+
+def penetration_tag(penetration: float) -> str:
+    """A rollout folder's name for its exact penetration: 0.05 -> ``p05``, 0.2 -> ``p20``, 0.205 -> ``p20.5``, so
+    that two penetrations (and so two RV counts) never share a folder."""
+    percent = f"{round(penetration * 100, 6):.6f}".rstrip("0").rstrip(".")
+    whole, _, fraction = percent.partition(".")
+    return f"p{int(whole):02d}" + (f".{fraction}" if fraction else "")
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -104,7 +111,7 @@ def check_folders(tasks: list[Task], out: Path) -> None:
         other = seen.setdefault(t.folder(out), t)
         if other != t:
             raise TaskCollisionError(
-                f"{t} and {other} would both write {t.folder(out)}: use penetrations of distinct whole percents"
+                f"{t} and {other} would both write {t.folder(out)}: use penetrations that differ by 1e-8 or more"
             )
 
 
