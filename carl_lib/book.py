@@ -16,7 +16,7 @@ from pathlib import Path
 
 from carl_lib import products
 from carl_lib.config import REPO_ROOT
-from carl_lib.notebooks import RUNS_DIR
+from carl_lib.notebooks import PARTIAL_DIR, RUNS_DIR
 
 BUILD_DIR = REPO_ROOT / "build" / "book"
 
@@ -58,11 +58,23 @@ def check_replaceable(out: Path) -> None:
         raise FileExistsError(f"{out} is not empty and not a book built here: choose another --out, or empty it")
 
 
+class IncompleteRunError(RuntimeError):
+    """The latest run of a notebook stopped before its end: the book would publish an older run as the latest."""
+
+
 def executed_notebooks(profile: str, runs: Path = RUNS_DIR) -> list[Path]:
+    """The executed copies of the profile's notebooks; refused while the latest run of one did not complete."""
     found = sorted((Path(runs) / profile).glob("[0-9][0-9]_*.ipynb"))
     if not found:
         raise BookInputError(
             f"no executed notebooks in {Path(runs) / profile}: run `make reproduce PROFILE={profile}` first"
+        )
+    stopped = sorted((Path(runs) / profile / PARTIAL_DIR).glob("[0-9][0-9]_*.ipynb"))
+    if stopped:
+        names = ", ".join(p.stem for p in stopped)
+        raise IncompleteRunError(
+            f"the latest run of {names} did not complete ({stopped[0].parent}): rerun it (make reproduce "
+            f"PROFILE={profile} ONLY={stopped[0].name[:2]}), or delete its copy there to publish the last complete run"
         )
     return found
 

@@ -11,6 +11,15 @@ NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
 RUNS_DIR = REPO_ROOT / "runs"
 
 
+PARTIAL_DIR = ".partial"
+"""Where a notebook executes (``runs/<profile>/.partial/NN_name.ipynb``) until it has run to its end."""
+
+
+def partial_copy(output: Path) -> Path:
+    """Where the run that will replace the executed copy ``output`` executes; it stays there if the run stops."""
+    return Path(output).parent / PARTIAL_DIR / Path(output).name
+
+
 class NotebookFailed(RuntimeError):
     """A notebook stopped with an error; the message names the notebook, the cell and the error."""
 
@@ -44,18 +53,23 @@ def run_notebooks(profile: str, only: list[str] | None = None, progress: bool = 
 
     from carl_lib.progress import BATCH_ENV
 
-    previous = os.environ.get(BATCH_ENV)
+    previous = {name: os.environ.get(name) for name in (BATCH_ENV, "PYTHONPATH")}
     os.environ[BATCH_ENV] = "1"  # the kernels inherit it: progress bars as plain text in the executed notebooks
+    # the kernels import this checkout's carl_lib, not the one the venv was installed from (a copied tree's own)
+    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), previous["PYTHONPATH"]) if p)
     try:
         return _run_all(profile, only, progress, pm)
     finally:
-        if previous is None:
-            os.environ.pop(BATCH_ENV, None)
-        else:
-            os.environ[BATCH_ENV] = previous
+        for name, value in previous.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def _run_all(profile: str, only: list[str] | None, progress: bool, pm) -> list[NotebookRun]:
+    import os
+
     parameters = profile_parameters(profile)
     parameters.setdefault("profile", profile_name(profile))  # a YAML file without a profile: key names itself
     out_dir = RUNS_DIR / str(parameters.get("profile", profile))
@@ -63,11 +77,14 @@ def _run_all(profile: str, only: list[str] | None, progress: bool, pm) -> list[N
     runs = []
     for nb in discover(only):
         output = out_dir / nb.name
+        # executed beside the last complete copy, which it replaces only once it has run to its end
+        partial = partial_copy(output)
+        partial.parent.mkdir(exist_ok=True)
         print(f"[carl] {nb.name} (profile {profile}) -> {output}", flush=True)
         try:
             pm.execute_notebook(
                 str(nb),
-                str(output),
+                str(partial),
                 parameters=parameters,
                 kernel_name="python3",
                 cwd=str(NOTEBOOKS_DIR),
@@ -76,8 +93,10 @@ def _run_all(profile: str, only: list[str] | None, progress: bool, pm) -> list[N
         except pm.PapermillExecutionError as err:
             raise NotebookFailed(
                 f"{nb.name} failed in cell {err.exec_count} (index {err.cell_index}): {err.ename}: {err.evalue}\n"
-                f"executed copy with the traceback: {output}"
+                f"executed copy with the traceback: {partial}"
+                + (f" (the last complete run stays at {output})" if output.exists() else "")
             ) from None
+        os.replace(partial, output)
         runs.append(NotebookRun(nb, output))
     return runs
 
@@ -89,8 +108,25 @@ BANNERS = {
 }
 
 
+class ForeignCheckoutError(RuntimeError):
+    """A notebook of one checkout would run the ``carl_lib`` of another."""
+
+
+def check_checkout(cwd: Path | None = None) -> None:
+    """Refuse to run a notebook of one checkout against another checkout's ``carl_lib`` (a copied tree whose venv
+    was built in the original): its results would be the other code's."""
+    here = Path(cwd or Path.cwd()).resolve()
+    if here.name == "notebooks" and (here / "01_car_following_filter.ipynb").is_file() and here != NOTEBOOKS_DIR:
+        raise ForeignCheckoutError(
+            f"these notebooks ({here}) would run the carl_lib of {REPO_ROOT}: run `make setup` in "
+            f"{here.parent} (it installs that checkout's own), or run them with `python -m carl_lib run` from there"
+        )
+
+
 def banner(profile: str) -> None:
-    """A line at the top of a notebook run with any profile but ``paper``, saying what its numbers are."""
+    """A line at the top of a notebook run with any profile but ``paper``, saying what its numbers are; first, the
+    check that the notebook runs its own checkout's ``carl_lib``."""
+    check_checkout()
     if profile == "paper":
         return
     what = BANNERS.get(profile, "a profile of its own, not the paper's")

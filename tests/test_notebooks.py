@@ -178,3 +178,64 @@ def test_a_failing_notebook_names_its_cell(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "RUNS_DIR", tmp_path / "runs")
     with pytest.raises(runner.NotebookFailed, match=r"99_bad.ipynb failed in cell .*ValueError: boom"):
         runner.run_notebooks("smoke", progress=False)
+
+
+def test_a_run_that_stops_keeps_the_last_complete_copy(tmp_path, monkeypatch):
+    """A notebook executes beside its last complete copy and replaces it only once it has run to its end: a run
+    that fails (as one that is interrupted) leaves the complete copy as it was, and the book refuses to publish."""
+    import carl_lib.notebooks as runner
+    from carl_lib.book import IncompleteRunError, executed_notebooks
+
+    def notebook(body):
+        nb = nbformat.v4.new_notebook()
+        nb.cells = [
+            nbformat.v4.new_code_cell("profile = 'smoke'\nconfig = {}", metadata={"tags": ["parameters"]}),
+            nbformat.v4.new_code_cell(body),
+        ]
+        nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+        nbformat.write(nb, tmp_path / "98_step.ipynb")
+
+    monkeypatch.setattr(runner, "NOTEBOOKS_DIR", tmp_path)
+    monkeypatch.setattr(runner, "RUNS_DIR", tmp_path / "runs")
+    notebook("print('complete')")
+    (done,) = runner.run_notebooks("smoke", progress=False)
+    complete = done.output.read_bytes()
+    assert executed_notebooks("smoke", tmp_path / "runs") == [done.output]
+    notebook("raise ValueError('stopped half-way')")
+    with pytest.raises(runner.NotebookFailed, match=r"\.partial/98_step.ipynb \(the last complete run stays at"):
+        runner.run_notebooks("smoke", progress=False)
+    assert done.output.read_bytes() == complete
+    with pytest.raises(IncompleteRunError, match="latest run of 98_step did not complete"):
+        executed_notebooks("smoke", tmp_path / "runs")
+    notebook("print('complete again')")
+    runner.run_notebooks("smoke", progress=False)
+    assert b"complete again" in done.output.read_bytes()
+    assert executed_notebooks("smoke", tmp_path / "runs") == [done.output]  # the stopped copy was replaced
+
+
+def test_a_copied_trees_notebooks_refuse_the_originals_carl_lib(tmp_path):
+    from carl_lib.notebooks import NOTEBOOKS_DIR, ForeignCheckoutError, check_checkout
+
+    check_checkout(NOTEBOOKS_DIR)  # its own: runs
+    copy = tmp_path / "copy" / "notebooks"
+    copy.mkdir(parents=True)
+    (copy / "01_car_following_filter.ipynb").write_bytes((NOTEBOOKS_DIR / "01_car_following_filter.ipynb").read_bytes())
+    with pytest.raises(ForeignCheckoutError, match=r"would run the carl_lib of .*make setup"):
+        check_checkout(copy)
+    check_checkout(tmp_path)  # a folder of the user's own notebooks: not a checkout, nothing to refuse
+
+
+def test_the_runner_has_the_kernels_import_its_own_checkout(monkeypatch, tmp_path):
+    import carl_lib.notebooks as runner
+
+    seen = {}
+
+    def fake_run_all(profile, only, progress, pm):
+        import os
+
+        seen["path"] = os.environ["PYTHONPATH"].split(os.pathsep)[0]
+        return []
+
+    monkeypatch.setattr(runner, "_run_all", fake_run_all)
+    runner.run_notebooks("smoke")
+    assert seen["path"] == str(runner.REPO_ROOT)
