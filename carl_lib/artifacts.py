@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from carl_lib import numeric_platform
-from carl_lib.config import REPO_ROOT
+from carl_lib.config import REPO_ROOT, check_profile_name
 
 PROVENANCE_PACKAGES = ("numpy", "eclipse-sumo", "libsumo", "torch", "stable-baselines3", "pandas", "pyarrow")
 
@@ -30,7 +30,7 @@ def artifacts_root() -> Path:
 
 def notebook_dir(profile: str, notebook: str) -> Path:
     """``artifacts/<profile>/<notebook>/``, created."""
-    path = artifacts_root() / profile / notebook
+    path = artifacts_root() / check_profile_name(profile) / notebook
     path.mkdir(parents=True, exist_ok=True)
     return path
 

@@ -8,6 +8,7 @@ sections or keys are errors that list the valid names, so a typo never silently 
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
@@ -584,6 +585,34 @@ class Config:
         return from_dict(_merge(self.to_dict(), sections))
 
 
+MAX_QUOTED_CHARS = 200
+"""An error quotes at most this much of a value (a value can be megabytes: aliases, a pasted array)."""
+MAX_PROFILE_BYTES = 1_000_000
+"""The largest profile file read: the suite's own are a few kB."""
+MAX_YAML_ALIASES = 16
+"""YAML aliases a profile may use; each can stand for a whole tree, so that a few hundred bytes expand to
+gigabytes once traversed (the suite's own profiles use none)."""
+PROFILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+"""A profile's name: it names folders (``artifacts/<profile>``, ``runs/<profile>``), so a plain name only."""
+
+
+def check_profile_name(name: Any) -> str:
+    """``name`` if it is a plain profile name (:data:`PROFILE_NAME`), else a ConfigError: a name such as
+    ``../../t/escape`` would put a run's products and executed notebooks outside the artifacts and runs folders."""
+    if not isinstance(name, str) or not PROFILE_NAME.fullmatch(name) or ".." in name:
+        raise ConfigError(
+            f"profile name {quoted(name)} is not a plain name: use letters, digits, '_', '-' and '.' (at most 64), "
+            "since it names the run's folders"
+        )
+    return name
+
+
+def quoted(value: Any) -> str:
+    """``repr(value)``, cut to :data:`MAX_QUOTED_CHARS` characters."""
+    text = repr(value)
+    return text if len(text) <= MAX_QUOTED_CHARS else f"{text[:MAX_QUOTED_CHARS]}... ({len(text)} characters)"
+
+
 def _plain(value: Any) -> Any:
     if isinstance(value, dict):
         return {k: _plain(v) for k, v in value.items()}
@@ -604,7 +633,7 @@ def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
 
 def _build(cls: type, values: dict[str, Any], where: str) -> Any:
     if not isinstance(values, dict):
-        raise ConfigError(f"{where} must be a mapping of keys to values, got {values!r}")
+        raise ConfigError(f"{where} must be a mapping of keys to values, got {quoted(values)}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
     hints = get_type_hints(cls)
     unknown = sorted(set(values) - set(fields))
@@ -617,7 +646,7 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
         if get_origin(hints[name]) is Literal:
             allowed = get_args(hints[name])
             if value not in allowed:
-                raise ConfigError(f"{where}.{name} must be one of {list(allowed)}, got {value!r}")
+                raise ConfigError(f"{where}.{name} must be one of {list(allowed)}, got {quoted(value)}")
             kwargs[name] = value
         elif dataclasses.is_dataclass(default):
             kwargs[name] = _build(type(default), value, f"{where}.{name}")
@@ -627,17 +656,17 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
             kwargs[name] = _sequence(value, hints[name], f"{where}.{name}")
         elif isinstance(default, str):
             if not isinstance(value, str):
-                raise ConfigError(f"{where}.{name} must be a string, got {value!r}")
+                raise ConfigError(f"{where}.{name} must be a string, got {quoted(value)}")
             kwargs[name] = value
         elif isinstance(default, bool):
             if not isinstance(value, bool):
-                raise ConfigError(f"{where}.{name} must be true or false, got {value!r}")
+                raise ConfigError(f"{where}.{name} must be true or false, got {quoted(value)}")
             kwargs[name] = value
         elif isinstance(default, (int, float)):
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(f"{where}.{name} must be a number, got {value!r}")
+                raise ConfigError(f"{where}.{name} must be a number, got {quoted(value)}")
             if isinstance(default, int) and not float(value).is_integer():
-                raise ConfigError(f"{where}.{name} must be a whole number, got {value!r}")
+                raise ConfigError(f"{where}.{name} must be a whole number, got {quoted(value)}")
             kwargs[name] = type(default)(value)
         else:
             kwargs[name] = value
@@ -655,13 +684,13 @@ def _check_item(value: Any, kind: Any, where: str) -> Any:
         return _sequence(value, kind, where)
     if kind is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{where} must be a string, got {value!r}")
+            raise ConfigError(f"{where} must be a string, got {quoted(value)}")
         return value
     if kind in (int, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where} must be a number, got {value!r}")
+            raise ConfigError(f"{where} must be a number, got {quoted(value)}")
         if kind is int and not float(value).is_integer():
-            raise ConfigError(f"{where} must be a whole number, got {value!r}")
+            raise ConfigError(f"{where} must be a whole number, got {quoted(value)}")
         return kind(value) if kind is int else value
     return value
 
@@ -669,7 +698,7 @@ def _check_item(value: Any, kind: Any, where: str) -> Any:
 def _sequence(value: Any, hint: Any, where: str) -> tuple:
     """A list checked item by item against ``tuple[T, ...]`` or ``tuple[T1, T2]``."""
     if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{where} must be a list, got {value!r}")
+        raise ConfigError(f"{where} must be a list, got {quoted(value)}")
     args = get_args(hint)
     if not args:  # a bare tuple: items of any shape
         return tuple(value)
@@ -677,7 +706,7 @@ def _sequence(value: Any, hint: Any, where: str) -> tuple:
         kinds = [args[0]] * len(value)
     else:
         if value and len(value) != len(args):  # an empty list keeps its meaning of "not set"
-            raise ConfigError(f"{where} must hold {len(args)} items, got {len(value)}: {value!r}")
+            raise ConfigError(f"{where} must hold {len(args)} items, got {len(value)}: {quoted(value)}")
         kinds = list(args)
     return tuple(_check_item(v, k, f"{where}[{i}]") for i, (v, k) in enumerate(zip(value, kinds)))
 
@@ -688,7 +717,7 @@ def from_dict(config: dict[str, Any]) -> Config:
     A ``base`` key names a profile in ``params/`` whose values fill the keys left out.
     """
     if not isinstance(config, dict):
-        raise ConfigError(f"config must be a mapping of sections, got {config!r}")
+        raise ConfigError(f"config must be a mapping of sections, got {quoted(config)}")
     config = dict(config)
     base = config.pop("base", None)
     if base is not None:
@@ -703,8 +732,17 @@ def profile_path(name: str) -> Path:
 
 
 def _load_yaml(path: Path) -> Any:
+    size = path.stat().st_size
+    if size > MAX_PROFILE_BYTES:
+        raise ConfigError(f"{path} is {size:,} bytes: a profile may hold at most {MAX_PROFILE_BYTES:,}")
     try:
-        return yaml.safe_load(path.read_text())
+        text = path.read_text()
+        aliases = sum(isinstance(event, yaml.AliasEvent) for event in yaml.parse(text, Loader=yaml.SafeLoader))
+        if aliases > MAX_YAML_ALIASES:
+            raise ConfigError(f"{path} uses {aliases} YAML aliases: a profile may use at most {MAX_YAML_ALIASES}")
+        return yaml.safe_load(text)
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a UTF-8 text file ({err.reason} at byte {err.start})") from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
@@ -714,11 +752,11 @@ def _load_yaml(path: Path) -> Any:
 
 def _read_profile(name: str, chain: tuple[str, ...] = ()) -> dict[str, Any]:
     if not isinstance(name, str) or not name:
-        raise ConfigError(f"base must name a profile (a string such as 'paper'), got {name!r}")
+        raise ConfigError(f"base must name a profile (a string such as 'paper'), got {quoted(name)}")
     path = profile_path(name)
     if not path.is_file():
         known = sorted(p.stem for p in PARAMS_DIR.glob("*.yaml"))
-        raise ConfigError(f"no profile {name!r} (looked for {path}); profiles: {known}")
+        raise ConfigError(f"no profile {quoted(name)} (looked for {path}); profiles: {known}")
     if name in chain:
         raise ConfigError(f"profiles build on each other in a cycle: {' -> '.join([*chain, name])}")
     data = _load_yaml(path)
@@ -727,6 +765,11 @@ def _read_profile(name: str, chain: tuple[str, ...] = ()) -> dict[str, Any]:
     extra = sorted(set(data) - {"profile", "config"})
     if extra:
         raise ConfigError(f"unknown top-level key(s) {extra} in {path}; valid: ['config', 'profile']")
+    if "profile" in data:
+        try:
+            check_profile_name(data["profile"])
+        except ConfigError as err:
+            raise ConfigError(f"{path}: {err}") from None
     base = data["config"].get("base")
     if base is not None:
         data = dict(data, config=_merge(_read_profile(base, (*chain, name))["config"], data["config"]))
@@ -747,7 +790,7 @@ def load_profile(name: str) -> Config:
 
 def profile_name(name: str) -> str:
     """The name a profile's products go under: its ``profile:`` key (``name`` may be a path to a YAML file)."""
-    return str(_read_profile(name).get("profile") or Path(name).stem)
+    return check_profile_name(str(_read_profile(name).get("profile") or Path(name).stem))
 
 
 def resolve(profile: str, config: dict[str, Any] | None = None) -> Config:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from carl_lib.config import REPO_ROOT, profile_name, profile_parameters
+from carl_lib.config import REPO_ROOT, check_profile_name, profile_name, profile_parameters
 
 NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
 RUNS_DIR = REPO_ROOT / "runs"
@@ -72,7 +72,7 @@ def _run_all(profile: str, only: list[str] | None, progress: bool, pm) -> list[N
 
     parameters = profile_parameters(profile)
     parameters.setdefault("profile", profile_name(profile))  # a YAML file without a profile: key names itself
-    out_dir = RUNS_DIR / str(parameters.get("profile", profile))
+    out_dir = RUNS_DIR / check_profile_name(parameters.get("profile", profile))
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = []
     for nb in discover(only):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from carl_lib.artifacts import MissingArtifactError, artifacts_root, file_digest, notebook_dir
 from carl_lib.artifacts import require as require_file
-from carl_lib.config import REPO_ROOT
+from carl_lib.config import REPO_ROOT, check_profile_name
 
 FILTER = "01_car_following_filter"
 HISTOGRAM = "02_idm_vs_real"
@@ -54,7 +54,7 @@ PUBLISHED: dict[str, tuple[str, tuple[str, ...] | None]] = {
 
 def folder(profile: str, notebook: str) -> Path:
     """``artifacts/<profile>/<notebook>/`` (not created)."""
-    return artifacts_root() / profile / notebook
+    return artifacts_root() / check_profile_name(profile) / notebook
 
 
 class IncompleteRunError(MissingArtifactError):

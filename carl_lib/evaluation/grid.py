@@ -40,23 +40,31 @@ def penetration_tag(penetration: float) -> str:
     return f"p{int(whole):02d}" + (f".{fraction}" if fraction else "")
 
 
+MAX_SEEDS = 10_000
+"""Seeds one command may ask for: each is a rollout per method and penetration (the paper's grid uses 10)."""
+MAX_GRID_TASKS = 100_000
+"""Rollouts one grid may hold (the paper profile's Table II grid holds about a thousand)."""
+
+
 def parse_seeds(text: str) -> list[int]:
-    """ "0-9" -> 0..9, "3" -> [3], "0,2,5-6" -> [0, 2, 5, 6]; an empty range is an error."""
+    """ "0-9" -> 0..9, "3" -> [3], "0,2,5-6" -> [0, 2, 5, 6]; an empty range, or more than :data:`MAX_SEEDS`
+    seeds, is an error (said before any list is built)."""
     seeds: list[int] = []
-    for part in str(text).split(","):
+    for part in str(text)[:1000].split(","):
         part = part.strip()
         if not part:
             continue
         try:
-            if "-" in part:
-                lo, hi = (int(x) for x in part.split("-", 1))
-                if hi < lo:
-                    raise ValueError
-                seeds.extend(range(lo, hi + 1))
-            else:
-                seeds.append(int(part))
+            lo, hi = (int(x) for x in part.split("-", 1)) if "-" in part[1:] else (int(part), int(part))
+            if hi < lo or lo < 0:
+                raise ValueError
         except ValueError:
-            raise ValueError(f"bad seed range {part!r}: use N, N-M with N <= M, or a comma list of them") from None
+            raise ValueError(
+                f"bad seed range {part[:40]!r}: use N, N-M with 0 <= N <= M, or a comma list of them"
+            ) from None
+        if len(seeds) + hi - lo + 1 > MAX_SEEDS:
+            raise ValueError(f"seeds {str(text)[:40]!r} ask for more than {MAX_SEEDS:,} seeds, the most one run takes")
+        seeds.extend(range(lo, hi + 1))
     if not seeds:
         raise ValueError(f"seed range {text!r} holds no seeds")
     return seeds
@@ -64,7 +72,12 @@ def parse_seeds(text: str) -> list[int]:
 
 def grid_tasks(methods: Iterable[str], penetrations: Iterable[float], seeds: Iterable[int]) -> list[Task]:
     """All tasks; ``idm`` is the 100 % HV baseline and runs once per seed at penetration 0."""
-    seeds, penetrations = list(seeds), list(penetrations)
+    seeds, penetrations, methods = list(seeds), list(penetrations), list(methods)
+    if len(methods) * max(1, len(penetrations)) * len(seeds) > MAX_GRID_TASKS:
+        raise ValueError(
+            f"{len(methods)} methods x {len(penetrations)} penetrations x {len(seeds)} seeds is more than "
+            f"{MAX_GRID_TASKS:,} rollouts, the most one grid holds: split it"
+        )
     tasks = []
     for method in methods:
         get_method(method)

@@ -142,7 +142,17 @@ def all_policy_names() -> list[str]:
 
 def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
     """``cfg`` pointing at notebook 06's policies and notebook 05's classifier of ``profile`` when they exist,
-    else at the pretrained ones shipped in ``carl_lib/pretrained``."""
+    else at the pretrained ones shipped in ``carl_lib/pretrained``; a profile that names its own
+    (``rl.policy_dir``, ``rl.classifier_path``) keeps them."""
+    if cfg.rl.policy_dir:
+        given = Path(cfg.rl.policy_dir).resolve()
+        if not given.is_dir():
+            raise FileNotFoundError(f"rl.policy_dir {given} is not a folder: point it at a folder of policy zips")
+        beside = given / "classifier.npz"  # the classifier the policies trained with, when it travels with them
+        classifier = Path(cfg.rl.classifier_path or (beside if beside.is_file() else PRETRAINED_DIR / "classifier.npz"))
+        note = {"policies": str(given), "classifier": str(classifier), "pretrained": False}
+        note["paper_profile_policies"] = []
+        return cfg.replace(rl={"policy_dir": str(given), "classifier_path": str(classifier)}), note
     policies = products.complete(profile, "policies")  # only notebook 06's last complete run
     borrowed: list[str] = []
     if policies is not None and any(policies.glob("*.zip")):
