@@ -215,6 +215,31 @@ def zip_bytes_stable(members: dict[str, bytes]) -> bytes:
     return buf.getvalue()
 
 
+class ProductFileError(ValueError):
+    """A product file that cannot be read as what it claims to be; the message names the file."""
+
+
+def read_npz(path: Path, made_by: str = "the notebook that makes it") -> dict:
+    """Every array of an ``.npz`` file (no pickles), each number finite; else one line that names the file and
+    what is wrong, and what to run to make it again."""
+    import zipfile
+
+    import numpy as np
+
+    path = require(Path(path), made_by)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as err:
+        raise ProductFileError(
+            f"{path}: not a readable .npz ({str(err)[:120]}); make it again with {made_by}"
+        ) from None
+    for name, array in arrays.items():
+        if array.dtype.kind == "f" and not np.isfinite(array).all():
+            raise ProductFileError(f"{path}: array {name} holds NaN or infinite values; make it again with {made_by}")
+    return arrays
+
+
 def save_npz_stable(path: Path, arrays: dict) -> Path:
     """An ``.npz`` (atomic) whose bytes depend on the arrays only: ``np.savez`` stamps the current time into each
     entry. Members follow the mapping's order; object arrays are refused."""

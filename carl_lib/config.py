@@ -8,6 +8,7 @@ sections or keys are errors that list the valid names, so a typo never silently 
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,6 +54,11 @@ class RingConfig:
     bunching_scope: Literal["all", "rl"] = "all"
     """Runs that start bunched: "all", or only RL runs, training included (the original; classic runs started
     evenly over the whole ring)."""
+
+    def __post_init__(self) -> None:
+        for key in ("length_m", "step_s", "vehicle_length_m", "n_vehicles"):
+            if not getattr(self, key) > 0:
+                raise ConfigError(f"ring.{key} must be positive, got {getattr(self, key)}")
 
 
 @dataclass(frozen=True)
@@ -379,6 +385,16 @@ class RolloutConfig:
     backend: Literal["libsumo", "twin"] = "libsumo"
     """Simulator of the rollouts: SUMO through libsumo (the reference) or the NumPy twin (many rings at once)."""
 
+    def __post_init__(self) -> None:
+        if not 0 <= self.window_start_step < self.window_end_step <= self.total_steps:
+            raise ConfigError(
+                "rollout steps must satisfy 0 <= window_start_step < window_end_step <= total_steps, got "
+                f"{self.window_start_step}, {self.window_end_step}, {self.total_steps}"
+            )
+        for key in ("n_seeds", "workers"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"rollout.{key} must be at least 1, got {getattr(self, key)}")
+
 
 @dataclass(frozen=True)
 class Fig4Config:
@@ -665,6 +681,8 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
         elif isinstance(default, (int, float)):
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ConfigError(f"{where}.{name} must be a number, got {quoted(value)}")
+            if not math.isfinite(value):
+                raise ConfigError(f"{where}.{name} must be a finite number, got {quoted(value)}")
             if isinstance(default, int) and not float(value).is_integer():
                 raise ConfigError(f"{where}.{name} must be a whole number, got {quoted(value)}")
             kwargs[name] = type(default)(value)

@@ -112,6 +112,23 @@ def test_chunks_read_before_an_error_are_kept(tmp_path):
     assert out.exists() and not (tmp_path / "samples.parquet.partial").exists()
 
 
+def test_an_error_before_any_chunk_keeps_no_empty_folder(tmp_path):
+    out = tmp_path / "samples.parquet"
+    with pytest.raises(I24FormatError) as err:
+        filter_day(docs_file(tmp_path, None, '[{"_id": 3}]'), out, CFG, progress=False)
+    assert "kept in" not in str(err.value)
+    assert not (tmp_path / "samples.parquet.partial").exists() and not out.exists()
+
+
+def test_filter_out_an_existing_folder_is_refused(tmp_path):
+    folder = tmp_path / "results"
+    folder.mkdir()
+    A = make_doc("a" * 24, -1, 10000.0, 20.0, 30.0)
+    with pytest.raises(IsADirectoryError, match=r"results is a folder: give the samples file's path"):
+        run_filter(docs_file(tmp_path, [A]), folder, CFG)
+    assert not any(folder.iterdir())
+
+
 def test_filter_finds_the_leader_ahead_in_both_directions(tmp_path):
     # westbound: B 30 m ahead of A (lower x), C 25 m behind A; A leaves for lane 3 at 10 s; C loses 0.5 s at 8 s
     A = make_doc("a" * 24, -1, 10000.0, 20.0, 30.0, lane_change=(10.0, 42.0))

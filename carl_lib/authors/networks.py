@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from carl_lib.artifacts import save_npz_stable
+from carl_lib.artifacts import read_npz, save_npz_stable
 from carl_lib.authors.rllib import AuthorsModelError
 
 __all__ = [
@@ -61,10 +61,13 @@ def load_npz_model(
     layers, mean, std, meta
         ``layers`` as ``[(W (in, out), b), ...]`` in the stored dtype, ``meta`` the decoded JSON.
     """
-    with np.load(Path(path), allow_pickle=False) as npz:
-        n = sum(1 for k in npz.files if k.startswith("W") and k[1:].isdigit())
+    npz = read_npz(Path(path), "python -m carl_lib import-authors")
+    n = sum(1 for k in npz if k.startswith("W") and k[1:].isdigit())
+    try:
         layers = [(npz[f"W{i}"], npz[f"b{i}"]) for i in range(n)]
         mean, std, meta = npz["mean"], npz["std"], json.loads(str(npz["meta"].reshape(-1)[0]))
+    except (KeyError, ValueError) as err:
+        raise AuthorsModelError(f"{path}: not a converted authors' model (missing or unreadable {err})") from None
     return layers, mean, std, meta
 
 

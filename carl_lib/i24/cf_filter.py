@@ -366,6 +366,8 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
             except I24FormatError as err:
                 kept = out.with_name(out.name + ".partial")
                 shutil.rmtree(kept, ignore_errors=True)
+                if not any(work.glob("*.parquet")):  # nothing was staged before the error: nothing to keep
+                    raise
                 shutil.move(str(work), kept)
                 raise I24FormatError(
                     f"{err.reason}; the chunks read before it are kept in {kept}", err.document, err.offset

@@ -21,6 +21,9 @@ def run_filter(day_file: Path, out: Path, cfg: I24Config, mode: str | None = Non
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     if not Path(day_file).is_file():
         raise FileNotFoundError(f"no day file at {day_file}")
+    if Path(out).is_dir():
+        example = Path(out) / "samples.parquet"
+        raise IsADirectoryError(f"{out} is a folder: give the samples file's path, e.g. {example}")
     if mode == "corrected":
         return filter_day(day_file, out, cfg, progress=progress)
     frame, counts = compat_filter(day_file)

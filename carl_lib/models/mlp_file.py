@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from carl_lib.artifacts import require, save_npz_stable
+from carl_lib.artifacts import ProductFileError, read_npz, save_npz_stable
 
 
 def save_mlp(path: Path, weights, biases, mean, std, meta_key: str, meta: dict) -> Path:
@@ -19,8 +19,9 @@ def save_mlp(path: Path, weights, biases, mean, std, meta_key: str, meta: dict) 
 
 def load_mlp(path: Path, meta_key: str, made_by: str):
     """(weights, biases, mean, std, meta) of a saved MLP; a missing file names ``made_by``."""
-    with np.load(require(Path(path), made_by)) as data:
-        n = sum(1 for k in data.files if k.startswith("W"))
+    data = read_npz(Path(path), made_by)
+    n = sum(1 for k in data if k.startswith("W") and k[1:].isdigit())
+    try:
         return (
             [data[f"W{i}"] for i in range(n)],
             [data[f"b{i}"] for i in range(n)],
@@ -28,6 +29,10 @@ def load_mlp(path: Path, meta_key: str, made_by: str):
             data["std"],
             json.loads(str(data[meta_key])),
         )
+    except (KeyError, ValueError) as err:
+        raise ProductFileError(
+            f"{path}: not a saved MLP (missing or unreadable {err}); make it with {made_by}"
+        ) from None
 
 
 class SavedMLP:

@@ -1,0 +1,67 @@
+"""Bad files and values get one line that names the file or key and what to do."""
+
+import numpy as np
+import pytest
+
+from carl_lib.artifacts import ProductFileError
+from carl_lib.config import ConfigError, load_profile
+from carl_lib.products import PRETRAINED_DIR
+
+AUTHORS = PRETRAINED_DIR / "authors"
+
+
+def one_line(err) -> str:
+    text = str(err.value)
+    assert "\n" not in text
+    return text
+
+
+def test_an_authors_model_with_a_nan_weight_names_the_file_and_array(tmp_path):
+    from carl_lib.authors.networks import AuthorsPolicy
+
+    with np.load(AUTHORS / "wu_p05.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["W0"] = arrays["W0"].copy()
+    arrays["W0"][0, 0] = np.nan
+    bad = tmp_path / "wu_p05.npz"
+    np.savez(bad, **arrays)
+    with pytest.raises(ProductFileError) as err:
+        AuthorsPolicy.load(bad)
+    assert "wu_p05.npz: array W0 holds NaN" in one_line(err)
+
+
+@pytest.mark.parametrize("loader", ["authors", "classifier", "bc_model"])
+def test_a_truncated_npz_names_the_file(tmp_path, loader):
+    from carl_lib.authors.networks import AuthorsPolicy
+    from carl_lib.congestion.classifier import StageClassifier
+    from carl_lib.models.imitation import BCModel
+
+    source = {"authors": AUTHORS / "wu_p05.npz", "classifier": PRETRAINED_DIR / "classifier.npz"}.get(
+        loader, AUTHORS / "bc_model.npz"
+    )
+    bad = tmp_path / source.name
+    bad.write_bytes(source.read_bytes()[:300])
+    load = {"authors": AuthorsPolicy.load, "classifier": StageClassifier.load, "bc_model": BCModel.load}[loader]
+    with pytest.raises(ProductFileError) as err:
+        load(bad)
+    assert f"{bad}: not a readable .npz" in one_line(err)
+
+
+@pytest.mark.parametrize(
+    "section, values, message",
+    [
+        ("ring", {"length_m": 0}, "ring.length_m must be positive"),
+        ("ring", {"length_m": float("nan")}, "ring.length_m must be a finite number"),
+        ("ring", {"step_s": -0.1}, "ring.step_s must be positive"),
+        ("rollout", {"total_steps": -5}, "0 <= window_start_step < window_end_step <= total_steps"),
+        ("rollout", {"n_seeds": 0}, "rollout.n_seeds must be at least 1"),
+    ],
+)
+def test_impossible_values_name_their_key(tmp_path, section, values, message):
+    import yaml
+
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump({"profile": "bad", "config": {"base": "smoke", section: values}}))
+    with pytest.raises(ConfigError) as err:
+        load_profile(str(path))
+    assert message in one_line(err)
