@@ -81,7 +81,10 @@ def executed_notebooks(profile: str, runs: Path = RUNS_DIR) -> list[Path]:
 
 def prepare_notebook(source: Path, target: Path) -> float | None:
     """Copy an executed notebook with the bookkeeping cells tagged away; returns papermill's run time (s)."""
-    nb = json.loads(source.read_text())
+    try:
+        nb = json.loads(source.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise BookInputError(f"{source} is not a readable notebook ({err}): run it again with make reproduce") from None
     for cell in nb["cells"]:
         tags = cell.setdefault("metadata", {}).setdefault("tags", [])
         tags.extend(HIDDEN[t] for t in list(tags) if t in HIDDEN)

@@ -20,6 +20,18 @@ def partial_copy(output: Path) -> Path:
     return Path(output).parent / PARTIAL_DIR / Path(output).name
 
 
+def readable(path: Path) -> None:
+    """Refuse a notebook file that is not a notebook (truncated, hand-edited), naming it."""
+    import nbformat
+
+    try:
+        nbformat.read(path, as_version=4)
+    except Exception as err:  # nbformat raises JSON, schema and encoding errors of several kinds
+        raise NotebookFailed(
+            f"{path} is not a readable notebook ({str(err)[:150]}): restore it (git checkout)"
+        ) from None
+
+
 class NotebookFailed(RuntimeError):
     """A notebook stopped with an error; the message names the notebook, the cell and the error."""
 
@@ -80,6 +92,7 @@ def _run_all(profile: str, only: list[str] | None, progress: bool, pm) -> list[N
         # executed beside the last complete copy, which it replaces only once it has run to its end
         partial = partial_copy(output)
         partial.parent.mkdir(exist_ok=True)
+        readable(nb)
         print(f"[carl] {nb.name} (profile {profile}) -> {output}", flush=True)
         try:
             pm.execute_notebook(

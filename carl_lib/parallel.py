@@ -21,7 +21,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
 
 from carl_lib import numeric_platform
@@ -162,7 +162,8 @@ class RayPool:
     def __init__(self, modules: tuple[str, ...]) -> None:
         import ray
 
-        self._remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
+        # a worker that dies (killed, out of memory) is retried once; a task that raises is not retried
+        self._remote = ray.remote(num_cpus=1, max_retries=RAY_RETRIES)(_ray_task)
         self.modules = modules
         self.platform_id = numeric_platform.describe()["id"]
         self.refs: list = []
@@ -170,7 +171,36 @@ class RayPool:
     def submit(self, fn, *args):
         ref = self._remote.remote(fn, self.modules, self.platform_id, *args)
         self.refs.append(ref)
-        return ref.future()
+        return _one_line_crashes(ref.future(), getattr(fn, "__name__", str(fn)))
+
+
+RAY_RETRIES = 1
+"""Times a Ray task whose worker died is run again before the run stops."""
+
+
+class WorkerDiedError(RuntimeError):
+    """A task's worker died, on every try."""
+
+
+def _one_line_crashes(future: Future, name: str) -> Future:
+    """``future`` with Ray's worker-death errors (a traceback of Ray's internals) as one line naming the task."""
+    import ray.exceptions
+
+    out: Future = Future()
+
+    def settle(done: Future) -> None:
+        err = done.exception()
+        if err is None:
+            out.set_result(done.result())
+        elif isinstance(err, (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError)):
+            out.set_exception(
+                WorkerDiedError(f"the Ray worker running {name} died {RAY_RETRIES + 1} times ({type(err).__name__})")
+            )
+        else:
+            out.set_exception(err)
+
+    future.add_done_callback(settle)
+    return out
 
 
 RAY_OBJECT_STORE_BYTES = 256 * 1024**2

@@ -65,3 +65,19 @@ def test_impossible_values_name_their_key(tmp_path, section, values, message):
     with pytest.raises(ConfigError) as err:
         load_profile(str(path))
     assert message in one_line(err)
+
+
+def test_a_truncated_notebook_or_executed_copy_names_its_file(tmp_path, monkeypatch):
+    import carl_lib.notebooks as runner
+    from carl_lib.book import BookInputError, prepare_notebook
+
+    source = runner.NOTEBOOKS_DIR / "01_car_following_filter.ipynb"
+    (tmp_path / source.name).write_text(source.read_text()[:500])
+    monkeypatch.setattr(runner, "NOTEBOOKS_DIR", tmp_path)
+    monkeypatch.setattr(runner, "RUNS_DIR", tmp_path / "runs")
+    with pytest.raises(runner.NotebookFailed) as err:
+        runner.run_notebooks("smoke", ["01"], progress=False)
+    assert "01_car_following_filter.ipynb is not a readable notebook" in one_line(err)
+    with pytest.raises(BookInputError) as err:
+        prepare_notebook(tmp_path / source.name, tmp_path / "out.ipynb")
+    assert "01_car_following_filter.ipynb is not a readable notebook" in one_line(err)

@@ -134,3 +134,17 @@ def test_smoke_grid_on_a_head_and_a_worker_node(tiny, tmp_path):
         stop_nodes(nodes)
     assert all(node.returncode is not None for node in nodes)
     assert ray_processes() == []
+
+
+def test_a_killed_ray_worker_is_retried_once_then_named_in_one_line(tmp_path):
+    from carl_lib.parallel import WorkerDiedError, ray_pool
+
+    marker = tmp_path / "died_once"
+    # a shell whose parent is the worker: it kills the worker on the first try (as the OOM killer would)
+    die_once = f"test -e {marker} || {{ touch {marker}; kill -9 $PPID; }}"
+    with ray_pool(1) as pool:
+        assert pool.submit(os.system, die_once).result() == 0 and marker.exists()
+        with pytest.raises(WorkerDiedError) as err:
+            pool.submit(os.abort).result()
+    assert str(err.value) == "the Ray worker running abort died 2 times (WorkerCrashedError)"
+    assert ray_processes() == []
