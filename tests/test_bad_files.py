@@ -81,3 +81,18 @@ def test_a_truncated_notebook_or_executed_copy_names_its_file(tmp_path, monkeypa
     with pytest.raises(BookInputError) as err:
         prepare_notebook(tmp_path / source.name, tmp_path / "out.ipynb")
     assert "01_car_following_filter.ipynb is not a readable notebook" in one_line(err)
+
+
+def test_a_ring_too_short_is_refused_before_any_worker_starts(tmp_path, monkeypatch):
+
+    from carl_lib.evaluation.grid import grid_tasks, run_grid
+    from carl_lib.sim.ring import RingSetupError
+
+    def no_pool(*args, **kwargs):
+        raise AssertionError("a worker pool was started for a ring that cannot run")
+
+    monkeypatch.setattr("carl_lib.evaluation.grid.worker_pool", no_pool)
+    short = load_profile("smoke").replace(ring={"length_m": 50.0})
+    with pytest.raises(RingSetupError) as err:
+        run_grid(short, grid_tasks(["fs"], [0.2], [0, 1]), tmp_path, progress=False)
+    assert "too short for 22 vehicles" in one_line(err)

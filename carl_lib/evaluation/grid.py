@@ -20,6 +20,7 @@ from pathlib import Path
 from carl_lib.config import Config
 from carl_lib.evaluation.methods import get_method, registering_modules
 from carl_lib.parallel import worker_pool
+from carl_lib.sim.ring import check_ring, starting_ring
 
 
 @dataclass(frozen=True)
@@ -194,6 +195,8 @@ def run_grid(
     out = Path(out).resolve()  # workers elsewhere (Ray) must not resolve a relative path against their own folder
     check_writable(out)
     check_folders(tasks, out)
+    for family in {get_method(t.method).family for t in tasks}:  # here, once, not in every worker
+        check_ring(starting_ring(cfg.ring, family))
     from carl_lib.evaluation.rollout import rollout_identity
 
     # the parameters and file digests once per method and penetration, the seed per task
