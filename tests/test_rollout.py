@@ -270,7 +270,7 @@ def test_two_tasks_sharing_a_folder_are_refused(tiny, tmp_path):
     from carl_lib.evaluation.grid import TaskCollisionError
 
     with pytest.raises(TaskCollisionError, match="would both write"):
-        run_grid(tiny, grid_tasks(["bcm"], [0.2, 0.204], [0]), tmp_path, workers=1, progress=False)
+        run_grid(tiny, grid_tasks(["bcm"], [0.2, 0.2 + 1e-10], [0]), tmp_path, workers=1, progress=False)
 
 
 def test_a_truncated_metrics_file_is_redone_with_a_warning(tiny, tmp_path):
