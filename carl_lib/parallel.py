@@ -188,16 +188,25 @@ def _one_line_crashes(future: Future, name: str) -> Future:
 
     out: Future = Future()
 
+    died = (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError, ray.exceptions.OutOfMemoryError)
+
     def settle(done: Future) -> None:
-        err = done.exception()
-        if err is None:
-            out.set_result(done.result())
-        elif isinstance(err, (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError)):
-            out.set_exception(
-                WorkerDiedError(f"the Ray worker running {name} died {RAY_RETRIES + 1} times ({type(err).__name__})")
-            )
-        else:
-            out.set_exception(err)
+        try:
+            if done.cancelled():
+                out.cancel()
+                out.set_running_or_notify_cancel()
+                return
+            err = done.exception()
+            if err is None:
+                out.set_result(done.result())
+            elif isinstance(err, died):
+                why = f"the Ray worker running {name} died {RAY_RETRIES + 1} times ({type(err).__name__})"
+                out.set_exception(WorkerDiedError(why))
+            else:
+                out.set_exception(err)
+        except BaseException as err:  # whatever happens here, whoever waits on ``out`` hears of it
+            if not out.done():
+                out.set_exception(err)
 
     future.add_done_callback(settle)
     return out

@@ -7,6 +7,7 @@ import pytest
 
 from carl_lib.config import MAX_QUOTED_CHARS, ConfigError, check_profile_name, load_profile
 from carl_lib.evaluation.grid import MAX_GRID_TASKS, MAX_SEEDS, grid_tasks, parse_seeds
+from carl_lib.products import PRETRAINED_DIR
 
 
 def test_a_huge_seed_range_is_refused_before_any_list_is_built():
@@ -16,6 +17,8 @@ def test_a_huge_seed_range_is_refused_before_any_list_is_built():
     assert time.perf_counter() - start < 1.0  # refused, not allocated (a bound on the check, not a benchmark)
     with pytest.raises(ValueError, match="0 <= N <= M"):
         parse_seeds("-5-3")
+    with pytest.raises(ValueError, match="more than 1000: give ranges"):
+        parse_seeds(",".join(str(k) for k in range(300)))  # refused whole, not cut to the first 1000 characters
     assert parse_seeds("0-9,20") == [*range(10), 20]
 
 
@@ -80,7 +83,11 @@ def test_a_profiles_policy_dir_is_honoured_or_refused(tmp_path, paper):
 
     mine = tmp_path / "my_policies"
     mine.mkdir()
-    cfg, note = with_trained_policies(paper.replace(rl={"policy_dir": str(mine)}), "paper")
+    with pytest.warns(UserWarning, match="holds no classifier.npz"):
+        cfg, note = with_trained_policies(paper.replace(rl={"policy_dir": str(mine)}), "paper")
     assert cfg.rl.policy_dir == str(mine) == note["policies"] and not note["pretrained"]
+    (mine / "classifier.npz").write_bytes((PRETRAINED_DIR / "classifier.npz").read_bytes())
+    cfg, note = with_trained_policies(paper.replace(rl={"policy_dir": "carl_lib/pretrained"}), "paper")
+    assert cfg.rl.policy_dir == str(PRETRAINED_DIR)  # relative: to the repository, wherever the run starts
     with pytest.raises(FileNotFoundError, match="rl.policy_dir .*nowhere is not a folder"):
         with_trained_policies(paper.replace(rl={"policy_dir": str(tmp_path / "nowhere")}), "paper")

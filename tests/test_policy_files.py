@@ -12,7 +12,7 @@ import pytest
 
 from carl_lib.products import PRETRAINED_DIR
 from carl_lib.rl.policies import load_policy
-from carl_lib.rl.policy_file import PolicyFileError, load_sb3, read_data
+from carl_lib.rl.policy_file import PolicyFileError, load_actor_critic, read_data
 
 
 class Payload:
@@ -102,6 +102,46 @@ def test_a_truncated_or_foreign_file_is_named(tmp_path):
         load_policy(other, 3.0)
 
 
+def test_a_plain_entry_that_sb3_would_act_on_is_never_read(tmp_path):
+    """SB3's loader hands a plain ``env`` entry to gym.make, which imports the module it names; the suite's loader
+    reads no entry but the action bound, so a planted module never loads."""
+    module = tmp_path / "planted_module.py"
+    marker = tmp_path / "owned"
+    module.write_text(f"open({str(marker)!r}, 'w').write('imported')\n")
+
+    def with_env(data: bytes) -> bytes:
+        return json.dumps(dict(json.loads(data), env="planted_module:Env")).encode()
+
+    planted = rewritten(PRETRAINED_DIR / "wu_p05.zip", tmp_path / "wu_p05.zip", data=with_env)
+    import sys
+
+    sys.path.insert(0, str(tmp_path))
+    try:
+        load_policy(planted, 3.0)
+    finally:
+        sys.path.remove(str(tmp_path))
+    assert not marker.exists()
+
+
+def test_the_action_bound_is_the_one_the_policy_trained_with(tmp_path):
+    """A policy recorded as trained at +-1 clips at 1 under a profile of +-3 (as its own action space did)."""
+
+    def bound(value):
+        return lambda data: json.dumps(dict(json.loads(data), carl_action_bound=value)).encode()
+
+    one = rewritten(PRETRAINED_DIR / "wu_p05.zip", tmp_path / "one.zip", data=bound(1.0))
+    assert float(load_actor_critic(one, 3.0).action_space.high[0]) == 1.0
+    with pytest.raises(PolicyFileError, match="carl_action_bound is 'x', not a positive number"):
+        load_actor_critic(rewritten(one, tmp_path / "bad.zip", data=bound("x")), 3.0)
+
+    def unrecorded(data):
+        return json.dumps({k: v for k, v in json.loads(data).items() if k != "carl_action_bound"}).encode()
+
+    old = rewritten(one, tmp_path / "old.zip", data=unrecorded)
+    with pytest.warns(UserWarning, match="records no action bound: taking the profile's"):
+        assert float(load_actor_critic(old, 3.0).action_space.high[0]) == 3.0
+
+
 def test_a_policy_loaded_as_data_acts_as_sb3s_own_loader_has_it_act():
     from stable_baselines3 import PPO
 
@@ -109,23 +149,22 @@ def test_a_policy_loaded_as_data_acts_as_sb3s_own_loader_has_it_act():
     for name in ("wu_p05", "safety_leader", "efficiency_follower_p40"):
         path = PRETRAINED_DIR / f"{name}.zip"
         theirs = PPO.load(path, device="cpu")  # the suite's own shipped file: trusted here, to compare
-        ours = load_sb3(path, float(theirs.action_space.high[0]))
+        bound = float(theirs.action_space.high[0])
+        assert json.loads(zipfile.ZipFile(path).read("data"))["carl_action_bound"] == bound
         obs = rng.normal(size=(16, *theirs.observation_space.shape)).astype(np.float32)
         expected = theirs.predict(obs, deterministic=True)[0].reshape(-1)
-        assert np.array_equal(load_policy(path, float(theirs.action_space.high[0]))(obs), expected), name
+        assert np.array_equal(load_policy(path, 99.0)(obs), expected), name  # its own bound, not the profile's
+        ours = load_actor_critic(path, 99.0)
         assert np.array_equal(ours.predict(obs, deterministic=True)[0].reshape(-1), expected), name
 
 
-def test_nothing_in_the_suite_unpickles_a_policy_zip():
-    """Every load of a policy goes through carl_lib.rl.policy_file; SB3's loader is called only there."""
+def test_nothing_in_the_suite_loads_a_policy_zip_through_sb3():
+    """Every load of a policy goes through carl_lib.rl.policy_file: no SB3 loader in the library or notebooks."""
     from pathlib import Path
 
     import carl_lib
 
     root = Path(carl_lib.__file__).parent
-    callers = [
-        str(p.relative_to(root))
-        for p in root.rglob("*.py")
-        if "PPO.load(" in p.read_text() and p.name != "policy_file.py"
-    ]
+    sources = [*root.rglob("*.py"), *(root.parent / "notebooks").glob("*.ipynb")]
+    callers = [p.name for p in sources if any(call in p.read_text() for call in ("PPO.load(", ".load_from_zip"))]
     assert not callers

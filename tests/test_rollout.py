@@ -2,7 +2,6 @@
 
 import json
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -310,11 +309,20 @@ def test_a_rollout_counts_as_done_only_if_its_files_are_as_written(tiny, tmp_pat
     assert run_grid(tiny, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 0  # whole again
 
 
-def test_a_rollouts_record_names_no_absolute_path(tiny, tmp_path):
+def test_a_rollouts_record_names_no_absolute_path(tiny, tmp_path, monkeypatch):
+    """The BC model given by its absolute path inside the artifacts root: the record names it relative to it."""
+    from carl_lib.models.imitation import BCModel
+
+    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path / "artifacts"))
+    model = tmp_path / "artifacts" / "mine" / "bc_model.npz"
+    BCModel([np.zeros((3, 1))], [np.array([-0.7])], np.zeros(3), np.ones(3), {}).save(model)
+    cfg = tiny.replace(perturbation={"bc_model_path": str(model)})
     tasks = grid_tasks(["idm"], [0.0], [0])
-    run_grid(tiny, tasks, tmp_path, workers=1, progress=False)
-    text = (tasks[0].folder(tmp_path) / "metrics.json").read_text()
-    assert str(Path(__file__).resolve().parents[1]) not in text
+    run_grid(cfg, tasks, tmp_path / "runs", workers=1, progress=False)
+    made = json.loads((tasks[0].folder(tmp_path / "runs") / "metrics.json").read_text())
+    assert made["parameters"]["perturbation"]["bc_model_path"] == "artifacts/mine/bc_model.npz"
+    assert str(tmp_path) not in json.dumps(made)
+    assert run_grid(cfg, tasks, tmp_path / "runs", workers=1, progress=False)["rollouts_run"] == 0  # resumes
 
 
 def test_grid_redoes_rollouts_whose_model_was_retrained(tiny, tmp_path):

@@ -51,7 +51,11 @@ def parse_seeds(text: str) -> list[int]:
     """ "0-9" -> 0..9, "3" -> [3], "0,2,5-6" -> [0, 2, 5, 6]; an empty range, or more than :data:`MAX_SEEDS`
     seeds, is an error (said before any list is built)."""
     seeds: list[int] = []
-    for part in str(text)[:1000].split(","):
+    if len(str(text)) > 1000:
+        raise ValueError(
+            f"seeds {str(text)[:40]!r}... are {len(str(text))} characters, more than 1000: give ranges (N-M)"
+        )
+    for part in str(text).split(","):
         part = part.strip()
         if not part:
             continue
@@ -100,8 +104,13 @@ def is_done(task: Task, out: Path, identity: dict | None = None) -> bool:
     path = folder / "metrics.json"
     if not path.is_file():
         return False
+    if not (folder / DIGESTS).is_file():
+        warnings.warn(f"{folder} has no {DIGESTS} (written before rollouts recorded them); redone", stacklevel=2)
+        return False
     try:
         recorded = json.loads((folder / DIGESTS).read_text())
+        if not (isinstance(recorded, dict) and all(isinstance(v, str) for v in recorded.values())):
+            raise ValueError("not a mapping of file names to digests")
     except (OSError, ValueError) as err:
         warnings.warn(f"{folder / DIGESTS} is unreadable ({err}); the rollout is redone", stacklevel=2)
         return False

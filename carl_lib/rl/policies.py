@@ -8,16 +8,18 @@ RL methods of the rollout engine (:mod:`carl_lib.rl.methods`) all load and name 
 from __future__ import annotations
 
 import shutil
+import warnings
 from collections.abc import Callable
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from carl_lib import products
 from carl_lib.artifacts import require, stable_provenance, write_json
-from carl_lib.config import Config
+from carl_lib.config import REPO_ROOT, Config
 from carl_lib.products import PRETRAINED_DIR, pct
-from carl_lib.rl.policy_file import load_sb3
+from carl_lib.rl.policy_file import load_actor_critic
 from carl_lib.sim.ring import rv_count
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -86,8 +88,10 @@ def _mlp_actor(policy) -> list | None:
 
 def load_policy(path: Path, action_bound: float) -> Policy:
     """A saved SB3 policy (zip) as a deterministic policy function, read as data
-    (:func:`carl_lib.rl.policy_file.load_sb3`); ``action_bound`` is the profile's RV acceleration bound."""
-    return frozen(load_sb3(require(Path(path), f"notebook {products.TRAINING}"), action_bound))
+    (:func:`carl_lib.rl.policy_file.load_actor_critic`); ``action_bound``: the profile's RV acceleration bound,
+    for a file that does not record the one it trained with."""
+    policy = load_actor_critic(require(Path(path), f"notebook {products.TRAINING}"), action_bound)
+    return frozen(SimpleNamespace(policy=policy, predict=policy.predict))
 
 
 def wu_name(penetration: float) -> str:
@@ -145,11 +149,17 @@ def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
     else at the pretrained ones shipped in ``carl_lib/pretrained``; a profile that names its own
     (``rl.policy_dir``, ``rl.classifier_path``) keeps them."""
     if cfg.rl.policy_dir:
-        given = Path(cfg.rl.policy_dir).resolve()
+        given = (REPO_ROOT / cfg.rl.policy_dir).resolve()  # relative: to the repository, wherever a run starts
         if not given.is_dir():
             raise FileNotFoundError(f"rl.policy_dir {given} is not a folder: point it at a folder of policy zips")
         beside = given / "classifier.npz"  # the classifier the policies trained with, when it travels with them
         classifier = Path(cfg.rl.classifier_path or (beside if beside.is_file() else PRETRAINED_DIR / "classifier.npz"))
+        if not cfg.rl.classifier_path and not beside.is_file():
+            warnings.warn(
+                f"rl.policy_dir {given} holds no classifier.npz and the profile names no rl.classifier_path: the "
+                "CARL leaders there observe the pretrained classifier",
+                stacklevel=2,
+            )
         note = {"policies": str(given), "classifier": str(classifier), "pretrained": False}
         note["paper_profile_policies"] = []
         return cfg.replace(rl={"policy_dir": str(given), "classifier_path": str(classifier)}), note

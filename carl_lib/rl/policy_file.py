@@ -1,12 +1,14 @@
 """Reading a saved policy (a stable-baselines3 zip) as data: nothing in the file runs.
 
-SB3's own ``PPO.load`` unpickles the ``:serialized:`` entries of the zip's ``data`` member with cloudpickle, so a
-zip handed to a user can run any code on load. Here every such entry is replaced before SB3 sees it
-(``custom_objects``) by what the suite builds itself: the observation and action spaces (their size from the
-weights, the action bound from the profile), the policy class and its network (the suite trains only MLPs with
-tanh; their layer sizes from the weights). The weights and optimizer state are read by SB3 with
-``torch.load(weights_only=True)``. A zip whose entries would import anything a policy file never needs, or that
-is not a policy file at all, is refused with one line naming the file and what was wrong.
+SB3's own ``PPO.load`` unpickles the ``:serialized:`` entries of the zip's ``data`` member with cloudpickle, and
+passes some plain entries on (an ``env`` id reaches ``gym.make``, which imports the module it names), so a zip
+handed to a user could run code on load. Here SB3's loader is never called: the suite builds the policy itself (an
+``ActorCriticPolicy`` with tanh MLPs, the layer sizes read from the weights, the observation size from the first
+layer, the action bound the file records in plain JSON, ``carl_action_bound``, written by
+:func:`carl_lib.artifacts.make_sb3_zip_stable`) and loads ``policy.pth`` into it with
+``torch.load(weights_only=True)``. Of ``data`` only that number is read. A zip whose pickled entries would import
+anything the suite's own policy files never import (an ``os.system`` payload) is refused all the same, with one
+line naming the file and the entry, so that a tampered file is not used as if nothing were wrong.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import binascii
 import io
 import json
 import pickletools
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -121,8 +124,9 @@ def read_data(path: Path) -> dict:
         foreign = sorted(f"{m}.{n}" for m, n in imported - ALLOWED_GLOBALS)
         if foreign:
             raise PolicyFileError(
-                f"{path}: entry {key!r} of its data would import {', '.join(foreign)[:200]}, which no policy file "
-                "needs: refused (policies load as data; nothing in the file runs)"
+                f"{path}: entry {key!r} of its data would import {', '.join(foreign)[:200]}, which the suite's policy "
+                "files never import: refused as tampered (nothing in it was run; a file saved by another SB3 or "
+                "NumPy: train it again here)"
             )
     return data
 
@@ -148,12 +152,23 @@ def _layer_sizes(state: dict, prefix: str) -> list[int]:
     return [int(w.shape[0]) for _, w in layers]
 
 
-def load_sb3(path: Path, action_bound: float, env=None, n_agents: int | None = None, **kwargs):
-    """A PPO model from a policy zip, built by the suite around the file's weights; nothing in ``data`` is
-    unpickled. ``action_bound`` is the profile's RV acceleration bound (the action space the policy trained in);
-    ``env`` and ``kwargs`` as for ``PPO.load`` (training passes its environment and hyper-parameters)."""
+def action_bound(path: Path, data: dict, profile_bound: float) -> float:
+    """The action bound the policy trained with, as its file records it; a file without one (made before the
+    suite recorded it) is taken to have trained with the profile's, and a warning says so."""
+    recorded = data.get("carl_action_bound")
+    if recorded is None:
+        warnings.warn(f"{path} records no action bound: taking the profile's, +-{profile_bound}", stacklevel=3)
+        return float(profile_bound)
+    if isinstance(recorded, bool) or not isinstance(recorded, (int, float)) or not 0 < recorded < float("inf"):
+        raise PolicyFileError(f"{path}: its carl_action_bound is {str(recorded)[:40]!r}, not a positive number")
+    return float(recorded)
+
+
+def load_actor_critic(path: Path, profile_bound: float):
+    """The policy of a zip as an SB3 ``ActorCriticPolicy`` built by the suite around the file's weights, in eval
+    mode; nothing in the file is unpickled or imported. ``profile_bound``: the profile's RV acceleration bound,
+    used for a file that does not record the bound it trained with."""
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     path = Path(path)
@@ -162,21 +177,14 @@ def load_sb3(path: Path, action_bound: float, env=None, n_agents: int | None = N
     if "mlp_extractor.policy_net.0.weight" not in state or "action_net.weight" not in state:
         raise PolicyFileError(f"{path}: its weights are not an MLP actor-critic's")
     obs_dim = int(state["mlp_extractor.policy_net.0.weight"].shape[1])
-    observation_space, action_space = spaces(action_bound, obs_dim)
-    if env is not None:
-        observation_space, action_space = env.observation_space, env.action_space
+    observation_space, action_space = spaces(action_bound(path, data, profile_bound), obs_dim)
     arch = dict(pi=_layer_sizes(state, "mlp_extractor.policy_net."), vf=_layer_sizes(state, "mlp_extractor.value_net."))
-    built = {
-        "observation_space": observation_space,
-        "action_space": action_space,
-        "policy_class": ActorCriticPolicy,
-        "policy_kwargs": dict(net_arch=arch, activation_fn=torch.nn.Tanh),
-        "clip_range": kwargs.get("clip_range", 0.2),
-    }
-    serialized = [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v]
-    custom = {key: built.get(key) for key in serialized}  # what is not built (buffers, last observations): None
-    custom.update({k: built[k] for k in ("observation_space", "action_space", "policy_class", "policy_kwargs")})
+    policy = ActorCriticPolicy(
+        observation_space, action_space, lambda _: 0.0, net_arch=arch, activation_fn=torch.nn.Tanh
+    )
     try:
-        return PPO.load(path, env=env, device="cpu", custom_objects=custom, **kwargs)
-    except (RuntimeError, KeyError, ValueError) as err:  # a state dict that does not fit the network it describes
-        raise PolicyFileError(f"{path}: its weights do not fit its network ({str(err)[:200]})") from None
+        policy.load_state_dict(state)
+    except (RuntimeError, KeyError) as err:  # a state dict that does not fit the network its shapes describe
+        raise PolicyFileError(f"{path}: its weights do not fit an MLP actor-critic ({str(err)[:200]})") from None
+    policy.set_training_mode(False)
+    return policy

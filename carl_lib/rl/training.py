@@ -296,7 +296,7 @@ def train(
     model.learn(total_timesteps=timesteps, callback=[entropy, bar, curve, checkpoint], tb_log_name="ppo")
     wall = time.perf_counter() - start
     model.save(out / f"{spec.name}.zip")
-    make_sb3_zip_stable(out / f"{spec.name}.zip")  # equal weights, equal bytes
+    make_sb3_zip_stable(out / f"{spec.name}.zip", cfg.rv.accel_bound_mps2)  # equal weights, equal bytes
     env.close()
     curve_path = folder / "curve.json"
     record = {
