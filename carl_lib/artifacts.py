@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from carl_lib import numeric_platform
-from carl_lib.config import REPO_ROOT
+from carl_lib.config import REPO_ROOT, check_profile_name
 
 PROVENANCE_PACKAGES = ("numpy", "eclipse-sumo", "libsumo", "torch", "stable-baselines3", "pandas", "pyarrow")
 
@@ -30,7 +30,7 @@ def artifacts_root() -> Path:
 
 def notebook_dir(profile: str, notebook: str) -> Path:
     """``artifacts/<profile>/<notebook>/``, created."""
-    path = artifacts_root() / profile / notebook
+    path = artifacts_root() / check_profile_name(profile) / notebook
     path.mkdir(parents=True, exist_ok=True)
     return path
 
@@ -215,6 +215,31 @@ def zip_bytes_stable(members: dict[str, bytes]) -> bytes:
     return buf.getvalue()
 
 
+class ProductFileError(ValueError):
+    """A product file that cannot be read as what it claims to be; the message names the file."""
+
+
+def read_npz(path: Path, made_by: str = "the notebook that makes it") -> dict:
+    """Every array of an ``.npz`` file (no pickles), each number finite; else one line that names the file and
+    what is wrong, and what to run to make it again."""
+    import zipfile
+
+    import numpy as np
+
+    path = require(Path(path), made_by)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as err:
+        raise ProductFileError(
+            f"{path}: not a readable .npz ({str(err)[:120]}); make it again with {made_by}"
+        ) from None
+    for name, array in arrays.items():
+        if array.dtype.kind == "f" and not np.isfinite(array).all():
+            raise ProductFileError(f"{path}: array {name} holds NaN or infinite values; make it again with {made_by}")
+    return arrays
+
+
 def save_npz_stable(path: Path, arrays: dict) -> Path:
     """An ``.npz`` (atomic) whose bytes depend on the arrays only: ``np.savez`` stamps the current time into each
     entry. Members follow the mapping's order; object arrays are refused."""
@@ -236,10 +261,11 @@ VOLATILE_SB3_DATA = ("start_time", "tensorboard_log", "lr_schedule")
 the learning-rate schedule (a pickled function, with its source path; SB3 rebuilds it from ``learning_rate``)."""
 
 
-def make_sb3_zip_stable(path: Path) -> Path:
+def make_sb3_zip_stable(path: Path, action_bound: float) -> Path:
     """Rewrite a saved stable-baselines3 model so that equal weights give equal bytes: fixed entry dates, no
-    wall-clock fields in ``data``, no ``system_info.txt`` (host and versions; provenance records the versions).
-    ``PPO.load`` reads the result as before."""
+    wall-clock fields in ``data``, no ``system_info.txt`` (host and versions; provenance records the versions);
+    and record in plain JSON the action bound it trained with (``carl_action_bound``), which the suite's loader
+    reads instead of the pickled action space. Applied twice, the same bytes."""
     import zipfile
 
     with zipfile.ZipFile(path) as zf:
@@ -251,5 +277,6 @@ def make_sb3_zip_stable(path: Path) -> Path:
         for key, value in data.items():  # pickled objects: SB3 reads ":serialized:" only; the rest is a description
             if isinstance(value, dict) and ":serialized:" in value:  # whose reprs hold memory addresses
                 data[key] = {k: value[k] for k in (":type:", ":serialized:") if k in value}
+        data["carl_action_bound"] = float(action_bound)
         members["data"] = json.dumps(data, indent=4, sort_keys=True).encode()
     return write_bytes_atomic(Path(path), zip_bytes_stable(members))

@@ -1,11 +1,13 @@
 """Rollouts and the grid: schema, determinism, resumption, bad input."""
 
 import json
+import warnings
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from carl_lib.artifacts import file_digest
 from carl_lib.config import load_profile
 from carl_lib.evaluation.grid import Task, grid_tasks, parse_seeds, run_grid
 from carl_lib.evaluation.rollout import run_rollout, simulate
@@ -210,7 +212,11 @@ def test_twin_rollouts_of_an_older_twin_are_redone(tiny, tmp_path):
     assert made["identity"]["twin_schema"] == TWIN_SCHEMA
     del made["identity"]["twin_schema"]  # as the twin wrote it before it kept positions on arcs
     path.write_text(json.dumps(made))
-    assert run_grid(twin, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
+    digests = path.parent / "digests.json"  # a whole rollout of that older twin: its digests as written
+    digests.write_text(json.dumps(dict(json.loads(digests.read_text()), **{"metrics.json": file_digest(path)})))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # redone for its identity alone, not for a damaged file
+        assert run_grid(twin, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
     assert run_grid(twin, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 0
 
 
@@ -263,7 +269,7 @@ def test_two_tasks_sharing_a_folder_are_refused(tiny, tmp_path):
     from carl_lib.evaluation.grid import TaskCollisionError
 
     with pytest.raises(TaskCollisionError, match="would both write"):
-        run_grid(tiny, grid_tasks(["bcm"], [0.2, 0.204], [0]), tmp_path, workers=1, progress=False)
+        run_grid(tiny, grid_tasks(["bcm"], [0.2, 0.2 + 1e-10], [0]), tmp_path, workers=1, progress=False)
 
 
 def test_a_truncated_metrics_file_is_redone_with_a_warning(tiny, tmp_path):
@@ -271,9 +277,52 @@ def test_a_truncated_metrics_file_is_redone_with_a_warning(tiny, tmp_path):
     run_grid(tiny, tasks, tmp_path, workers=1, progress=False)
     path = tasks[0].folder(tmp_path) / "metrics.json"
     path.write_text(path.read_text()[:100])
-    with pytest.warns(UserWarning, match="unreadable"):
+    with pytest.warns(UserWarning, match="metrics.json is missing or changed since it was written"):
         assert run_grid(tiny, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
     assert json.loads(path.read_text())["method"] == "idm"
+
+
+@pytest.mark.parametrize("damage", ["truncate trajectory", "delete trajectory", "edit metrics", "delete digests"])
+def test_a_rollout_counts_as_done_only_if_its_files_are_as_written(tiny, tmp_path, damage):
+    """Resume checks every file of a rollout against the digests recorded when it was written: a damaged
+    trajectory or a hand-edited metrics file is redone (with a warning naming it), and the redone numbers are the
+    simulated ones, not the edited ones."""
+    tasks = grid_tasks(["idm"], [0.0], [0])
+    run_grid(tiny, tasks, tmp_path, workers=1, progress=False)
+    folder = tasks[0].folder(tmp_path)
+    original = json.loads((folder / "metrics.json").read_text())
+    if damage == "truncate trajectory":
+        data = (folder / "trajectory.parquet").read_bytes()
+        (folder / "trajectory.parquet").write_bytes(data[: len(data) // 2])
+    elif damage == "delete trajectory":
+        (folder / "trajectory.parquet").unlink()
+    elif damage == "edit metrics":
+        edited = dict(original, ttc_s=2 * original["ttc_s"], fuel_economy_mpg=2 * original["fuel_economy_mpg"])
+        (folder / "metrics.json").write_text(json.dumps(edited))
+    else:
+        (folder / "digests.json").unlink()
+    named = {"truncate trajectory": "trajectory.parquet", "delete trajectory": "trajectory.parquet"}
+    with pytest.warns(UserWarning, match=named.get(damage, "metrics.json|digests.json")):
+        assert run_grid(tiny, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
+    redone = json.loads((folder / "metrics.json").read_text())
+    assert redone["ttc_s"] == original["ttc_s"] and redone["fuel_economy_mpg"] == original["fuel_economy_mpg"]
+    assert run_grid(tiny, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 0  # whole again
+
+
+def test_a_rollouts_record_names_no_absolute_path(tiny, tmp_path, monkeypatch):
+    """The BC model given by its absolute path inside the artifacts root: the record names it relative to it."""
+    from carl_lib.models.imitation import BCModel
+
+    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path / "artifacts"))
+    model = tmp_path / "artifacts" / "mine" / "bc_model.npz"
+    BCModel([np.zeros((3, 1))], [np.array([-0.7])], np.zeros(3), np.ones(3), {}).save(model)
+    cfg = tiny.replace(perturbation={"bc_model_path": str(model)})
+    tasks = grid_tasks(["idm"], [0.0], [0])
+    run_grid(cfg, tasks, tmp_path / "runs", workers=1, progress=False)
+    made = json.loads((tasks[0].folder(tmp_path / "runs") / "metrics.json").read_text())
+    assert made["parameters"]["perturbation"]["bc_model_path"] == "artifacts/mine/bc_model.npz"
+    assert str(tmp_path) not in json.dumps(made)
+    assert run_grid(cfg, tasks, tmp_path / "runs", workers=1, progress=False)["rollouts_run"] == 0  # resumes
 
 
 def test_grid_redoes_rollouts_whose_model_was_retrained(tiny, tmp_path):
@@ -329,3 +378,15 @@ def test_every_trajectory_column_describes_the_same_step(tiny):
     residual = accel.ravel() - idm(nb, cfg.idm)[0]
     quiet = ~flags[1:].ravel() & (rec.speed[1:].ravel() > 0)  # no perturbation, not stopped at v = 0
     assert np.median(np.abs(residual[quiet])) == pytest.approx(0.6745 * np.sqrt(0.1) * 0.2, rel=0.15)
+
+
+def test_two_penetrations_never_share_a_rollout_folder(tiny, tmp_path):
+    """0.205 (5 RVs of 22) then 0.2 (4 RVs) into one folder: two folders, neither replaced."""
+    first = grid_tasks(["fs"], [0.205], [0])
+    run_grid(tiny, first, tmp_path, workers=1, progress=False)
+    second = grid_tasks(["fs"], [0.2], [0])
+    run_grid(tiny, second, tmp_path, workers=1, progress=False)
+    assert first[0].folder(tmp_path).name == second[0].folder(tmp_path).name == "seed_0"
+    assert {p.name for p in (tmp_path / "fs").iterdir()} == {"p20.5", "p20"}
+    rvs = [json.loads((t.folder(tmp_path) / "metrics.json").read_text())["identity"]["n_rv"] for t in first + second]
+    assert rvs == [5, 4]

@@ -1,10 +1,10 @@
 """The rollout grid: methods x penetrations x seeds, in local worker processes or Ray tasks, resumable: one rollout
 per task on SUMO, up to ``TWIN_BATCH_RINGS`` of one method's rollouts per task on the twin.
 
-Each rollout lands in ``<out>/<method>/p<percent>/seed_<k>/`` by one directory rename once it is complete, so a
-grid that was interrupted resumes by skipping the rollouts whose ``metrics.json`` exists and was made with the
-same parameters and input files (a rollout made with other parameters, or with a model or policy since retrained,
-or a twin rollout of another ``twin_schema``, is redone).
+Each rollout lands in ``<out>/<method>/p<percent>/seed_<k>/`` (the exact percent: ``p20``, ``p20.5``) by one
+directory rename once it is complete, so a grid that was interrupted resumes by skipping the rollouts whose files
+are as they were written and were made with the same parameters and input files (a rollout made with other
+parameters, or with a model or policy since retrained, or a twin rollout of another ``twin_schema``, is redone).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from pathlib import Path
 from carl_lib.config import Config
 from carl_lib.evaluation.methods import get_method, registering_modules
 from carl_lib.parallel import worker_pool
-from carl_lib.products import pct
+from carl_lib.sim.ring import check_ring, starting_ring
 
 
 @dataclass(frozen=True)
@@ -30,26 +30,46 @@ class Task:
     seed: int
 
     def folder(self, out: Path) -> Path:
-        return Path(out) / self.method / pct(self.penetration) / f"seed_{self.seed}"
+        return Path(out) / self.method / penetration_tag(self.penetration) / f"seed_{self.seed}"
+
+
+def penetration_tag(penetration: float) -> str:
+    """A rollout folder's name for its exact penetration: 0.05 -> ``p05``, 0.2 -> ``p20``, 0.205 -> ``p20.5``, so
+    that two penetrations (and so two RV counts) never share a folder."""
+    percent = f"{round(penetration * 100, 6):.6f}".rstrip("0").rstrip(".")
+    whole, _, fraction = percent.partition(".")
+    return f"p{int(whole):02d}" + (f".{fraction}" if fraction else "")
+
+
+MAX_SEEDS = 10_000
+"""Seeds one command may ask for: each is a rollout per method and penetration (the paper's grid uses 10)."""
+MAX_GRID_TASKS = 100_000
+"""Rollouts one grid may hold (the paper profile's Table II grid holds about a thousand)."""
 
 
 def parse_seeds(text: str) -> list[int]:
-    """ "0-9" -> 0..9, "3" -> [3], "0,2,5-6" -> [0, 2, 5, 6]; an empty range is an error."""
+    """ "0-9" -> 0..9, "3" -> [3], "0,2,5-6" -> [0, 2, 5, 6]; an empty range, or more than :data:`MAX_SEEDS`
+    seeds, is an error (said before any list is built)."""
     seeds: list[int] = []
+    if len(str(text)) > 1000:
+        raise ValueError(
+            f"seeds {str(text)[:40]!r}... are {len(str(text))} characters, more than 1000: give ranges (N-M)"
+        )
     for part in str(text).split(","):
         part = part.strip()
         if not part:
             continue
         try:
-            if "-" in part:
-                lo, hi = (int(x) for x in part.split("-", 1))
-                if hi < lo:
-                    raise ValueError
-                seeds.extend(range(lo, hi + 1))
-            else:
-                seeds.append(int(part))
+            lo, hi = (int(x) for x in part.split("-", 1)) if "-" in part[1:] else (int(part), int(part))
+            if hi < lo or lo < 0:
+                raise ValueError
         except ValueError:
-            raise ValueError(f"bad seed range {part!r}: use N, N-M with N <= M, or a comma list of them") from None
+            raise ValueError(
+                f"bad seed range {part[:40]!r}: use N, N-M with 0 <= N <= M, or a comma list of them"
+            ) from None
+        if len(seeds) + hi - lo + 1 > MAX_SEEDS:
+            raise ValueError(f"seeds {str(text)[:40]!r} ask for more than {MAX_SEEDS:,} seeds, the most one run takes")
+        seeds.extend(range(lo, hi + 1))
     if not seeds:
         raise ValueError(f"seed range {text!r} holds no seeds")
     return seeds
@@ -57,7 +77,12 @@ def parse_seeds(text: str) -> list[int]:
 
 def grid_tasks(methods: Iterable[str], penetrations: Iterable[float], seeds: Iterable[int]) -> list[Task]:
     """All tasks; ``idm`` is the 100 % HV baseline and runs once per seed at penetration 0."""
-    seeds, penetrations = list(seeds), list(penetrations)
+    seeds, penetrations, methods = list(seeds), list(penetrations), list(methods)
+    if len(methods) * max(1, len(penetrations)) * len(seeds) > MAX_GRID_TASKS:
+        raise ValueError(
+            f"{len(methods)} methods x {len(penetrations)} penetrations x {len(seeds)} seeds is more than "
+            f"{MAX_GRID_TASKS:,} rollouts, the most one grid holds: split it"
+        )
     tasks = []
     for method in methods:
         get_method(method)
@@ -69,17 +94,33 @@ def grid_tasks(methods: Iterable[str], penetrations: Iterable[float], seeds: Ite
 
 
 def is_done(task: Task, out: Path, identity: dict | None = None) -> bool:
-    """The rollout exists and, when ``identity`` (:func:`~carl_lib.evaluation.rollout.rollout_identity`) is
-    given, was made with it; else it is redone. An unreadable ``metrics.json`` is redone, with a warning."""
-    path = task.folder(out) / "metrics.json"
+    """The rollout exists whole and, when ``identity`` (:func:`~carl_lib.evaluation.rollout.rollout_identity`) is
+    given, was made with it; else it is redone. Whole: its metrics and trajectory still have the digests recorded
+    when they were written; a file that is missing, unreadable or changed since is named in a warning."""
+    from carl_lib.artifacts import file_digest, relative_paths
+    from carl_lib.evaluation.rollout import DIGESTS
+
+    folder = task.folder(out)
+    path = folder / "metrics.json"
     if not path.is_file():
         return False
-    try:
-        made = json.loads(path.read_text())
-    except (OSError, ValueError) as err:
-        warnings.warn(f"{path} is unreadable ({err}); the rollout is redone", stacklevel=2)
+    if not (folder / DIGESTS).is_file():
+        warnings.warn(f"{folder} has no {DIGESTS} (written before rollouts recorded them); redone", stacklevel=2)
         return False
-    return identity is None or made.get("identity") == identity
+    try:
+        recorded = json.loads((folder / DIGESTS).read_text())
+        if not (isinstance(recorded, dict) and all(isinstance(v, str) for v in recorded.values())):
+            raise ValueError("not a mapping of file names to digests")
+    except (OSError, ValueError) as err:
+        warnings.warn(f"{folder / DIGESTS} is unreadable ({err}); the rollout is redone", stacklevel=2)
+        return False
+    for name in ("metrics.json", *recorded):
+        if name not in recorded or not (folder / name).is_file() or file_digest(folder / name) != recorded[name]:
+            warnings.warn(
+                f"{folder / name} is missing or changed since it was written; the rollout is redone", stacklevel=2
+            )
+            return False
+    return identity is None or json.loads(path.read_text()).get("identity") == relative_paths(identity)
 
 
 class TaskCollisionError(ValueError):
@@ -93,7 +134,7 @@ def check_folders(tasks: list[Task], out: Path) -> None:
         other = seen.setdefault(t.folder(out), t)
         if other != t:
             raise TaskCollisionError(
-                f"{t} and {other} would both write {t.folder(out)}: use penetrations of distinct whole percents"
+                f"{t} and {other} would both write {t.folder(out)}: use penetrations that differ by 1e-8 or more"
             )
 
 
@@ -163,6 +204,8 @@ def run_grid(
     out = Path(out).resolve()  # workers elsewhere (Ray) must not resolve a relative path against their own folder
     check_writable(out)
     check_folders(tasks, out)
+    for family in {get_method(t.method).family for t in tasks}:  # here, once, not in every worker
+        check_ring(starting_ring(cfg.ring, family))
     from carl_lib.evaluation.rollout import rollout_identity
 
     # the parameters and file digests once per method and penetration, the seed per task

@@ -8,15 +8,18 @@ RL methods of the rollout engine (:mod:`carl_lib.rl.methods`) all load and name 
 from __future__ import annotations
 
 import shutil
+import warnings
 from collections.abc import Callable
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from carl_lib import products
 from carl_lib.artifacts import require, stable_provenance, write_json
-from carl_lib.config import Config
+from carl_lib.config import REPO_ROOT, Config
 from carl_lib.products import PRETRAINED_DIR, pct
+from carl_lib.rl.policy_file import load_actor_critic
 from carl_lib.sim.ring import rv_count
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -83,11 +86,12 @@ def _mlp_actor(policy) -> list | None:
     return layers
 
 
-def load_policy(path: Path) -> Policy:
-    """A saved SB3 policy (zip) as a deterministic policy function."""
-    from stable_baselines3 import PPO
-
-    return frozen(PPO.load(require(Path(path), f"notebook {products.TRAINING}"), device="cpu"))
+def load_policy(path: Path, action_bound: float) -> Policy:
+    """A saved SB3 policy (zip) as a deterministic policy function, read as data
+    (:func:`carl_lib.rl.policy_file.load_actor_critic`); ``action_bound``: the profile's RV acceleration bound,
+    for a file that does not record the one it trained with."""
+    policy = load_actor_critic(require(Path(path), f"notebook {products.TRAINING}"), action_bound)
+    return frozen(SimpleNamespace(policy=policy, predict=policy.predict))
 
 
 def wu_name(penetration: float) -> str:
@@ -142,7 +146,23 @@ def all_policy_names() -> list[str]:
 
 def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
     """``cfg`` pointing at notebook 06's policies and notebook 05's classifier of ``profile`` when they exist,
-    else at the pretrained ones shipped in ``carl_lib/pretrained``."""
+    else at the pretrained ones shipped in ``carl_lib/pretrained``; a profile that names its own
+    (``rl.policy_dir``, ``rl.classifier_path``) keeps them."""
+    if cfg.rl.policy_dir:
+        given = (REPO_ROOT / cfg.rl.policy_dir).resolve()  # relative: to the repository, wherever a run starts
+        if not given.is_dir():
+            raise FileNotFoundError(f"rl.policy_dir {given} is not a folder: point it at a folder of policy zips")
+        beside = given / "classifier.npz"  # the classifier the policies trained with, when it travels with them
+        classifier = Path(cfg.rl.classifier_path or (beside if beside.is_file() else PRETRAINED_DIR / "classifier.npz"))
+        if not cfg.rl.classifier_path and not beside.is_file():
+            warnings.warn(
+                f"rl.policy_dir {given} holds no classifier.npz and the profile names no rl.classifier_path: the "
+                "CARL leaders there observe the pretrained classifier",
+                stacklevel=2,
+            )
+        note = {"policies": str(given), "classifier": str(classifier), "pretrained": False}
+        note["paper_profile_policies"] = []
+        return cfg.replace(rl={"policy_dir": str(given), "classifier_path": str(classifier)}), note
     policies = products.complete(profile, "policies")  # only notebook 06's last complete run
     borrowed: list[str] = []
     if policies is not None and any(policies.glob("*.zip")):
@@ -182,7 +202,7 @@ def publish_pretrained(
     return write_json(out / "provenance.json", {"profile": profile, "policies": stable, **stable_provenance()})
 
 
-VOLATILE_RECORD_KEYS = ("wall_s", "loaded", "resumed_from", "curve")
+VOLATILE_RECORD_KEYS = ("wall_s", "loaded", "restarted_after", "curve")
 
 SUMMARY_RECORD_KEYS = (
     "timesteps",
