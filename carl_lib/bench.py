@@ -12,6 +12,7 @@
    their peak memory.
 6. What the pinned numeric platform costs: the kernel-sensitive work (a BC-model fit, a classifier fit, PPO
    updates) in a process on the pinned kernels against one on the CPU's native kernels.
+7. Each notebook's time in the latest run of the profile and of the smoke profile, beside the run before.
 """
 
 from __future__ import annotations
@@ -415,4 +416,9 @@ def main(
     if i24_mb:
         i24_timing(tuple(i24_mb))
     platform_cost()
+    from carl_lib.notebooks import RUNS_DIR
+    from carl_lib.timings import comparison, timings_path
+
+    for name in dict.fromkeys((profile, "smoke")):
+        print(f"{name}: " + "\n".join(comparison(timings_path(RUNS_DIR / name))))
     return 0

@@ -81,12 +81,16 @@ def run_notebooks(profile: str, only: list[str] | None = None, progress: bool = 
 
 def _run_all(profile: str, only: list[str] | None, progress: bool, pm) -> list[NotebookRun]:
     import os
+    import time
+
+    from carl_lib import timings
 
     parameters = profile_parameters(profile)
     parameters.setdefault("profile", profile_name(profile))  # a YAML file without a profile: key names itself
     out_dir = RUNS_DIR / check_profile_name(parameters.get("profile", profile))
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = []
+    timing = timings.start_run(out_dir)
     for nb in discover(only):
         output = out_dir / nb.name
         # executed beside the last complete copy, which it replaces only once it has run to its end
@@ -94,6 +98,7 @@ def _run_all(profile: str, only: list[str] | None, progress: bool, pm) -> list[N
         partial.parent.mkdir(exist_ok=True)
         readable(nb)
         print(f"[carl] {nb.name} (profile {profile}) -> {output}", flush=True)
+        start = time.perf_counter()
         try:
             pm.execute_notebook(
                 str(nb),
@@ -110,6 +115,7 @@ def _run_all(profile: str, only: list[str] | None, progress: bool, pm) -> list[N
                 + (f" (the last complete run stays at {output})" if output.exists() else "")
             ) from None
         os.replace(partial, output)
+        timings.record(out_dir, timing, nb.stem, time.perf_counter() - start)
         runs.append(NotebookRun(nb, output))
     return runs
 

@@ -239,3 +239,27 @@ def test_the_runner_has_the_kernels_import_its_own_checkout(monkeypatch, tmp_pat
     monkeypatch.setattr(runner, "_run_all", fake_run_all)
     runner.run_notebooks("smoke")
     assert seen["path"] == str(runner.REPO_ROOT)
+
+
+def test_each_run_records_its_notebooks_times_beside_the_run_before(tmp_path, monkeypatch):
+    import carl_lib.notebooks as runner
+    from carl_lib.timings import comparison, read_runs, timings_path
+
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [
+        nbformat.v4.new_code_cell("profile = 'smoke'\nconfig = {}", metadata={"tags": ["parameters"]}),
+        nbformat.v4.new_code_cell("1 + 1"),
+    ]
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nbformat.write(nb, tmp_path / "97_quick.ipynb")
+    monkeypatch.setattr(runner, "NOTEBOOKS_DIR", tmp_path)
+    monkeypatch.setattr(runner, "RUNS_DIR", tmp_path / "runs")
+    runner.run_notebooks("smoke", progress=False)
+    runner.run_notebooks("smoke", progress=False)
+    path = timings_path(tmp_path / "runs" / "smoke")
+    runs = read_runs(path)
+    assert len(runs) == 2 and all(r["notebooks"]["97_quick"] > 0 for r in runs)
+    lines = comparison(path)
+    assert lines[1].startswith("  97_quick: ") and ", before " in lines[1]
+    path.write_text("{broken")
+    assert comparison(path)[0].startswith("no notebook timings")  # advice, not a result: never an error
