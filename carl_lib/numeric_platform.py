@@ -80,27 +80,43 @@ def pinned_environment() -> dict[str, str]:
     return {**PINNED_KERNELS, **PINNED_THREADS}
 
 
+_loaded_early = False
+"""Whether a numeric library had loaded its own kernels before :func:`pin` ran in this process."""
+
+
 def pin() -> None:
     """Set the pinned environment for this process and every process it starts (notebook kernels, workers).
 
-    Called on ``import carl_lib``. Libraries loaded before it keep their kernels: that is warned about, and
-    :func:`describe` reports the platform as not pinned.
+    Called on ``import carl_lib``. If NumPy or torch loaded other kernels before it, this process keeps them and
+    says so (a warning; :func:`describe` reports it native), and so do the processes it starts: they get
+    ``CARL_NUMERIC_PLATFORM=native``, so that a worker's rollouts are this process's.
     """
+    global _loaded_early
     environment = pinned_environment()
+    if not environment:
+        return
+    saved = {name: os.environ.get(name) for name in (*environment, *CONFLICTING)}
     os.environ.update(environment)
-    if environment:
-        for name in CONFLICTING:
-            os.environ.pop(name, None)
+    for name in CONFLICTING:
+        os.environ.pop(name, None)
     early = [name for name in HEAVY_MODULES if name in sys.modules]
-    if environment and early and not _loaded_as_pinned():
+    if early and not _loaded_as_pinned():
+        for name, value in saved.items():  # as it was: what this process runs, its children run
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+        os.environ[OPT_OUT] = "native"
+        _loaded_early = True
         warnings.warn(
-            f"{', '.join(early)} loaded before carl_lib with other kernels: results of this process may differ "
-            "from the manifests' bytes. Import carl_lib first (or use the 'Python 3 (carl)' kernel, which pins "
-            "them), or restart.",
+            f"{', '.join(early)} loaded before carl_lib with other kernels: this process and those it starts run "
+            "native kernels, whose results may differ from the manifests' bytes. Import carl_lib first (or use the "
+            "'Python 3 (carl)' kernel, which pins them), or restart.",
             RuntimeWarning,
             stacklevel=3,
         )
-    if environment and "torch" in sys.modules:
+        return
+    if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
 
 
@@ -130,11 +146,13 @@ def _openblas_cores() -> list[str] | None:
 def describe() -> dict:
     """The numeric platform of this process, as a manifest records it.
 
-    ``id`` is what two runs must share for their bytes to be comparable: ``x86_64/x86-64-v3`` when pinned, else
-    the machine and ``native``. The kernels actually loaded (NumPy's dispatch, OpenBLAS's core, torch's
+    ``id`` is what two runs must share for their bytes to be comparable: ``x86_64/x86-64-v3/glibc2.36`` when
+    pinned (the machine, the level, the C library whose libm SUMO and NumPy's scalar loops call), else the machine,
+    ``native`` and the C library. The kernels actually loaded (NumPy's dispatch, OpenBLAS's core, torch's
     capability) are read back where those libraries are loaded, so a pin that did not take shows.
     """
     machine = platform.machine().lower().replace("amd64", "x86_64")
+    libc = "".join(platform.libc_ver()) or "no-libc"  # SUMO and NumPy's scalar fallbacks use the system's libm
     environment = pinned_environment()
     pinned = bool(environment) and all(os.environ.get(k) == v for k, v in environment.items())
     numpy_features = _numpy_features()
@@ -148,12 +166,12 @@ def describe() -> dict:
         )
     if pinned:
         return {
-            "id": f"{machine}/{LEVEL}",
+            "id": f"{machine}/{LEVEL}/{libc}",
             "pinned": True,
             "kernels": dict(sorted({**PINNED_KERNELS, **PINNED_THREADS}.items())),
         }
     return {
-        "id": f"{machine}/native",
+        "id": f"{machine}/native/{libc}",
         "pinned": False,
         "why": _why_native(),
         "numpy_features": numpy_features,
@@ -163,6 +181,8 @@ def describe() -> dict:
 
 
 def _why_native() -> str:
+    if _loaded_early:
+        return "a numeric library was loaded before carl_lib pinned its kernels"
     if not wanted():
         return f"{OPT_OUT}=native"
     if not can_pin():

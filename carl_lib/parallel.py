@@ -216,6 +216,16 @@ RAY_OBJECT_STORE_BYTES = 256 * 1024**2
 """Object store of a local Ray: the tasks return small results (their products go to the artifacts folder)."""
 
 
+def worker_environment(local: bool) -> dict[str, str]:
+    """What Ray's workers get in their environment, which they read before a task runs (they load NumPy first):
+    on this machine the driver's pinned kernels; on a cluster, whose nodes may be other CPUs, only the opt-out and
+    the thread counts, each node pinning what it can (a task on a node of another platform then stops, named)."""
+    mode = {numeric_platform.OPT_OUT: os.environ.get(numeric_platform.OPT_OUT, "pinned")}
+    if local:
+        return {**numeric_platform.pinned_environment(), **mode} if mode[numeric_platform.OPT_OUT] == "pinned" else mode
+    return {**numeric_platform.PINNED_THREADS, **mode}
+
+
 @contextmanager
 def ray_pool(workers: int, modules: tuple[str, ...] | list[str] = (), address: str | None = None) -> Iterator[RayPool]:
     """Ray tasks on a cluster at ``address`` (or ``RAY_ADDRESS``), else on a local Ray of ``workers`` CPUs that
@@ -231,8 +241,7 @@ def ray_pool(workers: int, modules: tuple[str, ...] | list[str] = (), address: s
         include_dashboard=False,
         configure_logging=False,
         log_to_driver=False,
-        # workers load NumPy before any task runs: they get the pinned kernels from their environment
-        runtime_env={"env_vars": numeric_platform.pinned_environment()},
+        runtime_env={"env_vars": worker_environment(local)},
     )
     pool = RayPool(tuple(modules))
     try:

@@ -83,7 +83,7 @@ def _statistics(values) -> dict:
 def fingerprint(path: Path) -> dict:
     """What a comparison by number reads of a product, beside its digest."""
     suffix = path.suffix
-    if suffix in TEXT_SUFFIXES and path.stat().st_size <= MAX_TABLE_BYTES:
+    if (suffix in TEXT_SUFFIXES or not suffix) and path.stat().st_size <= MAX_TABLE_BYTES:  # tables, LICENSE
         return {"text": path.read_text()}
     if suffix == ".npz":
         with np.load(path, allow_pickle=False) as data:
@@ -109,6 +109,9 @@ def fingerprint(path: Path) -> dict:
         with path.open("rb") as f:
             head = f.read(24)
         return {"size": [int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")]}
+    if suffix == ".pdf":
+        box = re.search(rb"/MediaBox\s*\[([^\]]*)\]", path.read_bytes())
+        return {"size": box.group(1).decode("latin-1").split() if box else None}
     if suffix == ".zip":
         with zipfile.ZipFile(path) as z:
             return {"entries": sorted(z.namelist())}
@@ -127,7 +130,7 @@ def make_manifest(profile: str, root: Path | None = None) -> dict:
     if len(made_on) > 1:
         raise ValueError(f"the products of {profile} were made on several platforms ({', '.join(sorted(made_on))})")
     manifest.pop("numeric_platform")
-    if made_on:
+    if made_on and made_on != {"unrecorded"}:
         manifest["numeric_platform"] = _recorded_platform(profile, root)
     elif manifest_path(profile).is_file():
         previous = json.loads(manifest_path(profile).read_text())
@@ -179,6 +182,8 @@ def first_cell_difference(reference: str, now: str, tolerance: float | None = No
     header = old[0]
     scales = [_scale(row[c] for row in old[1:] if c < len(row)) for c in range(len(header))]
     for i, (a, b) in enumerate(zip(old[1:], new[1:]), start=1):
+        if len(a) != len(b):
+            return f"row {i} ({', '.join(a[:2])}): {len(a)} cells -> {len(b)}"
         for column, x, y, scale in zip(header, a, b, scales):
             if x != y and not (tolerance is not None and _close_strings(x, y, tolerance, scale)):
                 where = f"row {i} ({', '.join(a[:2])}), column {column}: {x} -> {y}"
@@ -231,16 +236,41 @@ def text_difference(reference: str, now: str, tolerance: float) -> str:
     for i, (a, b) in enumerate(zip(old_lines, new_lines), start=1):
         if NUMBER.split(a) != NUMBER.split(b):
             return f"the text differs (line {i})"
-    columns: dict[int, list[str]] = {}
+    columns: dict[tuple, list[str]] = {}  # a column: the k-th number of the lines laid out alike (a table's rows)
     for line in old_lines:
+        layout = tuple(NUMBER.split(line))
         for k, x in enumerate(NUMBER.findall(line)):
-            columns.setdefault(k, []).append(x)
-    scales = {k: _scale(v) for k, v in columns.items()}
+            columns.setdefault((layout, k), []).append(x)
+    scales = {key: _scale(v) for key, v in columns.items()}
     for a, b in zip(old_lines, new_lines):
+        layout = tuple(NUMBER.split(a))
         for k, (x, y) in enumerate(zip(NUMBER.findall(a), NUMBER.findall(b))):
-            if not _close_strings(x, y, tolerance, scales[k]):
+            if not _close_strings(x, y, tolerance, scales[(layout, k)]):
                 return f"{x} -> {y}"
     return ""
+
+
+def json_difference(reference: str, now: str, tolerance: float, where: str = "") -> str:
+    """The first value of two JSON texts that differs: numbers each beyond ``tolerance`` of their own size, any
+    other value, key or length at all; "" if none."""
+    return _json_values(json.loads(reference), json.loads(now), tolerance, where)
+
+
+def _json_values(a, b, tolerance: float, where: str) -> str:
+    if isinstance(a, dict) and isinstance(b, dict):
+        if set(a) != set(b):
+            return f"{where or 'top'}: keys {sorted(set(a) ^ set(b))[:5]} on one side only"
+        return next((d for k in sorted(a) if (d := _json_values(a[k], b[k], tolerance, f"{where}.{k}"))), "")
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return f"{where}: {len(a)} items -> {len(b)}"
+        return next(
+            (d for i, (x, y) in enumerate(zip(a, b)) if (d := _json_values(x, y, tolerance, f"{where}[{i}]"))), ""
+        )
+    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (a, b))
+    if numbers and _close(float(a), float(b), tolerance):
+        return ""
+    return "" if a == b else f"{where}: {str(a)[:40]} -> {str(b)[:40]}"
 
 
 def numeric_difference(entry: dict, path: Path, tolerance: float = TOLERANCE) -> str:
@@ -251,6 +281,11 @@ def numeric_difference(entry: dict, path: Path, tolerance: float = TOLERANCE) ->
             return "no longer a small text product"
         if path.suffix == ".csv":
             return first_cell_difference(entry["text"], now["text"], tolerance)
+        if path.suffix == ".json":
+            try:
+                return json_difference(entry["text"], now["text"], tolerance)
+            except json.JSONDecodeError as err:
+                return f"not JSON ({err})"
         return text_difference(entry["text"], now["text"], tolerance)
     if "arrays" in entry:
         if entry.get("rows") != now.get("rows"):
@@ -267,9 +302,9 @@ def numeric_difference(entry: dict, path: Path, tolerance: float = TOLERANCE) ->
                     return f"{name}: {key} {stats[key]:.6g} -> {made[key]:.6g}"
         return ""
     for key in ("size", "entries"):
-        if key in entry and entry[key] != now.get(key):
-            return f"{key} {entry[key]} -> {now.get(key)}"
-    return ""
+        if key in entry:
+            return f"{key} {entry[key]} -> {now.get(key)}" if entry[key] != now.get(key) else ""
+    return "the manifest holds nothing to compare it by number: make the manifest again (make verify UPDATE=1)"
 
 
 def run_platforms(profile: str, root: Path | None = None) -> set[str]:

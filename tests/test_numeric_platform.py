@@ -54,7 +54,7 @@ def test_kernel_sensitive_steps_give_the_default_bytes_whatever_the_cpu_would_ch
     """The filter, a BC-model fit, a classifier fit, t-SNE with K-means and a few PPO updates, with the
     environment set as another CPU's defaults would set it: every product is byte for byte the default run's."""
     other = probe(**OTHER_CPUS[cpu])
-    assert other["platform"] == default_run["platform"] == f"x86_64/{P.LEVEL}"
+    assert other["platform"] == default_run["platform"] and default_run["platform"].startswith(f"x86_64/{P.LEVEL}/")
     differ = [step for step in default_run if other[step] != default_run[step]]
     assert not differ, f"{differ} depend on the kernels of {cpu}"
 
@@ -65,7 +65,7 @@ def test_the_opt_out_really_selects_other_kernels(default_run):
     filter's smoothing, which needs no BLAS, the same bits under any OpenBLAS core."""
     old_cpu = probe(("filter", "bc_model", "ppo"), CARL_NUMERIC_PLATFORM="native", **OTHER_CPUS["an older machine"])
     avx512 = probe(("filter",), CARL_NUMERIC_PLATFORM="native", OPENBLAS_CORETYPE="SkylakeX")
-    assert old_cpu["platform"] == avx512["platform"] == "x86_64/native"
+    assert old_cpu["platform"] == avx512["platform"] and old_cpu["platform"].startswith("x86_64/native/")
     assert old_cpu["filter"] == avx512["filter"] == default_run["filter"]
     assert old_cpu["ppo"] != default_run["ppo"] and old_cpu["bc_model"] != default_run["bc_model"]
 
@@ -74,7 +74,7 @@ def test_the_opt_out_really_selects_other_kernels(default_run):
 def test_this_process_and_its_workers_run_pinned():
     from carl_lib.parallel import process_pool
 
-    assert P.describe()["pinned"] and P.describe()["id"] == f"x86_64/{P.LEVEL}"
+    assert P.describe()["pinned"] and P.describe()["id"].startswith(f"x86_64/{P.LEVEL}/")
     with process_pool(1) as pool:
         assert pool.submit(P.describe).result()["id"] == P.describe()["id"]
 
@@ -85,9 +85,14 @@ def test_numpy_loaded_before_carl_lib_is_warned_about_and_reported_native():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False)
     if P.can_pin():
         assert out.returncode != 0 and "loaded before carl_lib" in out.stderr
-    code = "import numpy; import carl_lib.numeric_platform as P; print(P.describe()['id'])"
+    # it keeps its own kernels, and the processes it starts run them too: a worker's rollouts are its own
+    code = (
+        "import numpy; import carl_lib.numeric_platform as P, carl_lib.parallel as W\n"
+        "with W.process_pool(1) as pool: print(P.describe()['id'], pool.submit(P.describe).result()['id'])"
+    )
     out = subprocess.run([sys.executable, "-W", "ignore", "-c", code], env=env, capture_output=True, text=True)
-    assert out.stdout.strip().endswith("/native")
+    mine, worker = out.stdout.split()
+    assert "/native/" in mine and worker == mine
 
 
 def test_a_bad_opt_out_value_is_an_error(monkeypatch):
@@ -132,3 +137,13 @@ def test_correlation_sums_tap_by_tap_from_the_first():
             expected[j, i] = total
     assert np.array_equal(correlate_valid(x, taps), expected)
     assert correlate_valid(x[:5], taps).shape == (2, 0)
+
+
+def test_ray_workers_get_the_pin_here_and_only_the_opt_out_and_threads_on_a_cluster(monkeypatch):
+    from carl_lib.parallel import worker_environment
+
+    cluster = worker_environment(local=False)
+    assert cluster == {P.OPT_OUT: "pinned", **P.PINNED_THREADS}  # each node pins what its CPU runs
+    assert worker_environment(local=True) == {**P.pinned_environment(), P.OPT_OUT: "pinned"}
+    monkeypatch.setenv(P.OPT_OUT, "native")
+    assert worker_environment(local=True) == {P.OPT_OUT: "native"}

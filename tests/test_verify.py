@@ -142,3 +142,37 @@ def test_a_manifest_names_the_platform_the_products_were_made_on(run):
     V.write_json(V.manifest_path("mine"), {**manifest, "numeric_platform": {"id": "x86_64/native"}})
     V.write_manifest("mine", root)
     assert json.loads(V.manifest_path("mine").read_text())["numeric_platform"] == {"id": "x86_64/native"}
+
+
+def test_numbers_are_judged_by_their_own_column_and_json_by_its_own_size(elsewhere):
+    """A text table's scale is that of its own column (lines laid out alike); a JSON number is judged by its own
+    size, not by a larger neighbour's; a CSV row that lost a cell differs."""
+    root, out = elsewhere
+    cases = {
+        "m.json": ('{"n_events": 680, "corr": 0.37}', '{"n_events": 680, "corr": -20.5}', ".corr: 0.37 -> -20.5"),
+        "t.md": ("| a | 1000 | 2000 |\n| b | 0.61 |\n", "| a | 1000 | 2000 |\n| b | 9.61 |\n", "0.61 -> 9.61"),
+        "r.csv": ("k,x,y\na,1,5\n", "k,x,y\na,1\n", "row 1 (a, 1): 3 cells -> 2"),
+    }
+    for name, (before, _, _) in cases.items():
+        (out / name).write_text(before)
+    (out / "meta.json").write_text(json.dumps({"numeric_platform": describe()}))  # the manifest: made here
+    V.write_manifest("mine", root)
+    (out / "meta.json").write_text(json.dumps({"numeric_platform": {"id": "aarch64/native"}}))
+    for name, (_, after, _) in cases.items():
+        (out / name).write_text(after)
+    found = {f.product.split("/")[-1]: f.detail for f in V.verify_report("mine", root).failed}
+    assert found == {name: detail for name, (_, _, detail) in cases.items()}
+
+
+def test_a_product_with_nothing_to_compare_by_number_fails_on_another_platform(elsewhere, monkeypatch):
+    root, out = elsewhere
+    (out / "plot.pdf").write_bytes(b"%PDF-1.4 no media box")
+    (out / "meta.json").write_text(json.dumps({"numeric_platform": describe()}))  # the manifest: made here
+    V.write_manifest("mine", root)
+    manifest = json.loads(V.manifest_path("mine").read_text())
+    manifest["products"]["07_results/plot.pdf"] = {"sha256": manifest["products"]["07_results/plot.pdf"]["sha256"]}
+    V.write_json(V.manifest_path("mine"), manifest)
+    (out / "meta.json").write_text(json.dumps({"numeric_platform": {"id": "aarch64/native"}}))
+    (out / "plot.pdf").write_bytes(b"%PDF-1.4 other bytes")
+    (detail,) = [f.detail for f in V.verify_report("mine", root).failed]
+    assert detail.startswith("the manifest holds nothing to compare it by number")

@@ -109,11 +109,11 @@ def follower_name(kind: str, penetration: float) -> str:
 def policy_files(cfg: Config, method_kind: str, penetration: float) -> dict[str, Path]:
     """The files of the CARL policies of ``method_kind`` ("wu", "safety" or "efficiency") at ``penetration``, by
     role, from where the profile points (``rl.policy_dir``, ``rl.classifier_path``; empty: the pretrained ones)."""
-    policy_dir = Path(cfg.rl.policy_dir or PRETRAINED_DIR)
+    policy_dir = REPO_ROOT / (cfg.rl.policy_dir or PRETRAINED_DIR)  # relative paths: the repository's
     if method_kind == "wu":
         return {"policy": shipped(policy_dir, f"{wu_name(penetration)}.zip")}
     files = {
-        "classifier": Path(cfg.rl.classifier_path or PRETRAINED_DIR / "classifier.npz"),
+        "classifier": REPO_ROOT / (cfg.rl.classifier_path or PRETRAINED_DIR / "classifier.npz"),
         "leader": shipped(policy_dir, f"{leader_name(method_kind)}.zip"),
     }
     if rv_count(cfg.ring.n_vehicles, penetration) > 1:
@@ -153,7 +153,9 @@ def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
         if not given.is_dir():
             raise FileNotFoundError(f"rl.policy_dir {given} is not a folder: point it at a folder of policy zips")
         beside = given / "classifier.npz"  # the classifier the policies trained with, when it travels with them
-        classifier = Path(cfg.rl.classifier_path or (beside if beside.is_file() else PRETRAINED_DIR / "classifier.npz"))
+        classifier = REPO_ROOT / (
+            cfg.rl.classifier_path or (beside if beside.is_file() else PRETRAINED_DIR / "classifier.npz")
+        )
         if not cfg.rl.classifier_path and not beside.is_file():
             warnings.warn(
                 f"rl.policy_dir {given} holds no classifier.npz and the profile names no rl.classifier_path: the "
