@@ -3,7 +3,8 @@
 OpenBLAS, MKL, oneDNN, ATen (torch), NumPy and Arrow each pick their kernels for the CPU at hand (AVX-512 or
 AVX2, Intel or AMD), and kernels of different widths round differently: the same profile gave other bytes on
 another x86-64 machine. So before NumPy or torch loads, :func:`pin` fixes every such choice to the x86-64-v3
-level (AVX2 and FMA), which every x86-64 CPU of the last decade runs, and one thread per numeric library (the suite
+level (AVX2 and FMA), which every x86-64 CPU of the last decade runs (MKL, which picks by the CPU's vendor too, to
+its branch that Intel and AMD CPUs run alike), and one thread per numeric library (the suite
 runs in parallel by processes; reductions split over threads round by the thread count). It overrides what the
 environment says. ``CARL_NUMERIC_PLATFORM=native`` opts out, for native speed without byte reproducibility.
 
@@ -29,8 +30,9 @@ LEVEL_FLAGS = ("avx", "avx2", "fma", "bmi1", "bmi2", "f16c", "abm", "movbe")
 """The /proc/cpuinfo flags a CPU needs for the pinned level (``abm`` is LZCNT)."""
 PINNED_KERNELS = {
     "OPENBLAS_CORETYPE": "Haswell",  # NumPy's and SciPy's OpenBLAS
-    "MKL_CBWR": "AVX2,STRICT",  # torch's MKL: conditional numerical reproducibility, bitwise across thread counts
-    "MKL_ENABLE_INSTRUCTIONS": "AVX2",
+    # torch's MKL (its SGEMM): conditional numerical reproducibility on the one branch MKL runs alike on Intel and
+    # AMD; the AVX2 branch holds on Intel only, and on an AMD CPU MKL silently takes its own (AUTO) instead
+    "MKL_CBWR": "COMPATIBLE,STRICT",
     "ATEN_CPU_CAPABILITY": "avx2",  # torch's own vectorised kernels
     "ONEDNN_MAX_CPU_ISA": "AVX2",  # torch's oneDNN
     "NPY_ENABLE_CPU_FEATURES": "X86_V3",  # NumPy's dispatched loops (transcendentals, sorts) at the v3 level

@@ -27,7 +27,7 @@ OTHER_CPUS = {
         "OPENBLAS_NUM_THREADS": "2",
         "MKL_NUM_THREADS": "2",
     },
-    "an older machine": {"OPENBLAS_CORETYPE": "Sandybridge", "ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "AVX"},
+    "an older machine": {"OPENBLAS_CORETYPE": "Sandybridge", "ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "AUTO"},
     "an AVX-512 machine": {"OPENBLAS_CORETYPE": "SkylakeX", "ATEN_CPU_CAPABILITY": "avx512", "MKL_CBWR": "AVX512"},
 }
 
@@ -80,11 +80,29 @@ def test_this_process_and_its_workers_run_pinned():
 
 
 def test_numpy_loaded_before_carl_lib_is_warned_about_and_reported_native():
-    code = "import numpy, warnings; warnings.simplefilter('error'); import carl_lib"
+    """NumPy loaded first keeps the kernels it chose; where those are not the pinned ones (a CPU with AVX-512, or
+    another OpenBLAS core), the process warns and it and the processes it starts report themselves native. On a
+    CPU whose own choice is the pinned one (an AVX2 CPU without AVX-512), nothing differs, and all say pinned."""
     env = {k: v for k, v in os.environ.items() if k not in P.PINNED_KERNELS and k not in P.PINNED_THREADS}
+    env.pop("NPY_DISABLE_CPU_FEATURES", None)
+    native_choice = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import numpy, carl_lib.numeric_platform as P; print(P._numpy_features(), P._openblas_cores())",
+        ],
+        env={**env, P.OPT_OUT: "native"},
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
+    choice_is_pinned = native_choice == "['X86_V3'] ['Haswell']"
+    code = "import numpy, warnings; warnings.simplefilter('error'); import carl_lib"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False)
-    if P.can_pin():
+    if P.can_pin() and not choice_is_pinned:
         assert out.returncode != 0 and "loaded before carl_lib" in out.stderr
+    else:
+        assert out.returncode == 0, out.stderr[-2000:]
     # it keeps its own kernels, and the processes it starts run them too: a worker's rollouts are its own
     code = (
         "import numpy; import carl_lib.numeric_platform as P, carl_lib.parallel as W\n"
@@ -92,7 +110,26 @@ def test_numpy_loaded_before_carl_lib_is_warned_about_and_reported_native():
     )
     out = subprocess.run([sys.executable, "-W", "ignore", "-c", code], env=env, capture_output=True, text=True)
     mine, worker = out.stdout.split()
-    assert "/native/" in mine and worker == mine
+    expected = f"/{P.LEVEL}/" if P.can_pin() and choice_is_pinned else "/native/"
+    assert expected in mine and worker == mine
+
+
+@needs_pin
+def test_mkl_runs_its_vendor_neutral_branch():
+    """MKL picks its code by the CPU's vendor as well as its instructions: its AVX2 branch holds on Intel only (an
+    AMD CPU silently gets MKL's own choice, other bits for every torch product). The pinned process must run the
+    branch both run alike, as MKL's own log of a matrix product says."""
+    code = "import carl_lib, torch; torch.ones(64, 64) @ torch.ones(64, 64)"
+    env = {k: v for k, v in os.environ.items() if k not in P.PINNED_KERNELS}
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**env, "MKL_CBWR": "AUTO", "MKL_VERBOSE": "1"},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    branches = {word for word in out.stdout.split() if word.startswith("CNR:")}
+    assert branches == {"CNR:COMPATIBLE,STRICT"}, out.stdout[-2000:]
 
 
 def test_a_bad_opt_out_value_is_an_error(monkeypatch):
