@@ -152,7 +152,8 @@ def test_classifier_and_bc_equal_torch(converted):
                 z = z @ state[f"fc{i}.weight"].to(dtype).T + state[f"fc{i}.bias"].to(dtype)
                 z = hidden(z) if i < keys else z
             ours = forward_mlp(layers, X, hidden=meta["activation"], mean=mean, std=std)
-            np.testing.assert_allclose(ours, z.numpy(), rtol=tol, atol=tol)  # logits reach 1e4
+            # logits reach 1e4: float32's rounding is relative to the largest values summed, not to a small result
+            np.testing.assert_allclose(ours, z.numpy(), rtol=tol, atol=tol * max(1.0, float(np.abs(ours).max())))
     _, _, _, meta = load_npz_model(out / "classifier.npz")
     assert meta["layout"] == {
         "zone_m": 50.0,
