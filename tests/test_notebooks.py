@@ -164,18 +164,29 @@ def test_notebooks_are_committed_without_outputs_and_with_literal_parameters():
             assert not value or value[0] in "\"'{[0123456789-TFN", f"{path.name}: {line}"
 
 
-def test_a_failing_notebook_names_its_cell(tmp_path, monkeypatch):
+def _write_notebook(folder, name: str, body: str) -> None:
+    """A two-cell notebook (the parameters, then ``body``) for the runner's own tests."""
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [
+        nbformat.v4.new_code_cell("profile = 'smoke'\nconfig = {}", metadata={"tags": ["parameters"]}),
+        nbformat.v4.new_code_cell(body),
+    ]
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nbformat.write(nb, folder / name)
+
+
+def _run_notebooks_from(folder, monkeypatch):
+    """Point the runner at ``folder``'s notebooks, its executed copies under ``folder/runs``."""
     import carl_lib.notebooks as runner
 
-    bad = nbformat.v4.new_notebook()
-    bad.cells = [
-        nbformat.v4.new_code_cell("profile = 'smoke'\nconfig = {}", metadata={"tags": ["parameters"]}),
-        nbformat.v4.new_code_cell("raise ValueError('boom')"),
-    ]
-    bad.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
-    nbformat.write(bad, tmp_path / "99_bad.ipynb")
-    monkeypatch.setattr(runner, "NOTEBOOKS_DIR", tmp_path)
-    monkeypatch.setattr(runner, "RUNS_DIR", tmp_path / "runs")
+    monkeypatch.setattr(runner, "NOTEBOOKS_DIR", folder)
+    monkeypatch.setattr(runner, "RUNS_DIR", folder / "runs")
+    return runner
+
+
+def test_a_failing_notebook_names_its_cell(tmp_path, monkeypatch):
+    runner = _run_notebooks_from(tmp_path, monkeypatch)
+    _write_notebook(tmp_path, "99_bad.ipynb", "raise ValueError('boom')")
     with pytest.raises(runner.NotebookFailed, match=r"99_bad.ipynb failed in cell .*ValueError: boom"):
         runner.run_notebooks("smoke", progress=False)
 
@@ -183,20 +194,13 @@ def test_a_failing_notebook_names_its_cell(tmp_path, monkeypatch):
 def test_a_run_that_stops_keeps_the_last_complete_copy(tmp_path, monkeypatch):
     """A notebook executes beside its last complete copy and replaces it only once it has run to its end: a run
     that fails (as one that is interrupted) leaves the complete copy as it was, and the book refuses to publish."""
-    import carl_lib.notebooks as runner
     from carl_lib.book import IncompleteRunError, executed_notebooks
 
-    def notebook(body):
-        nb = nbformat.v4.new_notebook()
-        nb.cells = [
-            nbformat.v4.new_code_cell("profile = 'smoke'\nconfig = {}", metadata={"tags": ["parameters"]}),
-            nbformat.v4.new_code_cell(body),
-        ]
-        nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
-        nbformat.write(nb, tmp_path / "98_step.ipynb")
+    runner = _run_notebooks_from(tmp_path, monkeypatch)
 
-    monkeypatch.setattr(runner, "NOTEBOOKS_DIR", tmp_path)
-    monkeypatch.setattr(runner, "RUNS_DIR", tmp_path / "runs")
+    def notebook(body):
+        _write_notebook(tmp_path, "98_step.ipynb", body)
+
     notebook("print('complete')")
     (done,) = runner.run_notebooks("smoke", progress=False)
     complete = done.output.read_bytes()
@@ -242,18 +246,10 @@ def test_the_runner_has_the_kernels_import_its_own_checkout(monkeypatch, tmp_pat
 
 
 def test_each_run_records_its_notebooks_times_beside_the_run_before(tmp_path, monkeypatch):
-    import carl_lib.notebooks as runner
     from carl_lib.timings import comparison, read_runs, timings_path
 
-    nb = nbformat.v4.new_notebook()
-    nb.cells = [
-        nbformat.v4.new_code_cell("profile = 'smoke'\nconfig = {}", metadata={"tags": ["parameters"]}),
-        nbformat.v4.new_code_cell("1 + 1"),
-    ]
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
-    nbformat.write(nb, tmp_path / "97_quick.ipynb")
-    monkeypatch.setattr(runner, "NOTEBOOKS_DIR", tmp_path)
-    monkeypatch.setattr(runner, "RUNS_DIR", tmp_path / "runs")
+    runner = _run_notebooks_from(tmp_path, monkeypatch)
+    _write_notebook(tmp_path, "97_quick.ipynb", "1 + 1")
     runner.run_notebooks("smoke", progress=False)
     runner.run_notebooks("smoke", progress=False)
     path = timings_path(tmp_path / "runs" / "smoke")
