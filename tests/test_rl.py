@@ -127,6 +127,27 @@ def test_sumo_environments_pass_check_env():
         env.close()
 
 
+def test_a_new_shared_setting_trains_on_its_own_reward_in_sumo(monkeypatch):
+    """Every shared-policy setting gets a SUMO env of its own setting: a toy copy of Wu's that pays double earns
+    twice Wu's reward for the same actions (the SUMO path once sent any shared setting to Wu's env)."""
+    import dataclasses
+
+    from carl_lib.rl.envs import _make_sumo_env
+
+    wu = S.get_setting("wu")
+    toy = dataclasses.replace(wu, name="toy_shared", reward=lambda view, charged: 2 * wu.reward(view, charged))
+    monkeypatch.setitem(S.SETTINGS, "toy_shared", toy)
+    rewards = {}
+    for setting in ("wu", "toy_shared"):
+        env = _make_sumo_env(CFG.to_dict(), setting, 0.2, None, None, 0)
+        assert env.task.spec is S.get_setting(setting)
+        env.reset(seed=0)
+        rewards[setting] = [env.step(np.full(env.task.n_agents, 0.2))[1] for _ in range(3)]
+        env.close()
+    assert rewards["wu"] != [0.0] * 3
+    np.testing.assert_allclose(rewards["toy_shared"], 2 * np.asarray(rewards["wu"]), rtol=1e-12)
+
+
 def test_sumo_followers_match_the_twin_entry_by_entry():
     """The SUMO follower ring through AgentsVecEnv gives the twin's observations, rewards and episode ends."""
     from stable_baselines3.common.vec_env import DummyVecEnv  # one SUMO env in this process: allowed

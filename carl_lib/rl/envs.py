@@ -5,10 +5,11 @@ for all of them (parameter sharing for followers and multi-RV Wu). All rings run
 lockstep and reset together, so every entry ends its episode at the same step, as SB3 expects of time limits
 (``TimeLimit.truncated`` and ``terminal_observation`` in the infos).
 
-The gymnasium classes run one SUMO ring, one class per setting: :class:`SafetyLeaderEnv`, :class:`EfficiencyLeaderEnv`
-and :class:`WuEnv` (at 5 %) with one agent; :class:`FollowerEnv` and :class:`WuSharedEnv` (any penetration) with
-several agents sharing one policy, which :class:`AgentsVecEnv` turns into one VecEnv entry each. Use them in
-``SubprocVecEnv`` (:func:`sumo_vec_env`), never several in one process (libsumo).
+The gymnasium classes run one SUMO ring, one class per setting: :class:`SafetyLeaderEnv`,
+:class:`EfficiencyLeaderEnv` and :class:`WuEnv` (at 5 %) with one agent; :class:`FollowerEnv` and
+:class:`SharedRingEnv` (any shared setting at any penetration; Wu's is :class:`WuSharedEnv`) with several agents
+sharing one policy, which :class:`AgentsVecEnv` turns into one VecEnv entry each. Use them in ``SubprocVecEnv``
+(:func:`sumo_vec_env`), never several in one process (libsumo).
 """
 
 from __future__ import annotations
@@ -226,14 +227,22 @@ class FollowerEnv(_SumoRingEnv):
         super().__init__(cfg, penetration, seed, classifier, leader_policy)
 
 
-class WuSharedEnv(_SumoRingEnv):
-    """Wu et al.'s RVs at any penetration: each sees [v, dv, gap]; all share 0.2 mean speed - 4 mean |a|."""
+class SharedRingEnv(_SumoRingEnv):
+    """The RVs of any shared-policy setting without a frozen leader: each observes and earns as ``setting`` says
+    (a new shared setting trains on its own reward, not on Wu's)."""
 
-    setting = "wu"
     shared = True
 
+    def __init__(self, cfg: Config, setting: str, penetration: float, seed: int = 0, classifier=None) -> None:
+        self.setting = setting
+        super().__init__(cfg, penetration, seed, classifier)
+
+
+class WuSharedEnv(SharedRingEnv):
+    """Wu et al.'s RVs at any penetration: each sees [v, dv, gap]; all share 0.2 mean speed - 4 mean |a|."""
+
     def __init__(self, cfg: Config, penetration: float, seed: int = 0) -> None:
-        super().__init__(cfg, penetration, seed)
+        super().__init__(cfg, "wu", penetration, seed)
 
 
 SUMO_ENVS = {"safety": SafetyLeaderEnv, "efficiency": EfficiencyLeaderEnv, "wu": WuEnv}
@@ -250,7 +259,7 @@ def _make_sumo_env(
     if get_setting(setting).needs_leader:
         return FollowerEnv(cfg, penetration, load_policy(leader_path, cfg.rv.accel_bound_mps2), classifier, seed)
     if _shared(cfg, setting, penetration):
-        return WuSharedEnv(cfg, penetration, seed)
+        return SharedRingEnv(cfg, setting, penetration, seed, classifier)
     return SUMO_ENVS[setting](cfg, classifier, seed)
 
 
