@@ -214,11 +214,17 @@ class ImitationConfig:
     target_clip_mps2: float = 10.0
     """Training targets are clipped to +-this (facts §6)."""
     epochs: int = 400
+    """Training epochs; the weights of the epoch with the lowest validation loss are kept (facts §6)."""
     learning_rate: float = 1e-3
+    """Adam learning rate of the MSE training (facts §6)."""
     weight_decay: float = 1e-5
+    """Adam weight decay (facts §6)."""
     batch_size: int = 128
+    """Minibatch size (facts §6)."""
     dropout: float = 0.1
+    """Dropout after the first two hidden layers, in training only (facts §6)."""
     val_fraction: float = 0.15
+    """Seeded random share of the samples held out for validation (facts §6)."""
     max_training_samples: int = 200000
     """A seeded random subset of at most this many samples trains each model."""
 
@@ -253,28 +259,38 @@ class RLConfig:
     efficiency_speed: Literal["own", "mean"] = "own"
     """Speed term of the efficiency reward: "own" RV speed (paper) or "mean" of all vehicles (original)."""
     efficiency_speed_weight: float = 0.75
+    """Efficiency: weight of the speed term, per m/s (paper 0.75; the original 1.0)."""
     efficiency_accel_weight: float = 2.0
+    """Efficiency: weight of the acceleration penalty, - weight |a| (paper 2)."""
     lambda1: float = -10.0
     """Efficiency: accelerating while Congested costs min(-1, lambda1 |a|)."""
     lambda2: float = -10.0
     """Efficiency: braking while Leaving costs lambda2 |a|."""
     safety_speed_weight: float = 0.15
+    """Safety: weight of the mean speed of all vehicles, per m/s (paper 0.15; the original 0.2)."""
     safety_accel_weight: float = 4.0
+    """Safety: weight of the acceleration penalty, - weight |a| (paper 4)."""
     lambda3: float = -5.0
     """Safety: Forming costs min(-1, lambda3 |a|)."""
     safety_forming_needs_nonneg_accel: bool = False
     """The original charged the Forming term only when a >= 0."""
     lambda4: float = -2.0
+    """Follower: weight of dp, the centre-to-centre distance (m) to its immediate leader (paper lambda4)."""
     lambda5: float = 4.0
+    """Follower: weight of dv = v_leader - v_self, to its immediate leader (paper lambda5)."""
     lambda6: float = -4.0
+    """Follower: weight of its |a| (paper lambda6)."""
     lambda7: float = 10.0
+    """Follower: constant added every step (paper lambda7)."""
     follower_abs_relative_speed: bool = False
     """The original used -4 |dv| where the paper writes lambda5 dv."""
     reward_accel: Literal["action", "applied"] = "action"
     """The a_t of the rewards: "action" (the agent's acceleration, clipped to the bound) or "applied" (after the
     safe-speed cap and the stop at v = 0, which an agent can lean on: full throttle behind its leader costs nothing)."""
     wu_speed_weight: float = 0.2
+    """Wu: weight of the mean speed of all vehicles, per m/s (facts §2.6)."""
     wu_accel_weight: float = 4.0
+    """Wu: weight of the penalty on the RVs' mean |a| (facts §2.6)."""
     wu_gap_norm_m: float = 0.0
     """Divisor of Wu's observed gap; 0: the ring's length (the original trained with 270 on rings of 220-270 m)."""
     n_rings: int = 8
@@ -282,6 +298,7 @@ class RLConfig:
     backend: Literal["twin", "libsumo"] = "twin"
     """Training backend: "twin" (NumPy, every setting) or "libsumo" (SUMO rings in SubprocVecEnv)."""
     learning_rate: float = 5e-5
+    """PPO learning rate (SB3 ``learning_rate``) when ``lr_schedule`` is empty (paper Table I)."""
     lr_schedule: tuple[tuple[float, float], ...] = ()
     """Learning rate as (timestep, value) knots, linear between them (the original: 1e-4, 5e-5 from 100 k steps);
     empty: ``learning_rate`` throughout."""
@@ -296,23 +313,36 @@ class RLConfig:
                 raise ConfigError(f"rl.{key} must be at least 1, got {getattr(self, key)}")
 
     gamma: float = 0.999
+    """PPO's discount factor (SB3 ``gamma``; paper Table I)."""
     gae_lambda: float = 0.97
+    """GAE lambda of the advantage estimates (SB3 ``gae_lambda``; paper Table I)."""
     target_kl: float = 0.02
+    """KL divergence target (SB3 ``target_kl``; paper Table I)."""
     ent_coef_schedule: tuple[tuple[float, float], ...] = ((0, 0.1), (100_000, 0.02), (500_000, 0.01))
     """Entropy coefficient as (timestep, value) knots: linear between them, the last value after the last."""
     clip_range: float = 0.1
+    """PPO's policy clip range (SB3 ``clip_range``; facts §8: RLlib ``clip_param``)."""
     clip_range_vf: float = 20.0
+    """Value-function clip range (SB3 ``clip_range_vf``; paper Table I's value function clip)."""
     n_epochs: int = 2
+    """SGD passes over each batch (SB3 ``n_epochs``; paper Table I's SGD iterations)."""
     batch_size: int = 128
     """Minibatch size of the SGD epochs."""
     n_steps: int = 4500
     """Steps per environment entry between updates."""
     net_ours: tuple[int, ...] = (64, 32, 16)
+    """Hidden layer widths of our leader and follower policies (separate policy and value nets, tanh;
+    paper Table I)."""
     net_wu: tuple[int, ...] = (32, 32, 32)
+    """Hidden layer widths of the Wu policies, likewise (paper Table I)."""
     timesteps_leader: int = 1_000_000
+    """Training timesteps of each leader policy (safety and efficiency, at 5 %)."""
     timesteps_follower: int = 1_000_000
+    """Training timesteps of each follower policy (one per leader and penetration above 5 %)."""
     timesteps_wu: int = 1_000_000
+    """Training timesteps of each Wu policy (one per penetration)."""
     checkpoint_every: int = 200_000
+    """Timesteps between the checkpoints a training run saves (snapshots to look at, never resumed)."""
     workers: int = 1
     """Policies trained at once, each in its own process (followers after their leaders)."""
     training_seeds: int = 1
@@ -335,12 +365,19 @@ class WuPPOConfig:
     trains with the ``rl`` section's values, as the paper's Table I lists one set."""
 
     own_values: bool = False
+    """Train the Wu policies with this section's values instead of the ``rl`` section's (the original: true)."""
     learning_rate: float = 5e-5
+    """Constant learning rate, no schedule (facts §2.6)."""
     n_epochs: int = 10
+    """SGD passes over each batch (facts §2.6: 10 SGD iterations)."""
     clip_range: float = 0.3
+    """Policy clip range (facts §2.6)."""
     clip_range_vf: float = 10.0
+    """Value-function clip range (facts §2.6)."""
     ent_coef: float = 0.0
+    """Entropy coefficient, constant (facts §2.6: no entropy bonus)."""
     batch_size: int = 128
+    """Minibatch size of the SGD epochs (facts §2.6)."""
     horizon_steps: int = 6000
     """Agent steps per episode (the 5 % run; 3000 at 20 %, 4500 at 40 and 60 %)."""
     n_rings: int = 20
@@ -401,10 +438,15 @@ class Fig4Config:
     """The long run of Fig. 4: RL RVs at 5 % under 30 minutes of perturbations."""
 
     warmup_steps: int = 4000
+    """Steps of IDM driving before the RVs switch on (paper: 400 s of warm-up; facts §1)."""
     total_steps: int = 36000
+    """Steps per rollout, warm-up included (facts §1: warm-up 4000 + horizon 32000)."""
     perturbation_start_step: int = 10000
+    """First step of the perturbations and of the metric window (paper: 1000 s)."""
     perturbation_end_step: int = 28000
+    """Step after the last one of the perturbations and of the metric window (paper: 2800 s)."""
     n_seeds: int = 10
+    """Rollouts per method (paper: 10)."""
     stable_std_mps: float = 0.2
     """Traffic counts as stabilised once the speed spread across vehicles stays below this ..."""
     stable_hold_steps: int = 100
@@ -418,8 +460,12 @@ class AttributionConfig:
     towards: str = "original"
     """The profile whose values the switches take."""
     methods: tuple[str, ...] = ("idm", "fs", "piws", "bcm", "lacc")
+    """Rows run again under each switch (a switch runs only those it can move; RL policies stay as
+    trained)."""
     penetrations: tuple[float, ...] = (0.2,)
+    """RV shares of the rows run again (facts §10: 20 %)."""
     n_seeds: int = 2
+    """Rollouts per row and switch, seeds 0 .. n_seeds - 1, those of the unswitched rows (facts §10: 2)."""
 
 
 @dataclass(frozen=True)
@@ -431,10 +477,14 @@ class SweepConfig:
     densities_veh_per_km: tuple[float, ...] = (70.0, 85.0, 100.0)
     """Densities, set by the ring's length with the profile's vehicle count."""
     methods: tuple[str, ...] = ("fs", "piws", "bcm", "lacc")
+    """Classical RVs run at every positive penetration swept."""
     rl_methods: tuple[str, ...] = ("wu", "ours_efficiency", "ours_safety")
     """Policies run only at the penetrations they were trained for (``rollout.penetrations``)."""
     n_seeds: int = 5
+    """Rollouts per method, penetration and density."""
     backend: Literal["libsumo", "twin"] = "twin"
+    """Simulator of the sweep's rollouts, in place of ``rollout.backend``: SUMO through libsumo or the
+    NumPy twin."""
     stable_fraction: float = 0.5
     """A ring counts as stabilised when its wave amplitude (the across-vehicle speed standard deviation, averaged
     over the metric window) is at most this fraction of the IDM ring's at the same density ..."""
@@ -489,8 +539,11 @@ class CongestionConfig:
     hidden: tuple[int, ...] = (32, 16, 16)
     """Hidden layer widths of the MLP."""
     batch_size: int = 32
+    """Minibatch size of the classifier's training (paper Table I)."""
     learning_rate: float = 0.01
+    """Adam learning rate of the cross-entropy training (paper Table I)."""
     epochs: int = 50
+    """Training epochs; the weights of the epoch with the lowest validation loss are kept (paper Table I)."""
     val_fraction: float = 0.15
     """Stratified share of the balanced dataset held out for validation."""
     workers: int = 2
@@ -522,6 +575,7 @@ class I24Config:
     smoothing_window_s: float = 1.0
     """Savitzky-Golay window for speed and acceleration."""
     smoothing_order: int = 3
+    """Polynomial order of the Savitzky-Golay fit."""
     bucket_s: float = 120.0
     """The day is matched in time buckets of this length, so memory does not grow with the file."""
     chunk_points: int = 2_000_000
@@ -529,6 +583,7 @@ class I24Config:
     synthetic_minutes: float = 10.0
     """Length of the synthetic stand-in day."""
     synthetic_seed: int = 0
+    """Seed of the synthetic stand-in day's simulation."""
 
 
 @dataclass(frozen=True)
@@ -565,32 +620,57 @@ class Config:
     """A whole profile."""
 
     seed: int = 0
+    """Base seed: with a rollout's index it seeds that rollout's random streams; it also seeds the
+    training runs (``seed``, ``seed + 1``, ...), the models' data splits and the notebooks' samples."""
     engine: Literal["local", "ray"] = "local"
     """What runs the grid's rollouts and the policies' training: worker processes on this machine, or Ray tasks
     (a local Ray the command starts and stops, or the cluster at RAY_ADDRESS)."""
     ring: RingConfig = field(default_factory=RingConfig)
+    """The ring road and its clock (:class:`RingConfig`)."""
     idm: IDMParams = field(default_factory=IDMParams)
+    """The human vehicles' car-following model (:class:`IDMParams`)."""
     rv: RVConfig = field(default_factory=RVConfig)
+    """Settings shared by every RV controller (:class:`RVConfig`)."""
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
+    """The safe-speed cap (:class:`FailsafeConfig`)."""
     follower_stopper: FollowerStopperParams = field(default_factory=FollowerStopperParams)
+    """FollowerStopper RVs (:class:`FollowerStopperParams`)."""
     piws: PIWSParams = field(default_factory=PIWSParams)
+    """PI-with-saturation RVs (:class:`PIWSParams`)."""
     bcm: BCMParams = field(default_factory=BCMParams)
+    """Bilateral-control RVs (:class:`BCMParams`)."""
     lacc: LACCParams = field(default_factory=LACCParams)
+    """Linear adaptive cruise control RVs (:class:`LACCParams`)."""
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
+    """The human vehicles' acceleration perturbations (:class:`PerturbationConfig`)."""
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
+    """The evaluation protocol and the rollout grid (:class:`RolloutConfig`)."""
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    """Safety and efficiency metrics (:class:`MetricsConfig`)."""
     attribution: AttributionConfig = field(default_factory=AttributionConfig)
+    """Notebook 07's paper-vs-code attribution (:class:`AttributionConfig`)."""
     sweep: SweepConfig = field(default_factory=SweepConfig)
+    """Notebook 08's penetration x density sweep (:class:`SweepConfig`)."""
     congestion: CongestionConfig = field(default_factory=CongestionConfig)
+    """The congestion-stage classifier (:class:`CongestionConfig`)."""
     i24: I24Config = field(default_factory=I24Config)
+    """The I-24 MOTION car-following filter (:class:`I24Config`)."""
     histogram: HistogramConfig = field(default_factory=HistogramConfig)
+    """Fig. 1's acceleration histogram (:class:`HistogramConfig`)."""
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
+    """The behavioural-cloning model (:class:`ImitationConfig`)."""
     events: EventsConfig = field(default_factory=EventsConfig)
+    """Acceleration events and the perturbation statistics from them (:class:`EventsConfig`)."""
     rl: RLConfig = field(default_factory=RLConfig)
+    """RL robot vehicles: observations, rewards, training (:class:`RLConfig`)."""
     wu_ppo: WuPPOConfig = field(default_factory=WuPPOConfig)
+    """Wu et al.'s own PPO values (:class:`WuPPOConfig`)."""
     parity: ParityConfig = field(default_factory=ParityConfig)
+    """Training parity with the authors' evaluated checkpoints (:class:`ParityConfig`)."""
     authors: AuthorsConfig = field(default_factory=AuthorsConfig)
+    """The original authors' trained models (:class:`AuthorsConfig`)."""
     fig4: Fig4Config = field(default_factory=Fig4Config)
+    """Fig. 4's long run (:class:`Fig4Config`)."""
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (tuples as lists), the inverse of :func:`from_dict`."""

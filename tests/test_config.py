@@ -134,3 +134,22 @@ def test_a_profile_may_be_a_path(tmp_path):
 def test_ranges_and_strings_are_checked(change, message):
     with pytest.raises(ConfigError, match=message):
         from_dict({"base": "paper", **change})
+
+
+def test_every_config_field_says_what_it_is():
+    """Each field of every profile section carries a docstring (the string right after it), so that a profile key
+    is explained where it is defined."""
+    import ast
+    import inspect
+
+    import carl_lib.config as config
+
+    tree = ast.parse(inspect.getsource(config))
+    undocumented = []
+    for cls in (node for node in tree.body if isinstance(node, ast.ClassDef)):
+        for field_node, after in zip(cls.body, [*cls.body[1:], None]):
+            if isinstance(field_node, ast.AnnAssign) and isinstance(field_node.target, ast.Name):
+                documented = isinstance(after, ast.Expr) and isinstance(getattr(after, "value", None), ast.Constant)
+                if not (documented and isinstance(after.value.value, str)):
+                    undocumented.append(f"{cls.name}.{field_node.target.id}")
+    assert not undocumented, f"{len(undocumented)} fields without a docstring: {', '.join(undocumented)}"

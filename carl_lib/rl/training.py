@@ -2,9 +2,9 @@
 SUMO rings in subprocesses (``rl.backend``).
 
 Every policy is named after its role (:mod:`carl_lib.rl.policies`). Training writes TensorBoard logs and checkpoints
-under ``<out>/<name>/``; a run that was interrupted resumes from its latest checkpoint (a run with another budget,
-seed or leader starts afresh); the finished policy is ``<out>/<name>.zip``. A policy trained to the budget (behind
-the same leader) is loaded.
+under ``<out>/<name>/``; a run that was interrupted starts over (its checkpoints are snapshots to look at, never
+resumed, so that it ends in the bytes of an uninterrupted run); the finished policy is ``<out>/<name>.zip``. A
+policy trained to the budget (behind the same leader) is loaded.
 """
 
 from __future__ import annotations
