@@ -85,18 +85,13 @@ def test_numpy_loaded_before_carl_lib_is_warned_about_and_reported_native():
     CPU whose own choice is the pinned one (an AVX2 CPU without AVX-512), nothing differs, and all say pinned."""
     env = {k: v for k, v in os.environ.items() if k not in P.PINNED_KERNELS and k not in P.PINNED_THREADS}
     env.pop("NPY_DISABLE_CPU_FEATURES", None)
-    native_choice = subprocess.run(
-        [
-            sys.executable,
-            "-c",
-            "import numpy, carl_lib.numeric_platform as P; print(P._numpy_features(), P._openblas_cores())",
-        ],
-        env={**env, P.OPT_OUT: "native"},
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.strip()
-    choice_is_pinned = native_choice == "['X86_V3'] ['Haswell']"
+    # what NumPy and its OpenBLAS chose by themselves (the opt-out keeps carl_lib from pinning), beside the pin
+    code = "import numpy, carl_lib.numeric_platform as P; print(P._numpy_features(), P._openblas_cores())"
+    native = subprocess.run(
+        [sys.executable, "-c", code], env={**env, P.OPT_OUT: "native"}, capture_output=True, text=True, check=True
+    )
+    pinned = [P.PINNED_KERNELS["NPY_ENABLE_CPU_FEATURES"]], [P.PINNED_KERNELS["OPENBLAS_CORETYPE"]]
+    choice_is_pinned = native.stdout.strip() == " ".join(map(str, pinned))
     code = "import numpy, warnings; warnings.simplefilter('error'); import carl_lib"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False)
     if P.can_pin() and not choice_is_pinned:
@@ -129,7 +124,7 @@ def test_mkl_runs_its_vendor_neutral_branch():
         check=True,
     )
     branches = {word for word in out.stdout.split() if word.startswith("CNR:")}
-    assert branches == {"CNR:COMPATIBLE,STRICT"}, out.stdout[-2000:]
+    assert branches == {f"CNR:{P.PINNED_KERNELS['MKL_CBWR']}"}, out.stdout[-2000:]
 
 
 def test_a_bad_opt_out_value_is_an_error(monkeypatch):
