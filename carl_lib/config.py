@@ -87,18 +87,35 @@ class RVConfig:
 
     accel_bound_mps2: float = 3.0
     """RV accelerations are clipped to [-bound, bound]."""
+    wu_placement: Literal["platoon", "dispersed"] = "platoon"
+    """Where Wu et al.'s RVs start above one RV: one platoon, as the paper says of every method, or dispersed among
+    the humans as the original placed them (facts §1; :data:`carl_lib.sim.ring.WU_HUMAN_BLOCKS`)."""
+    warmup_driver: Literal["idm", "sumo_idm"] = "idm"
+    """Who drives the RVs during warm-up: "idm", the humans' IDM with noise; "sumo_idm", SUMO's own IDM of the
+    failsafe's vType, noise-free, for every RV the original's RL environment left to SUMO (every RV of an RL run but
+    a frozen CARL leader ahead of followers, which drove the humans' IDM; facts §1)."""
 
 
 @dataclass(frozen=True)
 class FailsafeConfig:
-    """A safe-speed cap on the commanded speed, standing in for SUMO's speed mode 25 of the original runs."""
+    """A cap on the commanded speed, as SUMO's speed mode 25 of the original runs capped it."""
 
     scope: Literal["all", "hv", "none"] = "all"
     """Vehicles whose next speed is capped: "all", "hv" (human vehicles only) or "none"."""
+    model: Literal["krauss", "sumo_idm"] = "krauss"
+    """The cap: "krauss", the largest speed from which the vehicle can still stop behind a leader braking as hard;
+    "sumo_idm", the speed SUMO's own IDM of the vType drives next, which is what speed mode 25 capped at in the
+    original (its vTypes had carFollowModel IDM, facts §1; :mod:`carl_lib.sim.sumo_idm`)."""
     decel_mps2: float = 4.5
-    """Braking the cap assumes for the vehicle and its leader (the original vType's decel)."""
+    """The vType's decel: the braking "krauss" assumes for the vehicle and its leader, the IDM's b of "sumo_idm"."""
+    accel_mps2: float = 2.6
+    """The vType's accel, the IDM's a of "sumo_idm" (facts §1: SUMO's default 2.6)."""
+    tau_s: float = 1.0
+    """The vType's tau, the IDM's time headway of "sumo_idm" (facts §1)."""
     min_gap_m: float = 0.1
-    """Gap the cap keeps at a standstill (the original's SUMO minGap at test)."""
+    """The vType's minGap: the gap the cap keeps at a standstill (the original's SUMO minGap at test)."""
+    wu_rv_min_gap_m: float = 0.1
+    """minGap of Wu et al.'s RVs (the original left them SUMO's default 2.5, facts §1; the paper is silent)."""
 
 
 @dataclass(frozen=True)
@@ -173,6 +190,9 @@ class PerturbationConfig:
     """Inclusive range of the uniformly drawn count per frequency period."""
     frequency_period_s: float = 360.0
     """Period the count refers to; counts scale with the perturbation window."""
+    frequency_multiplier: int = 1
+    """Each drawn count is multiplied by this (the original's last commit: 5, its hard-coded network scaler, facts
+    §3; the Table era and the paper: 1)."""
     intensity_range_mps2: tuple[float, float] = (-3.0, 3.0)
     """Uniform range of the sampled intensity."""
     intensity_min_abs_mps2: float = 0.0
@@ -357,6 +377,19 @@ class RLConfig:
     """The congestion classifier for evaluation; empty: the pretrained one shipped (likewise notebook 05's)."""
     evaluation_actions: Literal["mean", "sample"] = "mean"
     """Evaluation actions of the authors' policies: the Gaussian's mean, or a draw from it (RLlib 0.8 sampled)."""
+    free_flow_hold_factor: float = 0.0
+    """The original's test-time hold of a CARL leader without followers (facts §2.7): over the first
+    ``free_flow_hold_steps`` steps after warm-up, while the classifier says "Free flow", the estimate becomes
+    max(estimate, factor x mean speed of the zone's vehicles, the RV included); from the first estimate on, the
+    leader's action is 0 whenever its speed is at least the estimate. 0: no hold (the paper describes none); the
+    original: 0.80 in the Table era, 0.60 at its last commit."""
+    free_flow_hold_steps: int = 300
+    """Steps after warm-up over which the hold's estimate is taken (facts §2.7)."""
+    platoon_hold_factor: float = 0.0
+    """The same hold of a CARL leader ahead of followers (facts §2.8), estimated over the first
+    ``platoon_hold_steps`` steps and applied only after them. 0: no hold; the original: 0.70."""
+    platoon_hold_steps: int = 200
+    """Steps after warm-up over which the platoon leader's estimate is taken (facts §2.8)."""
 
 
 @dataclass(frozen=True)
@@ -679,6 +712,28 @@ class Config:
     def replace(self, **sections: dict[str, Any]) -> Config:
         """Copy with some keys of some sections changed, validated like a profile."""
         return from_dict(_merge(self.to_dict(), sections))
+
+    def identity(self) -> dict[str, Any]:
+        """:meth:`to_dict` without the :data:`KEYS_ADDED_LATER` that hold their defaults: what the digests of
+        trained policies and rollouts are taken over, so that a key added with a default that keeps the old
+        behaviour leaves the files made before it valid."""
+        plain = self.to_dict()
+        for section, keys in KEYS_ADDED_LATER.items():
+            default = _plain(dataclasses.asdict(type(getattr(self, section))()))
+            for key in keys:
+                if plain[section][key] == default[key]:
+                    del plain[section][key]
+        return plain
+
+
+KEYS_ADDED_LATER: dict[str, tuple[str, ...]] = {
+    "rv": ("wu_placement", "warmup_driver"),
+    "failsafe": ("model", "accel_mps2", "tau_s", "wu_rv_min_gap_m"),
+    "perturbation": ("frequency_multiplier",),
+    "rl": ("free_flow_hold_factor", "free_flow_hold_steps", "platoon_hold_factor", "platoon_hold_steps"),
+}
+"""Keys that joined sections after policies and rollouts were made with them; each one's default is the behaviour
+from before it existed."""
 
 
 MAX_QUOTED_CHARS = 200

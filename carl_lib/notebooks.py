@@ -124,6 +124,8 @@ BANNERS = {
     "smoke": "minutes-long runs for CI and quick checks (few seeds, short rollouts, tiny training budgets): its "
     "numbers show that the pipeline runs, not what the paper measured",
     "original": "the original code's choices where it and the paper disagree (params/original.yaml)",
+    "original_head": "the original at its repository's last commit, as FLOW's own reference runs ran it "
+    "(params/original_head.yaml)",
 }
 
 

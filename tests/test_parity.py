@@ -1,5 +1,7 @@
 """The original set-up's keys that training parity needs, and the parity table."""
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -17,19 +19,22 @@ ORIGINAL = load_profile("original")
 
 
 def test_bunching_leaves_the_room_ahead_of_the_last_vehicle():
-    ring = ORIGINAL.ring  # 22 vehicles over 260 - 50 m, as FLOW's InitialConfig(bunching=50)
+    ring = SMOKE.replace(ring={"bunching_m": 50.0}).ring  # 22 vehicles over 260 - 50 m, as FLOW's bunching=50 asks
     x = initial_positions(ring)
     assert np.allclose(np.diff(x), 210 / 22)
     assert ring.length_m - x[-1] == pytest.approx(50 + 210 / 22)  # the RV's front-to-front room: 59.5 m
-    assert np.allclose(initial_positions(SMOKE.ring), np.arange(22) * 260 / 22)
     with pytest.raises(RingSetupError, match="too short"):
         initial_positions(SMOKE.replace(ring={"bunching_m": 160.0}).ring)
 
 
-def test_the_original_bunched_rl_runs_only():
-    assert starting_ring(ORIGINAL.ring, "rl").bunching_m == 50.0
-    assert starting_ring(ORIGINAL.ring, "classic").bunching_m == 0.0
-    everything = ORIGINAL.replace(ring={"bunching_scope": "all"}).ring
+def test_the_original_starts_every_ring_evenly_as_flow_did():
+    # FLOW's runs of the authors' RL environments: x0 = 0, 11.82, ..., 248.18 m (the reset's bunching never applies)
+    for family in ("rl", "classic"):
+        assert np.allclose(initial_positions(starting_ring(ORIGINAL.ring, family)), np.arange(22) * 260 / 22)
+    bunched_rl = ORIGINAL.replace(ring={"bunching_m": 50.0, "bunching_scope": "rl"}).ring
+    assert starting_ring(bunched_rl, "rl").bunching_m == 50.0
+    assert starting_ring(bunched_rl, "classic").bunching_m == 0.0
+    everything = dataclasses.replace(bunched_rl, bunching_scope="all")
     assert starting_ring(everything, "classic").bunching_m == 50.0
 
 

@@ -1,10 +1,11 @@
 """What makes the authors' safety leader drive: its rollouts under one changed condition at a time.
 
 Each condition changes one thing against the profile's evaluation (in the ``original`` profile, as the authors
-evaluated: their observation conventions and classifier input with Z = 50 m, mean actions, their perturbations, the
-bunched start of FLOW's RL runs): the zone of the deployed code (55 m), a bunched or an even start, sampled actions,
-no perturbations, the observation order as the paper writes it, and a larger minimum gap. Rollouts run in SUMO
-through the rollout engine; the table gives the ring's mean speed and the safety metrics per condition.
+evaluated: their observation conventions and classifier input with Z = 50 m, mean actions, their perturbations,
+FLOW's even start, SUMO's IDM as the speed cap, the free-flow hold): the zone of the deployed code (55 m), a
+bunched or an even start, sampled actions, no perturbations, the observation order as the paper writes it, a
+larger minimum gap, the Krauss cap of the paper profile, no hold. Rollouts run in SUMO through the rollout engine;
+the table gives the ring's mean speed and the safety metrics per condition.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ CONDITIONS: dict[str, dict] = {
     "no perturbations": {"perturb": False},
     "observation order as the paper writes it [v, dp, dv]": {"authors": {"leader_obs_order": "paper"}},
     "safe-speed cap keeps 2.5 m (SUMO's default minGap)": {"failsafe": {"min_gap_m": 2.5}},
+    "Krauss safe-speed cap (the paper profile's)": {"failsafe": {"model": "krauss"}},
+    "no free-flow hold": {"rl": {"free_flow_hold_factor": 0.0}},
 }
 """Condition -> the profile keys it changes (``perturb``: whether HVs are perturbed)."""
 

@@ -7,8 +7,8 @@ input layout (absolute speeds / 10, zone ``authors.zone_m``); followers see the 
 lexicographic id order. Actions are the Gaussian's mean or a draw from it (``rl.evaluation_actions``), clipped to
 [-1, 1] as RLlib did; the fleet then clips to the profile's ``rv.accel_bound_mps2``.
 
-Not reproduced: the original's test-time "free-flow hold" of the efficiency leader and its followers, and Wu's
-dispersed RV placement above 5 % (here the RVs form one platoon, as for every method of this suite).
+The original's test-time "free-flow hold" of the leader (:mod:`carl_lib.congestion.free_flow_hold`) applies when the
+profile asks for it, and so does Wu's dispersed placement above 5 % (``rv.wu_placement``).
 """
 
 from __future__ import annotations
@@ -22,7 +22,8 @@ from carl_lib.authors.networks import AuthorsPolicy
 from carl_lib.config import Config
 from carl_lib.congestion.classifier import StageClassifier
 from carl_lib.products import PRETRAINED_DIR, pct
-from carl_lib.sim.ring import RingState, rv_count
+from carl_lib.congestion.free_flow_hold import FreeFlowHold, zone_mean_speed
+from carl_lib.sim.ring import RingState, rv_columns, rv_count
 
 AUTHORS_DIR = PRETRAINED_DIR / "authors"
 """The converted copies of the authors' models (``python -m carl_lib import-authors`` makes them)."""
@@ -81,7 +82,7 @@ class AuthorsWuDriver:
     def __init__(self, cfg: Config, penetration: float, rng: np.random.Generator) -> None:
         n = cfg.ring.n_vehicles
         self.cfg, self.rng = cfg, rng
-        self.columns = np.arange(n - rv_count(n, penetration), n)
+        self.columns = rv_columns(n, rv_count(n, penetration), dispersed=cfg.rv.wu_placement == "dispersed")
         self.policy = _load(policy_files(cfg, "wu", penetration)["policy"])
         # the one-RV env observed the front-to-front distance, the multi-agent one the bumper gap (facts §2.6)
         single = self.policy.meta.get("obs_layout") == "wu_single"
@@ -112,6 +113,7 @@ class AuthorsCarlDriver:
         self.classifier = AuthorsClassifier.load(files["classifier"])  # a SavedMLP, not a policy: its own loader
         self.leader = _load(files["leader"])
         self.followers = _load(files["followers"]) if "followers" in files else None
+        self.hold = FreeFlowHold.of(cfg, with_followers=self.followers is not None)
 
     def stage(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         a = self.cfg.authors
@@ -135,7 +137,14 @@ class AuthorsCarlDriver:
         return accel
 
     def __call__(self, state: RingState) -> np.ndarray:
-        return self.act_on_rings(state.travelled[None, :], state.speed[None, :])[0]
+        """One rollout's step: the actions, then the profile's test-time hold of the leader."""
+        x, v = state.travelled[None, :], state.speed[None, :]
+        stage = self.stage(x, v)
+        accel = self.act_on_rings(x, v, stage)[0]
+        if self.hold is not None:
+            zone_speed = zone_mean_speed(x, v, x.shape[1] - 1, self.cfg.ring.length_m, self.cfg.authors.zone_m)
+            accel[-1] = self.hold(accel[-1:], v[:, -1], stage, zone_speed)[0]
+        return accel
 
 
 def authors_name(policy: str) -> str:

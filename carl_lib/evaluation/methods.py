@@ -11,7 +11,7 @@ they run (:func:`registering_modules`).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +38,10 @@ class MethodSpec:
     """Files the method reads, by role: their digests make rollouts made with older files stale."""
     family: str = "classic"
     """"classic" (a controller) or "rl" (policies): the original perturbed the two differently."""
+    leads_followers: bool = False
+    """Above one RV, the platoon's front RV is a frozen leader ahead of followers (CARL), not one of the agents."""
+    wu_type: bool = False
+    """The RVs are Wu et al.'s (their own vType in the original: SUMO's default minGap)."""
     module: str = ""
     """Module that registered the method; the grid's worker processes import it."""
 
@@ -65,7 +69,7 @@ def register(name: str, spec: MethodSpec, module: str | None = None) -> None:
     if name in METHODS or name in CONTROLLERS:
         raise ValueError(f"a method named {name!r} is already registered")
     owner = module or (spec.driver.__module__ if spec.driver else __name__)
-    METHODS[name] = MethodSpec(spec.description, spec.controller, spec.driver, spec.input_files, spec.family, owner)
+    METHODS[name] = replace(spec, module=owner)
 
 
 def get_method(name: str) -> MethodSpec:

@@ -19,7 +19,7 @@ import numpy as np
 
 from carl_lib import numeric_platform
 from carl_lib.artifacts import file_digest, provenance, publish_dir, relative_paths, write_json
-from carl_lib.config import Config, RolloutConfig, choices
+from carl_lib.config import REPO_ROOT, Config, RolloutConfig, choices
 from carl_lib.evaluation import metrics as m
 from carl_lib.evaluation.methods import get_method
 from carl_lib.parallel import deferred_stop
@@ -139,11 +139,14 @@ def simulate_batch(
     if bc_model is None and perturb and cfg.perturbation.bc_model_path:
         from carl_lib.models.imitation import BCModel
 
-        bc_model = BCModel.load(Path(cfg.perturbation.bc_model_path))
+        bc_model = BCModel.load(bc_model_file(cfg))
     ring = starting_ring(cfg.ring, spec.family)
     n_rings, n = len(seeds), ring.n_vehicles
     shares = per_seed(penetration, seeds)
-    fleet_of = {p: make_fleet(n, p, method, spec.controller) for p in dict.fromkeys(shares)}
+    dispersed = spec.wu_type and cfg.rv.wu_placement == "dispersed"
+    roles = {"rl": spec.family == "rl", "leads_followers": spec.leads_followers, "wu_type": spec.wu_type}
+    roles["dispersed"] = dispersed
+    fleet_of = {p: make_fleet(n, p, method, spec.controller, **roles) for p in dict.fromkeys(shares)}
     fleets = [fleet_of[p] for p in shares]
     rngs = [rollout_rngs(cfg, seed) for seed in seeds]
     perturbation = for_family(cfg.perturbation, spec.family)
@@ -331,12 +334,17 @@ def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
     )
 
 
+def bc_model_file(cfg: Config) -> Path:
+    """The profile's behavioural-cloning model; a relative path is taken from the repository's root."""
+    return REPO_ROOT / cfg.perturbation.bc_model_path
+
+
 def input_digests(cfg: Config, method: str, penetration: float) -> dict[str, str]:
     """SHA-256 of the files a rollout reads besides its parameters (the BC model; an RL method's policies and
     classifier), by role: a retrained model makes the rollouts made with the old one stale, wherever it lies."""
     files = dict(get_method(method).files(cfg, penetration))
     if cfg.perturbation.bc_model_path:
-        files["bc_model"] = Path(cfg.perturbation.bc_model_path)
+        files["bc_model"] = bc_model_file(cfg)
     return {role: file_digest(p) for role, p in sorted(files.items()) if p.is_file()}
 
 
@@ -367,7 +375,17 @@ IGNORED_KEYS = {
     "authors": {"condition_seeds", "models_dir"},  # a count for notebook 07's table; the files are inputs
 }
 READ_KEYS = {
-    "rl": {"speed_norm_mps", "position_norm_m", "follower_speed_norm_mps", "wu_gap_norm_m", "evaluation_actions"},
+    "rl": {
+        "speed_norm_mps",
+        "position_norm_m",
+        "follower_speed_norm_mps",
+        "wu_gap_norm_m",
+        "evaluation_actions",
+        "free_flow_hold_factor",
+        "free_flow_hold_steps",
+        "platoon_hold_factor",
+        "platoon_hold_steps",
+    },
     "congestion": {"zone_m", "max_rows", "speed_scale_mps"},
 }
 """Of these sections a rollout reads only these keys (the rest trains models, whose files are inputs)."""
@@ -378,7 +396,7 @@ def rollout_identity(cfg: Config, method: str, penetration: float, seed: int) ->
     it reads. A rollout on disk with another identity is redone; workers, seed counts or method lists are not
     part of it."""
     params = {}
-    for section, values in cfg.to_dict().items():
+    for section, values in cfg.identity().items():
         if section in NOT_READ_BY_ROLLOUTS:
             continue
         if isinstance(values, dict):

@@ -10,10 +10,12 @@ callable with the perturbation hook's signature ``model(gap, speed, leader_speed
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from carl_lib.models.mlp_file import SavedMLP
+from carl_lib.artifacts import read_npz
+from carl_lib.models.mlp_file import SavedMLP, load_mlp
 from carl_lib.models.torch_fit import fit
 
 HIDDEN = (32, 16, 8)
@@ -39,6 +41,14 @@ class BCModel(SavedMLP):
     @property
     def info(self) -> dict:
         return self.meta
+
+    @classmethod
+    def load(cls, path: Path) -> BCModel:
+        """Ours (record under "info"), or the authors' model as converted (``carl_lib/pretrained/authors/
+        bc_model.npz``, record under "meta", inputs scaled as their ring simulator scaled them)."""
+        data = read_npz(Path(path), cls.made_by)
+        key = "meta" if "meta" in data and cls.meta_key not in data else cls.meta_key
+        return cls(*load_mlp(path, key, cls.made_by))
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """Accelerations for rows of (space headway, ego speed, leader speed)."""

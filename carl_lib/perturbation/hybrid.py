@@ -46,7 +46,9 @@ def with_hybrid_perturbations(cfg: Config, profile: str, perturbation_model: dic
     updates: dict = {}
     note = {"bc_model": None, "perturbation_model": None}
     bc = products.complete(profile, "bc_model")
-    if bc is not None:
+    if cfg.perturbation.bc_model_path:  # the profile names its model (e.g. the authors'): it stays
+        note["bc_model"] = cfg.perturbation.bc_model_path
+    elif bc is not None:
         updates["bc_model_path"] = str(bc)
         note["bc_model"] = str(bc)
     model_path = (

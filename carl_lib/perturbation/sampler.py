@@ -69,6 +69,8 @@ def check_config(cfg: PerturbationConfig) -> None:
         )
     if not 0 < cfg.tau_min_s < cfg.tau_max_s:
         raise PerturbationConfigError(f"need 0 < tau_min_s < tau_max_s, got {cfg.tau_min_s}, {cfg.tau_max_s}")
+    if cfg.frequency_multiplier < 1:
+        raise PerturbationConfigError(f"frequency_multiplier must be at least 1, got {cfg.frequency_multiplier}")
     if not 0 <= cfg.frequency_range[0] <= cfg.frequency_range[1]:
         raise PerturbationConfigError(
             f"frequency_range must be [low, high] with 0 <= low <= high, got {cfg.frequency_range}"
@@ -119,9 +121,10 @@ def sample_duration(rng: np.random.Generator, mode: np.ndarray, cfg: Perturbatio
 def _counts(rng: np.random.Generator, n_hv: int, cfg: PerturbationConfig, window_s: float) -> np.ndarray:
     lo, hi = cfg.frequency_range
     scale = window_s / cfg.frequency_period_s
+    k = cfg.frequency_multiplier
     if cfg.frequency_scope == "per_hv":
-        return np.rint(rng.integers(lo, hi + 1, size=n_hv) * scale).astype(int)
-    return np.rint(np.array([rng.integers(lo, hi + 1)]) * scale).astype(int)
+        return np.rint(rng.integers(lo, hi + 1, size=n_hv) * k * scale).astype(int)
+    return np.rint(np.array([rng.integers(lo, hi + 1)]) * k * scale).astype(int)
 
 
 def for_family(cfg: PerturbationConfig, family: str) -> PerturbationConfig:

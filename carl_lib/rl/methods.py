@@ -20,6 +20,7 @@ from carl_lib.config import Config
 from carl_lib.congestion.classifier import StageClassifier
 from carl_lib.evaluation.methods import METHODS, MethodSpec, register
 from carl_lib.rl import settings as S
+from carl_lib.congestion.free_flow_hold import FreeFlowHold, zone_mean_speed
 from carl_lib.rl.policies import load_policy, policy_files
 from carl_lib.sim.ring import RingState, rv_count
 
@@ -29,7 +30,7 @@ class WuDriver:
 
     def __init__(self, cfg: Config, penetration: float, rng: np.random.Generator | None = None) -> None:
         self.cfg = cfg
-        self.columns = S.agent_columns("wu", cfg.ring.n_vehicles, rv_count(cfg.ring.n_vehicles, penetration))
+        self.columns = S.wu_columns(cfg, rv_count(cfg.ring.n_vehicles, penetration))
         self.policy = load_policy(policy_files(cfg, "wu", penetration)["policy"], cfg.rv.accel_bound_mps2)
 
     def __call__(self, state: RingState) -> np.ndarray:
@@ -47,12 +48,16 @@ class CarlDriver:
         self.classifier = StageClassifier.load(require(files["classifier"], f"notebook {products.CLASSIFIER}"))
         self.leader = load_policy(files["leader"], cfg.rv.accel_bound_mps2)
         self.followers = load_policy(files["followers"], cfg.rv.accel_bound_mps2) if "followers" in files else None
+        self.hold = FreeFlowHold.of(cfg, with_followers=self.followers is not None)
 
     def __call__(self, state: RingState) -> np.ndarray:
         x, v = state.travelled[None, :], state.speed[None, :]
         stage = S.leader_stage(x, v, self.classifier, self.cfg)
         accel = np.zeros(self.n_rv)
         accel[-1] = self.leader(S.leader_observation(x, v, stage, self.cfg))[0]
+        if self.hold is not None:
+            zone_speed = zone_mean_speed(x, v, x.shape[1] - 1, self.cfg.ring.length_m, self.cfg.congestion.zone_m)
+            accel[-1] = self.hold(accel[-1:], v[:, -1], stage, zone_speed)[0]
         if self.followers is not None:
             accel[:-1] = self.followers(S.follower_observation(x, v, self.n_rv, self.cfg)[0])
         return accel
@@ -68,36 +73,45 @@ def _efficiency(cfg: Config, penetration: float, rng: np.random.Generator) -> Ca
 
 RL_METHODS = {
     "wu": MethodSpec(
-        "Wu et al.'s RL policy", driver=WuDriver, family="rl", input_files=lambda cfg, p: policy_files(cfg, "wu", p)
+        "Wu et al.'s RL policy",
+        driver=WuDriver,
+        family="rl",
+        wu_type=True,
+        input_files=lambda cfg, p: policy_files(cfg, "wu", p),
     ),
     "ours_safety": MethodSpec(
         "CARL safety RV: leader and followers",
         driver=_safety,
         family="rl",
+        leads_followers=True,
         input_files=lambda cfg, p: policy_files(cfg, "safety", p),
     ),
     "ours_efficiency": MethodSpec(
         "CARL efficiency RV: leader and followers",
         driver=_efficiency,
         family="rl",
+        leads_followers=True,
         input_files=lambda cfg, p: policy_files(cfg, "efficiency", p),
     ),
     "wu_authors": MethodSpec(
         "the authors' Wu et al. policy",
         driver=authors.wu,
         family="rl",
+        wu_type=True,
         input_files=lambda cfg, p: authors.policy_files(cfg, "wu", p),
     ),
     "ours_authors_safety": MethodSpec(
         "the authors' CARL safety leader and followers",
         driver=authors.safety,
         family="rl",
+        leads_followers=True,
         input_files=lambda cfg, p: authors.policy_files(cfg, "safety", p),
     ),
     "ours_authors_efficiency": MethodSpec(
         "the authors' CARL efficiency leader and followers",
         driver=authors.efficiency,
         family="rl",
+        leads_followers=True,
         input_files=lambda cfg, p: authors.policy_files(cfg, "efficiency", p),
     ),
 }

@@ -14,7 +14,7 @@ from carl_lib.config import Config, RLConfig, choices
 from carl_lib.rl import settings as S
 from carl_lib.rl.policies import Policy
 from carl_lib.sim.control import FleetController
-from carl_lib.sim.ring import make_fleet, neighbourhood, rv_count
+from carl_lib.sim.ring import make_fleet, neighbourhood, rv_columns, rv_count
 from carl_lib.sim.twin_ring import TwinRing, stack_fleets
 
 
@@ -51,8 +51,11 @@ class RingTask:
     ) -> None:
         n = cfg.ring.n_vehicles
         self.n_rv = rv_count(n, penetration)
-        self.columns = S.agent_columns(setting, n, self.n_rv)
         self.spec = S.get_setting(setting)
+        self.dispersed = self.spec.family == "wu" and cfg.rv.wu_placement == "dispersed"
+        self.rv_columns = rv_columns(n, self.n_rv, self.dispersed)
+        """Ring columns of the RVs, in fleet order (the order of their accelerations)."""
+        self.columns = S.wu_columns(cfg, self.n_rv) if self.dispersed else S.agent_columns(setting, n, self.n_rv)
         if self.spec.needs_classifier and classifier is None:
             raise ValueError(f"the {setting} setting needs the congestion classifier (run notebook 05)")
         if self.spec.needs_leader and leader_policy is None:
@@ -78,7 +81,15 @@ class RingTask:
         return self.state.travelled.reshape(self.n_rings, n), self.state.speed.reshape(self.n_rings, n)
 
     def _new_sim(self):
-        fleet = make_fleet(self.cfg.ring.n_vehicles, self.n_rv / self.cfg.ring.n_vehicles, "rl")
+        fleet = make_fleet(
+            self.cfg.ring.n_vehicles,
+            self.n_rv / self.cfg.ring.n_vehicles,
+            "rl",
+            rl=True,
+            leads_followers=self.spec.needs_leader,
+            wu_type=self.spec.family == "wu",
+            dispersed=self.dispersed,
+        )
         if self.backend == "twin":
             return TwinRing(self.cfg.ring, self.n_rings, fuel=False), stack_fleets([fleet] * self.n_rings)
         from carl_lib.sim.sumo_ring import SumoRing
@@ -134,7 +145,7 @@ class RingTask:
         n, bound = self.cfg.ring.n_vehicles, self.cfg.rv.accel_bound_mps2
         x, v = self.arrays()
         rv_accel = np.zeros((self.n_rings, self.n_rv))
-        cols = self.columns - (n - self.n_rv)
+        cols = np.searchsorted(self.rv_columns, self.columns)
         rv_accel[:, cols] = np.asarray(actions, dtype=float).reshape(self.n_rings, len(self.columns))
         if self.spec.needs_leader:
             stage = S.leader_stage(x, v, self.classifier, self.cfg)
@@ -151,6 +162,6 @@ class RingTask:
             charged = accel.reshape(self.n_rings, n)
         else:  # the action a_t itself (clipped to the bound), as the paper's R(s_t, a_t)
             charged = np.zeros((self.n_rings, n))
-            charged[:, n - self.n_rv :] = rv_accel
+            charged[:, self.rv_columns] = rv_accel
         reward = self.spec.reward(self.view(), charged).ravel()
         return self.observe(), reward.astype(np.float32), self.t >= self.cfg.rl.horizon_steps

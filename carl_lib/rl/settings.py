@@ -26,6 +26,7 @@ import numpy as np
 
 from carl_lib.config import Config
 from carl_lib.congestion.zones import CONGESTED, FORMING, LEAVING, UNDEFINED, zone_inputs
+from carl_lib.sim.ring import rv_columns
 
 
 class SettingError(ValueError):
@@ -257,6 +258,13 @@ def get_setting(name: str) -> Setting:
         return SETTINGS[name]
     except KeyError:
         raise SettingError(f"unknown RL setting {name!r}; settings: {list(SETTINGS)}") from None
+
+
+def wu_columns(cfg: Config, n_rv: int) -> np.ndarray:
+    """Ring columns of Wu et al.'s RVs: the platoon of every setting, or dispersed (``rv.wu_placement``)."""
+    n = cfg.ring.n_vehicles
+    agent_columns("wu", n, n_rv)  # refuses a ring without RVs
+    return rv_columns(n, n_rv, dispersed=cfg.rv.wu_placement == "dispersed")
 
 
 def agent_columns(setting: str, n_vehicles: int, n_rv: int) -> np.ndarray:

@@ -110,6 +110,10 @@ NOT_TRAINING_KEYS = (
     "policy_dir",
     "classifier_path",
     "evaluation_actions",
+    "free_flow_hold_factor",
+    "free_flow_hold_steps",
+    "platoon_hold_factor",
+    "platoon_hold_steps",
     "checkpoint_every",
     "timesteps_leader",
     "timesteps_follower",
@@ -127,7 +131,7 @@ def training_digest(cfg: Config, spec: PolicySpec, classifier=None) -> str:
     the setting observes stages. A policy trained with other values is retrained."""
     import hashlib
 
-    plain = cfg.to_dict()
+    plain = cfg.identity()
     values = {s: plain[s] for s in ("ring", "idm", "rv", "failsafe")}
     values["rl"] = {k: v for k, v in plain["rl"].items() if k not in NOT_TRAINING_KEYS}
     if spec.family == "wu" and cfg.wu_ppo.own_values:

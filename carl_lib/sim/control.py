@@ -1,10 +1,11 @@
 """One control step of the whole fleet: who drives by which rule at this step.
 
 HVs drive IDM with noise, or follow a perturbation while one is active. RVs drive IDM with noise until the end
-of warm-up (as in the original), then their registered controller, clipped to the RV acceleration bound.
-Finally a safe-speed cap (``failsafe``) keeps each vehicle able to stop behind its leader, as SUMO's speed mode
-25 did in the original runs; ``failsafe.scope: none`` turns it off and lets collisions happen (and be counted). The
-same object drives every backend, so SUMO and any other ring see identical commands for identical states.
+of warm-up (or, with ``rv.warmup_driver: sumo_idm``, SUMO's own IDM, as the original's RL RVs did), then their
+registered controller, clipped to the RV acceleration bound. Finally a cap on the next speed (``failsafe``) stands
+in for SUMO's speed mode 25 of the original runs: a Krauss safe speed, or SUMO's IDM speed itself
+(``failsafe.model``); ``failsafe.scope: none`` turns it off and lets collisions happen (and be counted). The same
+object drives every backend, so SUMO and any other ring see identical commands for identical states.
 """
 
 from __future__ import annotations
@@ -18,8 +19,10 @@ from carl_lib.config import Config, FailsafeConfig, choices
 from carl_lib.controllers import get_controller, idm, idm_noise
 from carl_lib.perturbation.sampler import CloseHeadwayModel, PerturbationSchedule
 from carl_lib.sim.ring import Fleet, Neighbourhood
+from carl_lib.sim.sumo_idm import SumoIDMType, sumo_idm_speed
 
 FAILSAFE_SCOPES = choices(FailsafeConfig, "scope")
+FAILSAFE_MODELS = choices(FailsafeConfig, "model")
 
 
 def safe_speed(gap: np.ndarray, leader_speed: np.ndarray, decel: float, reaction_s: float) -> np.ndarray:
@@ -77,8 +80,17 @@ class FleetController:
         self.noise_block = noise_block
         self._noise_rows: np.ndarray | None = None
         self._noise_next = 0
-        if cfg.failsafe.scope not in FAILSAFE_SCOPES:
-            raise ValueError(f"failsafe.scope must be one of {FAILSAFE_SCOPES}, got {cfg.failsafe.scope!r}")
+        fs = cfg.failsafe
+        if fs.scope not in FAILSAFE_SCOPES:
+            raise ValueError(f"failsafe.scope must be one of {FAILSAFE_SCOPES}, got {fs.scope!r}")
+        if fs.model not in FAILSAFE_MODELS:
+            raise ValueError(f"failsafe.model must be one of {FAILSAFE_MODELS}, got {fs.model!r}")
+        self.vtype = SumoIDMType(fs.accel_mps2, fs.decel_mps2, fs.tau_s, fs.min_gap_m)
+        self.min_gap = np.where(fleet.is_rv & fleet.wu_type, fs.wu_rv_min_gap_m, fs.min_gap_m)
+        frozen = np.zeros_like(fleet.is_rv) if fleet.frozen_leader is None else fleet.frozen_leader
+        by_sumo = fleet.is_rv & ~frozen & fleet.rl & (cfg.rv.warmup_driver == "sumo_idm")
+        self.sumo_warmup_index = np.flatnonzero(by_sumo)
+        """RVs that SUMO's own IDM drives during warm-up."""
         self.spec = get_controller(fleet.controller) if fleet.controller else None
         self.params = self.spec.params(cfg) if self.spec else None
         self.rv_index = np.flatnonzero(fleet.is_rv)
@@ -154,7 +166,14 @@ class FleetController:
                 rv_accel, self.memory = self.spec.accel(nb.subset(self.rv_index), self.params, self.memory, dt)
             bound = self.cfg.rv.accel_bound_mps2
             accel[self.rv_index] = np.clip(rv_accel, -bound, bound)
+        elif len(self.sumo_warmup_index):
+            i = self.sumo_warmup_index
+            accel[i] = (self._sumo_idm_speed(nb.subset(i), self.min_gap[i]) - nb.speed[i]) / dt
         return self._failsafe(accel, nb), perturbed
+
+    def _sumo_idm_speed(self, nb: Neighbourhood, min_gap: np.ndarray) -> np.ndarray:
+        ring = self.cfg.ring
+        return sumo_idm_speed(nb.gap, nb.speed, nb.leader_speed, self.vtype, ring.speed_limit_mps, ring.step_s, min_gap)
 
     def _failsafe(self, accel: np.ndarray, nb: Neighbourhood) -> np.ndarray:
         scope = self.cfg.failsafe.scope
@@ -162,7 +181,10 @@ class FleetController:
             return accel
         dt = self.cfg.ring.step_s
         fs = self.cfg.failsafe
-        cap = (safe_speed(nb.gap - fs.min_gap_m, nb.leader_speed, fs.decel_mps2, dt) - nb.speed) / dt
+        if fs.model == "sumo_idm":
+            cap = (self._sumo_idm_speed(nb, self.min_gap) - nb.speed) / dt
+        else:
+            cap = (safe_speed(nb.gap - self.min_gap, nb.leader_speed, fs.decel_mps2, dt) - nb.speed) / dt
         if scope == "hv":
             cap = np.where(self.fleet.is_rv, np.inf, cap)
         return np.minimum(accel, cap)

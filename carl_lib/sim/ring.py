@@ -28,6 +28,13 @@ class Fleet:
     method: str
     controller: str | None = None
     """Registered controller that drives the RVs after warm-up; None: their accelerations are passed in (policies)."""
+    rl: bool = False
+    """The RVs are driven by RL policies (the original's RLController, which SUMO drove in warm-up)."""
+    frozen_leader: np.ndarray | None = None
+    """Per vehicle: a frozen trained leader ahead of RL followers (the original's TrainedAgentController, which
+    drove the humans' IDM in warm-up); None: none."""
+    wu_type: bool = False
+    """The RVs are Wu et al.'s, of a vType of their own (SUMO's default minGap in the original)."""
 
     @property
     def n_rv(self) -> int:
@@ -41,18 +48,54 @@ def rv_count(n_vehicles: int, penetration: float) -> int:
     return int(np.floor(n_vehicles * penetration + 0.5))
 
 
-def make_fleet(n_vehicles: int, penetration: float, method: str, controller: str | None = None) -> Fleet:
+WU_HUMAN_BLOCKS: dict[int, tuple[int, ...]] = {
+    4: (4, 5, 4, 5),
+    9: (1, 2, 1, 2, 1, 2, 1, 2, 1),
+    13: (1, 1, 1, 1, 1, 0, 1, 0, 1, 0, 1, 0, 1),
+}
+"""Humans ahead of each of Wu's RVs in the original's dispersed rings of 22 vehicles, by RV count (facts §1:
+their params.json); other counts spread the humans as evenly as whole numbers allow."""
+
+
+def rv_columns(n_vehicles: int, n_rv: int, dispersed: bool = False) -> np.ndarray:
+    """Ring columns of the RVs: one platoon at the end, or dispersed, each RV behind its block of humans (a ring
+    starts with a block, so vehicle 0 stays a human whenever there is one)."""
+    if not dispersed or n_rv < 2:
+        return np.arange(n_vehicles - n_rv, n_vehicles)
+    n_hv = n_vehicles - n_rv
+    blocks = WU_HUMAN_BLOCKS.get(n_rv) if n_vehicles == 22 else None
+    if blocks is None:
+        edges = np.floor(np.arange(n_rv + 1) * n_hv / n_rv + 0.5).astype(int)
+        blocks = tuple(np.diff(edges))
+    return np.cumsum(np.asarray(blocks) + 1) - 1
+
+
+def make_fleet(
+    n_vehicles: int,
+    penetration: float,
+    method: str,
+    controller: str | None = None,
+    *,
+    rl: bool = False,
+    leads_followers: bool = False,
+    wu_type: bool = False,
+    dispersed: bool = False,
+) -> Fleet:
     """HVs first, then the RVs as one consecutive platoon at the end (the original's order).
 
-    The platoon's front RV (index N-1) follows HV 0; with one RV it is the only RV.
+    The platoon's front RV (index N-1) follows HV 0; with one RV it is the only RV. ``leads_followers``: the
+    method's front RV is a frozen leader when it has followers (CARL above 5 %). ``dispersed``: the RVs are spread
+    among the humans instead (:func:`rv_columns`), as the original placed Wu's.
     """
     n_rv = rv_count(n_vehicles, penetration)
     if method == "idm" and n_rv:
         raise RingSetupError("method 'idm' is the 100 % HV baseline; use penetration 0 with it")
     is_rv = np.zeros(n_vehicles, dtype=bool)
-    is_rv[n_vehicles - n_rv :] = True
+    is_rv[rv_columns(n_vehicles, n_rv, dispersed)] = True
     ids = tuple(f"rv_{i}" if rv else f"hv_{i}" for i, rv in enumerate(is_rv))
-    return Fleet(ids=ids, is_rv=is_rv, method=method, controller=controller)
+    frozen_leader = np.zeros(n_vehicles, dtype=bool)
+    frozen_leader[-1] = leads_followers and n_rv > 1
+    return Fleet(ids, is_rv, method, controller, rl=rl, frozen_leader=frozen_leader, wu_type=wu_type)
 
 
 def check_ring(ring: RingConfig) -> None:

@@ -42,14 +42,21 @@ def stack_fleets(fleets: Sequence[Fleet]) -> Fleet:
     prefix."""
     first = fleets[0]
     for f in fleets:
-        if (f.method, f.controller, len(f.ids)) != (first.method, first.controller, len(first.ids)):
+        if (f.method, f.controller, len(f.ids), f.rl, f.wu_type) != (
+            first.method,
+            first.controller,
+            len(first.ids),
+            first.rl,
+            first.wu_type,
+        ):
             raise ValueError(
                 f"rings side by side share one method, controller and size: {f.method!r}/{f.controller!r} with "
                 f"{len(f.ids)} vehicles beside {first.method!r}/{first.controller!r} with {len(first.ids)}"
             )
     ids = tuple(f"r{b}_{vid}" for b, f in enumerate(fleets) for vid in f.ids)
     is_rv = np.concatenate([f.is_rv for f in fleets])
-    return Fleet(ids=ids, is_rv=is_rv, method=first.method, controller=first.controller)
+    frozen = np.concatenate([np.zeros(len(f.ids), bool) if f.frozen_leader is None else f.frozen_leader for f in fleets])
+    return Fleet(ids, is_rv, first.method, first.controller, rl=first.rl, frozen_leader=frozen, wu_type=first.wu_type)
 
 
 class TwinRing:
