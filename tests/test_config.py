@@ -29,7 +29,17 @@ def test_original_profile_changes_model_choices_not_run_lengths(paper):
     for section in ("idm", "rollout", "fig4"):
         assert getattr(original, section) == getattr(paper, section)
     assert original.ring.length_m == paper.ring.length_m and original.ring.warmup_steps == paper.ring.warmup_steps
-    assert (original.ring.bunching_m, original.ring.bunching_scope) == (50.0, "rl")  # facts §1
+    # facts §1 as FLOW's own runs show it: an even start, SUMO's IDM capping every command and driving RL RVs in
+    # warm-up, Wu's RVs with SUMO's default minGap; the leaders' hold at test (facts §2.7, §2.8)
+    assert original.ring.bunching_m == 0.0
+    assert (original.failsafe.model, original.failsafe.wu_rv_min_gap_m, original.rv.warmup_driver) == (
+        "sumo_idm",
+        2.5,
+        "sumo_idm",
+    )
+    assert (original.rl.free_flow_hold_factor, original.rl.platoon_hold_factor) == (0.8, 0.7)
+    assert (original.rv.wu_placement, paper.rv.wu_placement) == ("dispersed", "platoon")
+    assert (paper.failsafe.model, paper.rv.warmup_driver, paper.rl.free_flow_hold_factor) == ("krauss", "idm", 0.0)
     assert original.rl.n_steps == paper.rl.n_steps
     # at least the budgets of the authors' evaluated checkpoints (facts §8)
     assert (original.rl.timesteps_leader, original.rl.timesteps_follower, original.rl.timesteps_wu) == (
@@ -38,6 +48,16 @@ def test_original_profile_changes_model_choices_not_run_lengths(paper):
         10_440_000,
     )
     assert original.wu_ppo.own_values and not paper.wu_ppo.own_values
+
+
+def test_original_head_is_the_original_at_its_last_commit():
+    original, head = load_profile("original"), load_profile("original_head")
+    assert head.perturbation.frequency_multiplier == 5 and original.perturbation.frequency_multiplier == 1
+    assert (head.authors.zone_m, original.authors.zone_m) == (55.0, 50.0)
+    assert (head.rl.free_flow_hold_factor, original.rl.free_flow_hold_factor) == (0.6, 0.8)
+    assert head.perturbation.bc_model_path == "carl_lib/pretrained/authors/bc_model.npz"
+    same = {"ring", "idm", "rv", "failsafe", "rollout", "lacc", "follower_stopper", "congestion", "metrics"}
+    assert all(getattr(head, s) == getattr(original, s) for s in same)
 
 
 def test_papermill_parameters_are_the_file():

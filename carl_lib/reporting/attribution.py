@@ -31,17 +31,26 @@ class Switch:
 
 
 CLASSIC = ("fs", "piws", "bcm", "lacc")
-RL = ("wu", "ours_safety", "ours_efficiency", "wu_authors", "ours_authors_safety", "ours_authors_efficiency")
+CARL = ("ours_safety", "ours_efficiency", "ours_authors_safety", "ours_authors_efficiency")
+RL = ("wu", "wu_authors", *CARL)
 
 SWITCHES: dict[str, Switch] = {
     "RV acceleration bound": Switch({"rv": ("accel_bound_mps2",)}, CLASSIC + RL),
     "LACC gains and lag": Switch({"lacc": ("k1", "k2", "h_s", "command_delay_steps")}, ("lacc",)),
     "FollowerStopper third region": Switch({"follower_stopper": ("third_branch_uses_ego_speed",)}, ("fs",)),
-    "perturbation count": Switch({"perturbation": ("frequency_scope", "frequency_range", "frequency_period_s")}),
+    "perturbation count": Switch(
+        {"perturbation": ("frequency_scope", "frequency_range", "frequency_period_s", "frequency_multiplier")}
+    ),
     "perturbation intensity": Switch({"perturbation": ("intensity_min_abs_mps2", "rl_intensity_range_mps2")}),
     "duration mode trend": Switch({"perturbation": ("duration_mode_trend",)}),
     "perturbation window": Switch({"perturbation": ("end_step",)}),
     "bunched start": Switch({"ring": ("bunching_m", "bunching_scope")}, RL),
+    "SUMO's IDM as the speed cap": Switch({"failsafe": ("model", "accel_mps2", "tau_s", "wu_rv_min_gap_m")}),
+    "SUMO's IDM driving RL RVs in warm-up": Switch({"rv": ("warmup_driver",)}, RL),
+    "Wu's RVs dispersed": Switch({"rv": ("wu_placement",)}, ("wu", "wu_authors")),
+    "free-flow hold": Switch(
+        {"rl": ("free_flow_hold_factor", "free_flow_hold_steps", "platoon_hold_factor", "platoon_hold_steps")}, CARL
+    ),
     "DRAC factor": Switch({"metrics": ("drac_gap_factor",)}),
     "IDM* safety vehicles": Switch({"metrics": ("baseline_safety_scope",)}, ("idm",)),
 }

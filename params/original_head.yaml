@@ -1,0 +1,14 @@
+# The original at its repository's last commit (facts: "HEAD"), where it differs from the Table era of
+# params/original.yaml: the set-up of FLOW's own runs of the authors' policies (../shared/data/flow_reference),
+# so that the two compare one to one. Its humans take the authors' own behavioural-cloning model at close headway,
+# as FLOW's did, so a rollout of it needs no notebook 03 run. Keys not given here come from params/original.yaml.
+profile: original_head
+config:
+  base: original
+  perturbation:
+    frequency_multiplier: 5    # facts §3: network_scaler = 5 since 2024-05-22, 50-145 perturbations per run
+    bc_model_path: carl_lib/pretrained/authors/bc_model.npz   # facts §6: their model, converted
+  authors:
+    zone_m: 55.0               # facts §2.7: LOCAL_ZONE 55 at the last commit (50 in the Table era)
+  rl:
+    free_flow_hold_factor: 0.6   # facts §2.7: 0.60 at the last commit
