@@ -112,8 +112,10 @@ def test_the_ring_before_flows_facts_fails_this_oracle(head):
     assert any(f.startswith("warmup ring_speed") for f in found), found
     assert any(f.startswith("15000-17500 rv_gap") for f in found), found
     # and without the free-flow hold the efficiency leader closes up to its leader as FLOW's never did
-    found = disagreements(run_windows(cfg.replace(rl={"free_flow_hold_factor": 0.0}), bc, "ours_authors_efficiency"),
-                          "ours_efficiency_leader")
+    found = disagreements(
+        run_windows(cfg.replace(rl={"free_flow_hold_factor": 0.0}), bc, "ours_authors_efficiency"),
+        "ours_efficiency_leader",
+    )
     assert any("rv_gap" in f for f in found), found
 
 

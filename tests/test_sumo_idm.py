@@ -48,8 +48,17 @@ def test_sumo_speed_mode_25_caps_a_commanded_speed_at_this_speed(tmp_path):
     )
     net = tmp_path / "road.net.xml"
     subprocess.run(
-        [sumo_binary("netconvert"), "-n", str(tmp_path / "road.nod.xml"), "-e", str(tmp_path / "road.edg.xml"),
-         "-o", str(net), "--no-warnings", "true"],
+        [
+            sumo_binary("netconvert"),
+            "-n",
+            str(tmp_path / "road.nod.xml"),
+            "-e",
+            str(tmp_path / "road.edg.xml"),
+            "-o",
+            str(net),
+            "--no-warnings",
+            "true",
+        ],
         check=True,
         capture_output=True,
     )
@@ -58,8 +67,21 @@ def test_sumo_speed_mode_25_caps_a_commanded_speed_at_this_speed(tmp_path):
         ' maxSpeed="30" speedDev="0" sigma="0"/><route id="r" edges="e"/></additional>'
     )
     traci.start(
-        [sumo_binary(), "-n", str(net), "-a", str(tmp_path / "types.add.xml"), "--step-length", "0.1",
-         "--no-step-log", "true", "--collision.action", "warn", "--no-warnings", "true"]
+        [
+            sumo_binary(),
+            "-n",
+            str(net),
+            "-a",
+            str(tmp_path / "types.add.xml"),
+            "--step-length",
+            "0.1",
+            "--no-step-log",
+            "true",
+            "--collision.action",
+            "warn",
+            "--no-warnings",
+            "true",
+        ]
     )
     try:
         traci.vehicle.add("lead", "r", "flow", depart="now", departPos="100", departSpeed="6")
@@ -142,7 +164,9 @@ def test_the_sumo_idm_cap_and_wu_rvs_min_gap():
     assert (capped < flat_out).all()  # 3 m/s^2 is more than SUMO's IDM (a = 2.6) ever allows
     # Wu's larger minGap caps its RVs harder than the same RVs of another type
     other = _controller(cfg, make_fleet(n, 0.2, "wu", rl=True))._failsafe(flat_out, nb)
-    assert (capped[fleet.is_rv] < other[fleet.is_rv]).all() and np.array_equal(capped[~fleet.is_rv], other[~fleet.is_rv])
+    assert (capped[fleet.is_rv] < other[fleet.is_rv]).all() and np.array_equal(
+        capped[~fleet.is_rv], other[~fleet.is_rv]
+    )
     with pytest.raises(ValueError, match="failsafe.model must be one of"):
         _controller(cfg.replace(failsafe={"model": "gipps"}), fleet)
 

@@ -21,8 +21,8 @@ from carl_lib.authors import observations as O
 from carl_lib.authors.networks import AuthorsPolicy
 from carl_lib.config import Config
 from carl_lib.congestion.classifier import StageClassifier
-from carl_lib.products import PRETRAINED_DIR, pct
 from carl_lib.congestion.free_flow_hold import FreeFlowHold, zone_mean_speed
+from carl_lib.products import PRETRAINED_DIR, pct
 from carl_lib.sim.ring import RingState, rv_columns, rv_count
 
 AUTHORS_DIR = PRETRAINED_DIR / "authors"

@@ -56,9 +56,7 @@ class FreeFlowHold:
             factor, steps = rl.free_flow_hold_factor, rl.free_flow_hold_steps
         return cls(factor, steps, hold_in_window=not with_followers) if factor else None
 
-    def __call__(
-        self, action: np.ndarray, speed: np.ndarray, stage: np.ndarray, zone_speed: np.ndarray
-    ) -> np.ndarray:
+    def __call__(self, action: np.ndarray, speed: np.ndarray, stage: np.ndarray, zone_speed: np.ndarray) -> np.ndarray:
         """The leaders' actions (B,) after the hold, given their speeds, stages and zone mean speeds (B,)."""
         in_window = self.steps < self.window_steps
         self.steps += 1

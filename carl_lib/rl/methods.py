@@ -18,9 +18,9 @@ from carl_lib.artifacts import require
 from carl_lib.authors import drivers as authors
 from carl_lib.config import Config
 from carl_lib.congestion.classifier import StageClassifier
+from carl_lib.congestion.free_flow_hold import FreeFlowHold, zone_mean_speed
 from carl_lib.evaluation.methods import METHODS, MethodSpec, register
 from carl_lib.rl import settings as S
-from carl_lib.congestion.free_flow_hold import FreeFlowHold, zone_mean_speed
 from carl_lib.rl.policies import load_policy, policy_files
 from carl_lib.sim.ring import RingState, rv_count
 

@@ -55,7 +55,9 @@ def stack_fleets(fleets: Sequence[Fleet]) -> Fleet:
             )
     ids = tuple(f"r{b}_{vid}" for b, f in enumerate(fleets) for vid in f.ids)
     is_rv = np.concatenate([f.is_rv for f in fleets])
-    frozen = np.concatenate([np.zeros(len(f.ids), bool) if f.frozen_leader is None else f.frozen_leader for f in fleets])
+    frozen = np.concatenate(
+        [np.zeros(len(f.ids), bool) if f.frozen_leader is None else f.frozen_leader for f in fleets]
+    )
     return Fleet(ids, is_rv, first.method, first.controller, rl=first.rl, frozen_leader=frozen, wu_type=first.wu_type)
 
 

@@ -43,7 +43,10 @@ def derive(raw: Path) -> tuple[dict, dict[str, np.ndarray]]:
     for name in ("flow_idm_classic_s0", "flow_idm_classic_s1", "flow_idm_classic_s2", "idm_noshock_s0"):
         d = np.load(raw / "per_vehicle" / f"{name}.npz")
         v = d["v"].astype(float)
-        rings[name] = {"onset_step": onset_step(v), "speed_std": {str(s): float(v[s].std()) for s in (2000, 2500, 3000)}}
+        rings[name] = {
+            "onset_step": onset_step(v),
+            "speed_std": {str(s): float(v[s].std()) for s in (2000, 2500, 3000)},
+        }
         if "classic" in name:
             lo, hi = METRIC_ROWS
             lead = np.take_along_axis(d["v"], np.maximum(d["leader"].astype(int), 0), axis=1)
