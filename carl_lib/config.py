@@ -114,8 +114,9 @@ class FailsafeConfig:
     """The vType's tau, the IDM's time headway of "sumo_idm" (facts §1)."""
     min_gap_m: float = 0.1
     """The vType's minGap: the gap the cap keeps at a standstill (the original's SUMO minGap at test)."""
-    wu_rv_min_gap_m: float = 0.1
-    """minGap of Wu et al.'s RVs (the original left them SUMO's default 2.5, facts §1; the paper is silent)."""
+    wu_rv_min_gap_m: float = 0.0
+    """minGap of Wu et al.'s RVs (the original left them SUMO's default 2.5, facts §1; the paper is silent); 0: the
+    same ``min_gap_m`` as every RV."""
 
 
 @dataclass(frozen=True)
@@ -390,6 +391,9 @@ class RLConfig:
     ``platoon_hold_steps`` steps and applied only after them. 0: no hold; the original: 0.70."""
     platoon_hold_steps: int = 200
     """Steps after warm-up over which the platoon leader's estimate is taken (facts §2.8)."""
+    hold_safety_leaders: bool = False
+    """Hold safety leaders too: the original's notebook enables the hold for efficiency tests only, the code of its
+    last commit (FLOW's runs) holds both kinds."""
 
 
 @dataclass(frozen=True)
@@ -631,6 +635,10 @@ class AuthorsConfig:
     """Divisor of Wu's observed distance (260 at test; their training used 270)."""
     condition_seeds: int = 3
     """Rollouts per condition of the safety-leader table (notebook 07)."""
+    platoon_leader: Literal["as_alone", "trained_agent"] = "as_alone"
+    """Their leader ahead of followers (20-60 %) as their 5 % environment observes it (classifier on ``zone_m``,
+    -1 entries when the zone holds only the RV), or as their platoon code did (facts §2.8, its
+    ``TrainedAgentController``): classifier and hold on a 55 m zone, no -1 entries."""
     leader_obs_order: Literal["code", "paper"] = "code"
     """Their leader's observation as their code built it, [v, dv, dp], or as the paper writes it, [v, dp, dv]
     (only to see what the misreading does)."""
@@ -730,7 +738,14 @@ KEYS_ADDED_LATER: dict[str, tuple[str, ...]] = {
     "rv": ("wu_placement", "warmup_driver"),
     "failsafe": ("model", "accel_mps2", "tau_s", "wu_rv_min_gap_m"),
     "perturbation": ("frequency_multiplier",),
-    "rl": ("free_flow_hold_factor", "free_flow_hold_steps", "platoon_hold_factor", "platoon_hold_steps"),
+    "authors": ("platoon_leader",),
+    "rl": (
+        "free_flow_hold_factor",
+        "free_flow_hold_steps",
+        "platoon_hold_factor",
+        "platoon_hold_steps",
+        "hold_safety_leaders",
+    ),
 }
 """Keys that joined sections after policies and rollouts were made with them; each one's default is the behaviour
 from before it existed."""

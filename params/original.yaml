@@ -2,7 +2,8 @@
 # Keys not given here come from params/paper.yaml. Run lengths and seeds are the paper profile's; the training
 # budgets are at least those of the authors' evaluated checkpoints (facts §8), about 110 M steps for the twelve
 # policies. The ring is FLOW's as its own runs show it (../shared/data/flow_reference): an even start, SUMO's IDM
-# capping every command (speed mode 25) and driving the RL RVs in warm-up, the leaders' free-flow hold at test.
+# capping every command (speed mode 25) and driving the RL RVs in warm-up, the efficiency leaders' free-flow hold
+# at test (the original's notebook: efficiency tests only).
 # Wu's RVs above 5 % are dispersed among the humans as the original placed them. Not covered: SUMO's IDM driving
 # every vehicle on FLOW's 0.1 m junction lanes (this ring has none).
 profile: original
@@ -34,6 +35,8 @@ config:
     rl_intensity_range_mps2: [-3.0, -1.0]   # facts §3: RL runs braked only, U(-3, -1)
     duration_mode_trend: positive   # facts §3: larger |a|, longer modal duration
     end_step: 11000            # facts §1 "Timing": perturbations over steps [8000, 11000]
+  authors:
+    platoon_leader: trained_agent   # facts §2.8: their leader ahead of followers saw a 55 m zone and no -1 entries
   metrics:
     baseline_safety_scope: first    # facts §4: IDM*'s TTC and DRAC from one vehicle
   congestion:

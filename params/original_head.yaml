@@ -6,9 +6,11 @@ profile: original_head
 config:
   base: original
   perturbation:
-    frequency_multiplier: 5    # facts §3: network_scaler = 5 since 2024-05-22, 50-145 perturbations per run
+    frequency_multiplier: 5    # facts §3: network_scaler = 5 since 2024-05-22, 50-145 perturbations per run (the
+                               # original's loop halts early in some runs, about 83 start on average; here all do)
     bc_model_path: carl_lib/pretrained/authors/bc_model.npz   # facts §6: their model, converted
   authors:
     zone_m: 55.0               # facts §2.7: LOCAL_ZONE 55 at the last commit (50 in the Table era)
   rl:
     free_flow_hold_factor: 0.6   # facts §2.7: 0.60 at the last commit
+    hold_safety_leaders: true  # facts §2.7, §2.8: the last commit's code held both kinds (FLOW's runs)

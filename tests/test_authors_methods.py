@@ -93,3 +93,25 @@ def test_rollout_cli_runs_the_authors_methods(tmp_path, capsys, monkeypatch):
         metrics = json.loads((tmp_path / method / "p20" / "seed_0" / "metrics.json").read_text())
         assert metrics["n_rv"] == 4 and metrics["collisions"] == 0 and metrics["mean_speed_mps"] > 0
         assert set(metrics["inputs"]) >= set(get_method(method).files(load_profile("smoke"), 0.2))  # by role
+
+
+def test_their_platoon_leader_sees_a_55_m_zone_and_no_empty_zone_entries_as_their_code_ran_it():
+    """Facts §2.8: ahead of followers their leader's code built its own classifier input on a hard-coded 55 m zone
+    and observed [v, dv, gap] whatever the zone held; alone (5 %), the zone held only the RV gives -1 entries."""
+    cfg = load_profile("smoke").replace(ring={"n_vehicles": 22, "length_m": 260.0})
+    x = np.linspace(0.0, 200.0, 22)[None, :]  # spacing 9.5 m; the platoon leader (column 21) 60 m behind column 0
+    x[0, 0] = 260.0  # column 0 (the leader's leader) 60 m ahead of column 21, beyond 50 and 55 m
+    v = np.full((1, 22), 3.0)
+    stage = np.array([2])
+    alone = drivers.AuthorsCarlDriver(cfg, "efficiency", 0.2, np.random.default_rng(0))
+    coded = drivers.AuthorsCarlDriver(
+        cfg.replace(authors={"platoon_leader": "trained_agent"}), "efficiency", 0.2, np.random.default_rng(0)
+    )
+    assert (alone.zone_m, coded.zone_m) == (cfg.authors.zone_m, drivers.TRAINED_AGENT_ZONE_M)
+    assert (alone.leader_observation(x, v, stage)[0, :3] == -1.0).all()
+    np.testing.assert_allclose(coded.leader_observation(x, v, stage)[0, :3], [0.2, 0.0, 60.0 / 260.0])
+    # at 5 % there are no followers: the key changes nothing
+    lone = drivers.AuthorsCarlDriver(
+        cfg.replace(authors={"platoon_leader": "trained_agent"}), "efficiency", 0.05, np.random.default_rng(0)
+    )
+    assert lone.zone_m == cfg.authors.zone_m and not lone.as_trained_agent

@@ -3,9 +3,10 @@
 FLOW's runs (the authors' environment code over SUMO 1.28; ``tests/data/flow_reference/README.md``) are compared
 with the suite's rollouts of the same set-up, ``params/original_head.yaml``. Seeds cannot match across two
 simulators, so every comparison is between distributions over seeds: a quantity of ours (its mean over our seeds)
-must lie within FLOW's seed range, widened by that range's own width (windows with perturbations vary by seed) and
-a floor that absorbs what the two rings cannot share (FLOW's 0.4 m of junction lanes, its 0.1 m internal lanes on
-which SUMO drives every vehicle): 0.1 m/s for speeds, 2 m for gaps, 0.05 for a share of steps.
+must lie within FLOW's seed range, widened on each side by half that range's width (windows with perturbations
+vary by seed) and a floor that absorbs what the two rings cannot share (FLOW's 0.4 m of junction lanes, its 0.1 m
+internal lanes on which SUMO drives every vehicle): 0.1 m/s for speeds, 2 m for gaps, 0.05 for a share of steps
+(the classifier's stages, the steps the free-flow hold decided).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ RAW = Path(os.environ.get("CARL_FLOW_REFERENCE", REPO_ROOT.parent / "shared" / "
 FLOW = json.loads((HERE / "flow_windows.json").read_text())
 WINDOWS = {"warmup": (0, 2500), "2500-8000": (2500, 8000), "8000-11000": (8000, 11000), "11000-15000": (11000, 15000)}
 WINDOWS["15000-17500"] = (15000, 17500)
-FLOOR = {"ring_speed": 0.1, "rv_speed": 0.1, "rv_gap": 2.0, "stage_frac": 0.05}
+FLOOR = {"ring_speed": 0.1, "rv_speed": 0.1, "rv_gap": 2.0, "stage_frac": 0.05, "hold_frac": 0.05}
 METHODS = {"ours_authors_safety": "ours_safety_leader", "ours_authors_efficiency": "ours_efficiency_leader"}
 METHODS["wu_authors"] = "wu_p05"
 SEEDS = (0, 1, 2)
@@ -49,8 +50,10 @@ def window_summary(rec, stages: np.ndarray | None) -> dict:
             "rv_speed": float(rec.speed[a:b, -1].mean()),
             "rv_gap": float(rec.gap[a:b, -1].mean()),
         }
-        if stages is not None and name != "warmup":  # the leader's classifier acts from the end of warm-up
+        if stages is not None and name != "warmup":  # the leader's classifier and hold act from warm-up's end
             out[name]["stage_frac"] = np.bincount(stages[a:b], minlength=6) / (b - a)
+            held = rec.info.get("held_steps", np.zeros(0, int))  # no hold: none held
+            out[name]["hold_frac"] = float(np.count_nonzero((held >= a) & (held < b)) / (b - a))
     return out
 
 
@@ -65,7 +68,7 @@ def disagreements(ours: dict[int, dict], policy: str) -> list[str]:
             theirs = np.array([FLOW["policies"][policy][s][window][key] for s in seeds], dtype=float)
             mine = np.mean([ours[s][window][key] for s in ours], axis=0)
             lo, hi = theirs.min(axis=0), theirs.max(axis=0)
-            slack = floor + (hi - lo)
+            slack = floor + 0.5 * (hi - lo)
             outside = (mine < lo - slack) | (mine > hi + slack)
             if np.any(outside):
                 found.append(f"{window} {key}: ours {np.round(mine, 3)}, FLOW {np.round(lo, 3)}-{np.round(hi, 3)}")
@@ -94,7 +97,8 @@ def run_windows(cfg, bc, method: str) -> dict[int, dict]:
 def test_the_authors_policies_drive_our_ring_as_they_drove_flows(head, method):
     """Mean ring speed, the RV's speed and gap, and (CARL) the classifier's stage shares, window by window. The
     safety leader stalls both rings at about 1.03 m/s 86 m behind its leader; the efficiency leader's free-flow
-    hold keeps it at 19-21 m; Wu's RV keeps its 2.5 m minGap."""
+    hold decides 93 % of its steps before the perturbations in both and keeps it at 19-21 m; Wu's RV keeps its
+    2.5 m minGap."""
     cfg, bc = head
     assert disagreements(run_windows(cfg, bc, method), METHODS[method]) == []
 

@@ -167,6 +167,10 @@ def test_the_sumo_idm_cap_and_wu_rvs_min_gap():
     assert (capped[fleet.is_rv] < other[fleet.is_rv]).all() and np.array_equal(
         capped[~fleet.is_rv], other[~fleet.is_rv]
     )
+    # by default (0) Wu's RVs keep the minGap every RV has, whatever that is
+    wide = cfg.replace(failsafe={"wu_rv_min_gap_m": 0.0, "min_gap_m": 2.5})
+    np.testing.assert_array_equal(_controller(wide, fleet).min_gap, np.full(n, 2.5))
+    np.testing.assert_array_equal(_controller(cfg.replace(failsafe={"wu_rv_min_gap_m": 0.0}), fleet).min_gap, 0.1)
     with pytest.raises(ValueError, match="failsafe.model must be one of"):
         _controller(cfg.replace(failsafe={"model": "gipps"}), fleet)
 
@@ -174,7 +178,7 @@ def test_the_sumo_idm_cap_and_wu_rvs_min_gap():
 def test_wus_rvs_dispersed_as_the_original_placed_them():
     from carl_lib.sim.ring import make_fleet, rv_columns
 
-    # each RV behind its block of humans: 4, 5, 4, 5 at 20 % (facts §1), 1, 2, 1, 2, ... at 40 %
+    # blocks of humans between the RVs: 4, 5, 4, 5 at 20 % (facts §1), 1, 2, 1, 2, ... at 40 %
     assert rv_columns(22, 4, dispersed=True).tolist() == [4, 10, 15, 21]
     assert rv_columns(22, 9, dispersed=True).tolist() == [1, 4, 6, 9, 11, 14, 16, 19, 21]
     assert np.diff(rv_columns(22, 13, dispersed=True)).tolist() == [2, 2, 2, 2, 1, 2, 1, 2, 1, 2, 1, 2]
@@ -189,6 +193,7 @@ def test_a_dispersed_wu_rollout_drives_exactly_its_scattered_rvs():
     from carl_lib.authors.drivers import AuthorsWuDriver
     from carl_lib.config import load_profile
     from carl_lib.evaluation.rollout import simulate
+    from carl_lib.sim.ring import RingState
 
     cfg = load_profile("smoke").replace(
         rv={"wu_placement": "dispersed"},
@@ -200,3 +205,15 @@ def test_a_dispersed_wu_rollout_drives_exactly_its_scattered_rvs():
     columns = np.flatnonzero(rec.fleet.is_rv)
     assert columns.tolist() == [1, 4, 6, 9, 11, 14, 16, 19, 21]
     assert AuthorsWuDriver(cfg, 0.4, np.random.default_rng(0)).columns.tolist() == columns.tolist()
+    # each scattered RV drives its own policy action: the speed change of column c is the action for column c
+    cfg = cfg.replace(failsafe={"scope": "none"}, rl={"evaluation_actions": "mean"})
+    rec = simulate(cfg, "wu_authors", 0.4, 0, backend="twin")
+    driver = AuthorsWuDriver(cfg, 0.4, np.random.default_rng(0))
+    for step in (600, 650, 690):  # after the perturbations (on humans only), the ring uneven
+        r = int(np.searchsorted(rec.steps, step))
+        state = RingState(step, rec.travelled[r], rec.speed[r], rec.fuel_mg_per_s[r])
+        action = np.clip(driver(state), -cfg.rv.accel_bound_mps2, cfg.rv.accel_bound_mps2)
+        dv = (rec.speed[r + 1] - rec.speed[r]) / cfg.ring.step_s
+        moving = rec.speed[r + 1, columns] > 0.0
+        np.testing.assert_allclose(dv[columns][moving], action[moving], rtol=0, atol=1e-9)
+        assert moving.sum() >= 5 and np.ptp(action) > 1e-3  # actions that differ, so a mix-up of columns shows

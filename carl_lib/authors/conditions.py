@@ -2,9 +2,10 @@
 
 Each condition changes one thing against the profile's evaluation (in the ``original`` profile, as the authors
 evaluated: their observation conventions and classifier input with Z = 50 m, mean actions, their perturbations,
-FLOW's even start, SUMO's IDM as the speed cap, the free-flow hold): the zone of the deployed code (55 m), a
-bunched or an even start, sampled actions, no perturbations, the observation order as the paper writes it, a
-larger minimum gap, the Krauss cap of the paper profile, no hold. Rollouts run in SUMO through the rollout engine;
+FLOW's even start, SUMO's IDM as the speed cap, no hold of a safety leader): the zone of the deployed code (55 m),
+a bunched or an even start, sampled actions, no perturbations, the observation order as the paper writes it, a
+larger minimum gap, the Krauss cap of the paper profile, the free-flow hold as their last commit held safety
+leaders too. Rollouts run in SUMO through the rollout engine;
 the table gives the ring's mean speed and the safety metrics per condition.
 """
 
@@ -29,7 +30,7 @@ CONDITIONS: dict[str, dict] = {
     "observation order as the paper writes it [v, dp, dv]": {"authors": {"leader_obs_order": "paper"}},
     "safe-speed cap keeps 2.5 m (SUMO's default minGap)": {"failsafe": {"min_gap_m": 2.5}},
     "Krauss safe-speed cap (the paper profile's)": {"failsafe": {"model": "krauss"}},
-    "no free-flow hold": {"rl": {"free_flow_hold_factor": 0.0}},
+    "free-flow hold (their last commit held safety leaders too)": {"rl": {"hold_safety_leaders": True}},
 }
 """Condition -> the profile keys it changes (``perturb``: whether HVs are perturbed)."""
 

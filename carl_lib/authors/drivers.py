@@ -26,6 +26,8 @@ from carl_lib.products import PRETRAINED_DIR, pct
 from carl_lib.sim.ring import RingState, rv_columns, rv_count
 
 AUTHORS_DIR = PRETRAINED_DIR / "authors"
+TRAINED_AGENT_ZONE_M = 55.0
+"""The zone their platoon leader's code hard-coded (facts §2.8), whatever the environment was given."""
 """The converted copies of the authors' models (``python -m carl_lib import-authors`` makes them)."""
 
 PENETRATIONS = (0.05, 0.2, 0.4, 0.6)
@@ -113,14 +115,16 @@ class AuthorsCarlDriver:
         self.classifier = AuthorsClassifier.load(files["classifier"])  # a SavedMLP, not a policy: its own loader
         self.leader = _load(files["leader"])
         self.followers = _load(files["followers"]) if "followers" in files else None
-        self.hold = FreeFlowHold.of(cfg, with_followers=self.followers is not None)
+        self.hold = FreeFlowHold.of(cfg, kind, with_followers=self.followers is not None)
+        self.as_trained_agent = self.followers is not None and cfg.authors.platoon_leader == "trained_agent"
+        self.zone_m = TRAINED_AGENT_ZONE_M if self.as_trained_agent else cfg.authors.zone_m
 
     def stage(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        a = self.cfg.authors
-        return self.classifier.predict(O.zone_matrix(x, v, x.shape[1] - 1, self.cfg.ring.length_m, a.zone_m))
+        return self.classifier.predict(O.zone_matrix(x, v, x.shape[1] - 1, self.cfg.ring.length_m, self.zone_m))
 
     def leader_observation(self, x: np.ndarray, v: np.ndarray, stage: np.ndarray) -> np.ndarray:
-        obs = O.leader_observation(x, v, stage, self.cfg.ring.length_m, zone_m=self.cfg.authors.zone_m)
+        always = np.ones(len(x), bool) if self.as_trained_agent else None  # their platoon code had no -1 rule
+        obs = O.leader_observation(x, v, stage, self.cfg.ring.length_m, always, zone_m=self.zone_m)
         if self.cfg.authors.leader_obs_order == "paper":  # [v, dp, dv] as the paper writes it, not as they ran
             obs[:, [1, 2]] = obs[:, [2, 1]]
         return obs
@@ -142,7 +146,7 @@ class AuthorsCarlDriver:
         stage = self.stage(x, v)
         accel = self.act_on_rings(x, v, stage)[0]
         if self.hold is not None:
-            zone_speed = zone_mean_speed(x, v, x.shape[1] - 1, self.cfg.ring.length_m, self.cfg.authors.zone_m)
+            zone_speed = zone_mean_speed(x, v, x.shape[1] - 1, self.cfg.ring.length_m, self.zone_m)
             accel[-1] = self.hold(accel[-1:], v[:, -1], stage, zone_speed)[0]
         return accel
 

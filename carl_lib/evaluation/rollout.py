@@ -192,11 +192,17 @@ def simulate_batch(
             schedule=schedules[b],
             collisions=int(collisions[b]),
             bc_calls=int(controller.bc_calls_per_ring[b]),
-            info={"bc_model": bc_model is not None, "backend": backend},
+            info={"bc_model": bc_model is not None, "backend": backend, **_hold_info(drivers, b, ring.warmup_steps)},
             **{k: v[:, cols] for k, v in rec.items()},
         )
         for b, cols in enumerate(ring_slice)
     ]
+
+
+def _hold_info(drivers: list | None, ring: int, warmup_steps: int) -> dict:
+    """The steps on which a leader's test-time free-flow hold set its action to 0 (``held_steps``), if it has one."""
+    hold = getattr(drivers[ring], "hold", None) if drivers else None
+    return {"held_steps": warmup_steps + np.asarray(hold.held_calls, dtype=int)} if hold is not None else {}
 
 
 def _driver_accel(drivers: list, state: RingState, n_rings: int) -> np.ndarray:

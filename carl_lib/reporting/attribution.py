@@ -49,7 +49,19 @@ SWITCHES: dict[str, Switch] = {
     "SUMO's IDM driving RL RVs in warm-up": Switch({"rv": ("warmup_driver",)}, RL),
     "Wu's RVs dispersed": Switch({"rv": ("wu_placement",)}, ("wu", "wu_authors")),
     "free-flow hold": Switch(
-        {"rl": ("free_flow_hold_factor", "free_flow_hold_steps", "platoon_hold_factor", "platoon_hold_steps")}, CARL
+        {
+            "rl": (
+                "free_flow_hold_factor",
+                "free_flow_hold_steps",
+                "platoon_hold_factor",
+                "platoon_hold_steps",
+                "hold_safety_leaders",
+            )
+        },
+        CARL,
+    ),
+    "the authors' platoon leader as their code ran it": Switch(
+        {"authors": ("platoon_leader",)}, ("ours_authors_safety", "ours_authors_efficiency")
     ),
     "DRAC factor": Switch({"metrics": ("drac_gap_factor",)}),
     "IDM* safety vehicles": Switch({"metrics": ("baseline_safety_scope",)}, ("idm",)),

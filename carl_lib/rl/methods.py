@@ -48,7 +48,7 @@ class CarlDriver:
         self.classifier = StageClassifier.load(require(files["classifier"], f"notebook {products.CLASSIFIER}"))
         self.leader = load_policy(files["leader"], cfg.rv.accel_bound_mps2)
         self.followers = load_policy(files["followers"], cfg.rv.accel_bound_mps2) if "followers" in files else None
-        self.hold = FreeFlowHold.of(cfg, with_followers=self.followers is not None)
+        self.hold = FreeFlowHold.of(cfg, kind, with_followers=self.followers is not None)
 
     def __call__(self, state: RingState) -> np.ndarray:
         x, v = state.travelled[None, :], state.speed[None, :]

@@ -86,7 +86,7 @@ class FleetController:
         if fs.model not in FAILSAFE_MODELS:
             raise ValueError(f"failsafe.model must be one of {FAILSAFE_MODELS}, got {fs.model!r}")
         self.vtype = SumoIDMType(fs.accel_mps2, fs.decel_mps2, fs.tau_s, fs.min_gap_m)
-        self.min_gap = np.where(fleet.is_rv & fleet.wu_type, fs.wu_rv_min_gap_m, fs.min_gap_m)
+        self.min_gap = np.where(fleet.is_rv & fleet.wu_type, fs.wu_rv_min_gap_m or fs.min_gap_m, fs.min_gap_m)
         frozen = np.zeros_like(fleet.is_rv) if fleet.frozen_leader is None else fleet.frozen_leader
         by_sumo = fleet.is_rv & ~frozen & fleet.rl & (cfg.rv.warmup_driver == "sumo_idm")
         self.sumo_warmup_index = np.flatnonzero(by_sumo)

@@ -53,13 +53,14 @@ WU_HUMAN_BLOCKS: dict[int, tuple[int, ...]] = {
     9: (1, 2, 1, 2, 1, 2, 1, 2, 1),
     13: (1, 1, 1, 1, 1, 0, 1, 0, 1, 0, 1, 0, 1),
 }
-"""Humans ahead of each of Wu's RVs in the original's dispersed rings of 22 vehicles, by RV count (facts §1:
-their params.json); other counts spread the humans as evenly as whole numbers allow."""
+"""The blocks of humans between Wu's RVs in the original's dispersed rings of 22 vehicles, from vehicle 0 on, by RV
+count (facts §1: their params.json; block k lies behind RV k, column i + 1 being ahead of column i); other counts
+spread the humans as evenly as whole numbers allow."""
 
 
 def rv_columns(n_vehicles: int, n_rv: int, dispersed: bool = False) -> np.ndarray:
-    """Ring columns of the RVs: one platoon at the end, or dispersed, each RV behind its block of humans (a ring
-    starts with a block, so vehicle 0 stays a human whenever there is one)."""
+    """Ring columns of the RVs: one platoon at the end, or dispersed, each RV just ahead of its block of humans (a
+    ring starts with a block, so vehicle 0 stays a human whenever there is one)."""
     if not dispersed or n_rv < 2:
         return np.arange(n_vehicles - n_rv, n_vehicles)
     n_hv = n_vehicles - n_rv

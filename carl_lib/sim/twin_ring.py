@@ -50,8 +50,9 @@ def stack_fleets(fleets: Sequence[Fleet]) -> Fleet:
             first.wu_type,
         ):
             raise ValueError(
-                f"rings side by side share one method, controller and size: {f.method!r}/{f.controller!r} with "
-                f"{len(f.ids)} vehicles beside {first.method!r}/{first.controller!r} with {len(first.ids)}"
+                "rings side by side share one method, controller, size and kind of RV: "
+                f"{f.method!r}/{f.controller!r} with {len(f.ids)} vehicles (rl={f.rl}, wu_type={f.wu_type}) beside "
+                f"{first.method!r}/{first.controller!r} with {len(first.ids)} (rl={first.rl}, wu_type={first.wu_type})"
             )
     ids = tuple(f"r{b}_{vid}" for b, f in enumerate(fleets) for vid in f.ids)
     is_rv = np.concatenate([f.is_rv for f in fleets])
