@@ -3,10 +3,10 @@
 Each condition changes one thing against the profile's evaluation (in the ``original`` profile, as the authors
 evaluated: their observation conventions and classifier input with Z = 50 m, mean actions, their perturbations,
 FLOW's even start, SUMO's IDM as the speed cap, no hold of a safety leader): the zone of the deployed code (55 m),
-a bunched or an even start, sampled actions, no perturbations, the observation order as the paper writes it, a
-larger minimum gap, the Krauss cap of the paper profile, the free-flow hold as their last commit held safety
-leaders too. Rollouts run in SUMO through the rollout engine;
-the table gives the ring's mean speed and the safety metrics per condition.
+a bunched start, sampled actions, no perturbations, the observation order as the paper writes it, a
+larger minimum gap, the Krauss cap of the paper profile, the free-flow hold of their last commit (which held
+safety leaders too). Rollouts run in SUMO through the rollout engine; the table gives the ring's mean speed and
+the safety metrics per condition.
 """
 
 from __future__ import annotations
@@ -23,14 +23,15 @@ from carl_lib.evaluation.rollout import rollout_metrics, simulate
 CONDITIONS: dict[str, dict] = {
     "the profile's evaluation": {},
     "zone 55 m (the deployed code's value)": {"authors": {"zone_m": 55.0}},
-    "bunched start (FLOW's 50 m)": {"ring": {"bunching_m": 50.0}},
-    "even start (no bunching)": {"ring": {"bunching_m": 0.0}},
+    "bunched start (the 50 m the RL reset asks for)": {"ring": {"bunching_m": 50.0}},
     "sampled actions (RLlib 0.8)": {"rl": {"evaluation_actions": "sample"}},
     "no perturbations": {"perturb": False},
     "observation order as the paper writes it [v, dp, dv]": {"authors": {"leader_obs_order": "paper"}},
     "safe-speed cap keeps 2.5 m (SUMO's default minGap)": {"failsafe": {"min_gap_m": 2.5}},
     "Krauss safe-speed cap (the paper profile's)": {"failsafe": {"model": "krauss"}},
-    "free-flow hold (their last commit held safety leaders too)": {"rl": {"hold_safety_leaders": True}},
+    "free-flow hold of their last commit (0.60, safety leaders too)": {
+        "rl": {"hold_safety_leaders": True, "free_flow_hold_factor": 0.6, "platoon_hold_factor": 0.7}
+    },
 }
 """Condition -> the profile keys it changes (``perturb``: whether HVs are perturbed)."""
 
