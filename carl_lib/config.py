@@ -734,18 +734,23 @@ class Config:
         return plain
 
 
+FREE_FLOW_HOLD_KEYS = (
+    "free_flow_hold_factor",
+    "free_flow_hold_steps",
+    "platoon_hold_factor",
+    "platoon_hold_steps",
+    "hold_safety_leaders",
+)
+"""The ``rl`` keys of the original's test-time free-flow hold (facts §2.7, §2.8)."""
+SUMO_CAP_KEYS = ("model", "accel_mps2", "tau_s", "wu_rv_min_gap_m")
+"""The ``failsafe`` keys of SUMO's IDM as the speed cap (facts §1)."""
+
 KEYS_ADDED_LATER: dict[str, tuple[str, ...]] = {
     "rv": ("wu_placement", "warmup_driver"),
-    "failsafe": ("model", "accel_mps2", "tau_s", "wu_rv_min_gap_m"),
+    "failsafe": SUMO_CAP_KEYS,
     "perturbation": ("frequency_multiplier",),
     "authors": ("platoon_leader",),
-    "rl": (
-        "free_flow_hold_factor",
-        "free_flow_hold_steps",
-        "platoon_hold_factor",
-        "platoon_hold_steps",
-        "hold_safety_leaders",
-    ),
+    "rl": FREE_FLOW_HOLD_KEYS,
 }
 """Keys that joined sections after policies and rollouts were made with them; each one's default is the behaviour
 from before it existed."""

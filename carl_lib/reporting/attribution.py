@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from carl_lib.config import Config
+from carl_lib.config import FREE_FLOW_HOLD_KEYS, SUMO_CAP_KEYS, Config
 from carl_lib.evaluation.grid import grid_tasks, load_metrics, run_grid
 from carl_lib.evaluation.rollout import RolloutConfigError, check_rollout
 from carl_lib.reporting.tables import METRICS, aggregate
@@ -45,21 +45,10 @@ SWITCHES: dict[str, Switch] = {
     "duration mode trend": Switch({"perturbation": ("duration_mode_trend",)}),
     "perturbation window": Switch({"perturbation": ("end_step",)}),
     "bunched start": Switch({"ring": ("bunching_m", "bunching_scope")}, RL),
-    "SUMO's IDM as the speed cap": Switch({"failsafe": ("model", "accel_mps2", "tau_s", "wu_rv_min_gap_m")}),
+    "SUMO's IDM as the speed cap": Switch({"failsafe": SUMO_CAP_KEYS}),
     "SUMO's IDM driving RL RVs in warm-up": Switch({"rv": ("warmup_driver",)}, RL),
     "Wu's RVs dispersed": Switch({"rv": ("wu_placement",)}, ("wu", "wu_authors")),
-    "free-flow hold": Switch(
-        {
-            "rl": (
-                "free_flow_hold_factor",
-                "free_flow_hold_steps",
-                "platoon_hold_factor",
-                "platoon_hold_steps",
-                "hold_safety_leaders",
-            )
-        },
-        CARL,
-    ),
+    "free-flow hold": Switch({"rl": FREE_FLOW_HOLD_KEYS}, CARL),
     "the authors' platoon leader as their code ran it": Switch(
         {"authors": ("platoon_leader",)}, ("ours_authors_safety", "ours_authors_efficiency")
     ),
