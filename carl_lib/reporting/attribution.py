@@ -8,6 +8,7 @@ Records are ``{switch, method, penetration, metric, base, switched, shift}`` wit
 
 from __future__ import annotations
 
+import textwrap
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,7 +50,7 @@ SWITCHES: dict[str, Switch] = {
     "SUMO's IDM driving RL RVs in warm-up": Switch({"rv": ("warmup_driver",)}, RL),
     "Wu's RVs dispersed": Switch({"rv": ("wu_placement",)}, ("wu", "wu_authors")),
     "free-flow hold": Switch({"rl": FREE_FLOW_HOLD_KEYS}, CARL),
-    "the authors' platoon leader as their code ran it": Switch(
+    "the authors' platoon leader, as coded": Switch(
         {"authors": ("platoon_leader",)}, ("ours_authors_safety", "ours_authors_efficiency")
     ),
     "DRAC factor": Switch({"metrics": ("drac_gap_factor",)}),
@@ -137,6 +138,13 @@ def ranking(records: list[dict]) -> pd.DataFrame:
     return table.assign(mean=table.mean(axis=1)).sort_values("mean", ascending=False)
 
 
+LABEL_WIDTH, WRAP_WIDTH = 28, 25
+"""Switch names longer than ``LABEL_WIDTH`` characters wrap at ``WRAP_WIDTH``, so that the bars and the axis label
+keep their width in one column."""
+BAR_HEIGHT_IN = 0.24
+"""Figure height per switch beyond the smallest figure (2.6 in), so that wrapped names do not overlap."""
+
+
 def export(records: list[dict], folders: list[Path], stem: str = "attribution") -> list[Path]:
     """``<stem>.csv`` (every record), ``<stem>_ranking.md`` and a bar figure of the ranking, into each folder."""
     from carl_lib.artifacts import write_text_atomic
@@ -144,10 +152,13 @@ def export(records: list[dict], folders: list[Path], stem: str = "attribution") 
     from carl_lib.reporting.tables import LABELS, to_markdown, write_frame
 
     table = ranking(records)
-    fig, ax = figures.figure("single", 2.6)
+    fig, ax = figures.figure("single", max(2.6, 0.6 + BAR_HEIGHT_IN * len(table)))
     if not table.empty:
-        table["mean"].iloc[::-1].plot.barh(ax=ax, color="tab:blue")
-    ax.set_xlabel("mean relative change of the metrics\n(|switched − base| / their mean)")
+        bars = table["mean"].iloc[::-1]
+        bars.index = [textwrap.fill(name, WRAP_WIDTH) if len(name) > LABEL_WIDTH else name for name in bars.index]
+        bars.plot.barh(ax=ax, color="tab:blue")
+    # right-aligned: the switch names take the left of the column, so a centred label would run off its right
+    ax.set_xlabel("mean relative change of the metrics\n(|switched − base| / their mean)", loc="right")
     ax.set_ylabel("")  # the bars are named by their switch
     paths = []
     for folder in folders:
