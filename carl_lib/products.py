@@ -43,6 +43,9 @@ PRODUCTS: dict[str, tuple[str, str]] = {
 SUMMARY = "summary.json"
 
 PRETRAINED_DIR = REPO_ROOT / "carl_lib" / "pretrained"
+SHIPS_POLICIES = ("paper", "original")
+"""Profiles whose notebook 06 ships its policies and classifier (:func:`pretrained_dir`), so that notebook 07 runs
+without retraining."""
 """Policies and the classifier of the latest paper run, shipped so that notebook 07 runs without retraining."""
 
 PUBLISHED: dict[str, tuple[str, tuple[str, ...] | None]] = {
@@ -131,6 +134,14 @@ def published_dirs(profile: str, notebook: str = RESULTS) -> list[Path]:
     out = REPO_ROOT / "figures" / sub
     out.mkdir(parents=True, exist_ok=True)
     return [out]
+
+
+def pretrained_dir(profile: str) -> Path | None:
+    """Where ``profile``'s trained policies ship: ``carl_lib/pretrained`` for the paper profile, its own subfolder
+    for the other profiles of :data:`SHIPS_POLICIES`, None for the rest (a smoke run never overwrites them)."""
+    if profile not in SHIPS_POLICIES:
+        return None
+    return PRETRAINED_DIR if profile == "paper" else PRETRAINED_DIR / profile
 
 
 def figure_dirs(profile: str, notebook: str, publish: bool = True) -> list[Path]:
