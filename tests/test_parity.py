@@ -9,7 +9,7 @@ import pytest
 from carl_lib.config import load_profile
 from carl_lib.perturbation.sampler import for_family
 from carl_lib.reporting.tables import merge_ours, with_paper
-from carl_lib.rl.parity import parity_table
+from carl_lib.rl.parity import parity_table, policy_parity
 from carl_lib.rl.ring_task import RingTask
 from carl_lib.rl.training import PolicySpec, learning_rate, training_config, training_digest
 from carl_lib.sim.ring import RingSetupError, initial_positions, starting_ring
@@ -107,6 +107,30 @@ def test_parity_table_ratios_and_goal():
     assert parity.loc[("wu", "drac_mps2"), "meets_goal"]  # 1.05 <= 1.1 x theirs
     assert not parity.loc[("ours_efficiency", "drac_mps2"), "meets_goal"]  # 3 x theirs
     assert not parity.loc[("ours_efficiency", "ttc_s"), "meets_goal"]  # half of theirs
+
+
+def test_policy_parity_covers_every_policy_at_every_penetration():
+    table = pd.DataFrame(
+        [
+            _row("wu", 9.0, 1.05, 10.0, 950, pen=0.2),
+            _row("wu_authors", 10.0, 1.0, 10.0, 1000, pen=0.2),
+            _row("ours_safety", 4.0, 0.5, 8.0, 800),
+            _row("ours_authors_safety", 5.0, 0.5, 8.0, 800),
+            _row("ours_safety", 3.0, 0.2, 9.0, 900, pen=0.6),
+            _row("ours_authors_safety", 2.0, 0.4, 9.0, 900, pen=0.6),
+            _row("ours_efficiency", 1.0, 1.0, 1.0, 1, pen=0.6),  # the authors' beside it is missing: no row
+        ]
+    )
+    parity = policy_parity(table).set_index(["method", "penetration", "metric"])
+    assert len(parity) == 3 * 4
+    assert parity.loc[("ours_safety", 0.05, "ttc_s"), "ratio"] == pytest.approx(0.8)
+    assert not parity.loc[("ours_safety", 0.05, "ttc_s"), "meets_goal"]
+    assert parity.loc[("ours_safety", 0.6, "drac_mps2"), "ratio"] == pytest.approx(0.5)
+    assert parity.loc[("ours_safety", 0.6, "ttc_s"), "policies"] == "safety_leader + safety_follower_p60"
+    assert parity.loc[("ours_safety", 0.05, "ttc_s"), "policies"] == "safety_leader"
+    assert parity.loc[("wu", 0.2, "ttc_s"), "policies"] == "wu_p20"
+    # the 5 % table keeps to the two notebook 06 trains for parity: the safety rows are not among them
+    assert parity_table(table).empty
 
 
 def test_the_authors_rows_merge_and_compare_with_the_papers():

@@ -154,6 +154,20 @@ def test_publish_pretrained_copies_and_records(tmp_path):
     assert json.loads(prov.read_text())["policies"] == {"wu_p05": {"timesteps": 5}}
 
 
+def test_the_profiles_that_ship_policies_ship_them_where_notebook_07_looks(tmp_path, monkeypatch):
+    assert products.pretrained_dir("paper") == products.PRETRAINED_DIR
+    assert products.pretrained_dir("original") == products.PRETRAINED_DIR / "original"
+    assert products.pretrained_dir("smoke") is None  # a smoke run never overwrites shipped policies
+    from carl_lib.config import resolve
+    from carl_lib.rl.policies import with_trained_policies
+
+    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path))  # no local notebook 06 run: the shipped ones
+    _, note = with_trained_policies(resolve("original"), "original")
+    assert note["policies"] == str(products.PRETRAINED_DIR / "original")
+    _, note = with_trained_policies(resolve("smoke"), "smoke")
+    assert note["policies"] == str(products.PRETRAINED_DIR)
+
+
 def test_a_rerun_that_stops_half_way_passes_nothing_on(tmp_path, monkeypatch):
     """Notebook 01 completed once; a rerun rewrites its samples, then fails before its last cell: notebook 02
     must not read the new samples beside the old summary."""

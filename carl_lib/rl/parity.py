@@ -16,13 +16,19 @@ from carl_lib import products
 from carl_lib.config import Config
 from carl_lib.evaluation import grid
 from carl_lib.reporting import tables
+from carl_lib.rl.policies import follower_name, leader_name, wu_name
 from carl_lib.rl.training import PolicySpec, train_all
 
 PARITY_POLICIES = (PolicySpec("wu_p05", "wu", 0.05), PolicySpec("efficiency_leader", "efficiency", 0.05))
 """Ours, each beside the authors' policy of the same role."""
 
 AUTHORS_OF = {"wu": "wu_authors", "ours_efficiency": "ours_authors_efficiency"}
-"""Our method -> the same method with the authors' policies."""
+"""Our method -> the same method with the authors' policies: the two notebook 06 trains at 5 % as the originals
+were (:data:`PARITY_POLICIES`)."""
+
+ALL_AUTHORS_OF = {**AUTHORS_OF, "ours_safety": "ours_authors_safety"}
+"""Every method with the authors' policies beside it: at 5, 20, 40 and 60 % they drive all twelve policies (Wu's
+four, each leader, and the leader with its followers above 5 %)."""
 
 
 HIGHER_IS_BETTER = {"ttc_s": True, "drac_mps2": False, "fuel_economy_mpg": True, "throughput_vph": True}
@@ -38,12 +44,12 @@ def train_parity(cfg: Config, out: Path, classifier_path: str, workers: int = 2,
     )
 
 
-def parity_table(table: pd.DataFrame, penetration: float = 0.05) -> pd.DataFrame:
+def parity_table(table: pd.DataFrame, penetration: float = 0.05, pairs: dict[str, str] = AUTHORS_OF) -> pd.DataFrame:
     """Ours beside the authors' policy per metric at ``penetration``, from a Table II frame (:mod:`tables`) that
-    holds both: the ratio ours / theirs and whether it meets the goal."""
+    holds both: the ratio ours / theirs and whether it meets the goal; ``pairs``: our method -> theirs."""
     t = table.set_index(["method", "penetration"])
     rows = []
-    for ours, theirs in AUTHORS_OF.items():
+    for ours, theirs in pairs.items():
         if (ours, penetration) not in t.index or (theirs, penetration) not in t.index:
             continue
         for metric, higher in HIGHER_IS_BETTER.items():
@@ -57,6 +63,29 @@ def parity_table(table: pd.DataFrame, penetration: float = 0.05) -> pd.DataFrame
                 {"method": ours, "metric": metric, "ours": a, "authors": b, "ratio": ratio, "meets_goal": bool(meets)}
             )
     return pd.DataFrame(rows)
+
+
+def policy_parity(table: pd.DataFrame) -> pd.DataFrame:
+    """:func:`parity_table` of every method of :data:`ALL_AUTHORS_OF` at every penetration the Table II frame
+    holds, with the penetration and the policies that drove each row (our names)."""
+    frames = []
+    for p in sorted(table.penetration.unique()):
+        frame = parity_table(table, p, ALL_AUTHORS_OF)
+        if not frame.empty:
+            frame.insert(1, "penetration", p)
+            frame.insert(2, "policies", [policies_of(m, p) for m in frame.method])
+            frames.append(frame)
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def policies_of(method: str, penetration: float) -> str:
+    """Our policies that drive ``method`` at ``penetration`` (the leader alone at 5 %, with its followers above)."""
+    if method == "wu":
+        return wu_name(penetration)
+    kind = method.removeprefix("ours_")
+    if penetration <= 0.05:
+        return leader_name(kind)
+    return f"{leader_name(kind)} + {follower_name(kind, penetration)}"
 
 
 def run_parity(cfg: Config, profile: str, classifier_path: str, workers: int = 2) -> tuple[dict, pd.DataFrame]:

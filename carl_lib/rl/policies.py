@@ -171,8 +171,8 @@ def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
         # the classifier the policies trained with: notebook 05's, which notebook 06 required
         use_policies, use_classifier = policies, products.require(profile, "classifier")
     else:
-        own = PRETRAINED_DIR / profile
-        use_policies = own if profile != "paper" and any(own.glob("*.zip")) else PRETRAINED_DIR
+        own = products.pretrained_dir(profile)  # where notebook 06 of the profile ships them
+        use_policies = own if own is not None and any(own.glob("*.zip")) else PRETRAINED_DIR
         use_classifier = shipped(use_policies, "classifier.npz")
         borrowed = [n for n in all_policy_names() if shipped(use_policies, f"{n}.zip").parent != use_policies]
         # a leader of its own still gives way to the paper's above 5 % when the followers are the paper's
