@@ -46,7 +46,6 @@ PRETRAINED_DIR = REPO_ROOT / "carl_lib" / "pretrained"
 SHIPS_POLICIES = ("paper", "original")
 """Profiles whose notebook 06 ships its policies and classifier (:func:`pretrained_dir`), so that notebook 07 runs
 without retraining."""
-"""Policies and the classifier of the latest paper run, shipped so that notebook 07 runs without retraining."""
 
 PUBLISHED: dict[str, tuple[str, tuple[str, ...] | None]] = {
     "paper": ("", None),

@@ -121,7 +121,8 @@ def test_policy_parity_covers_every_policy_at_every_penetration():
             _row("ours_efficiency", 1.0, 1.0, 1.0, 1, pen=0.6),  # the authors' beside it is missing: no row
         ]
     )
-    parity = policy_parity(table).set_index(["method", "penetration", "metric"])
+    flags = {("ours_authors_safety", 0.6): ["the ring stands still"], ("wu", 0.2): ["tailgates"]}
+    parity = policy_parity(table, flags).set_index(["method", "penetration", "metric"])
     assert len(parity) == 3 * 4
     assert parity.loc[("ours_safety", 0.05, "ttc_s"), "ratio"] == pytest.approx(0.8)
     assert not parity.loc[("ours_safety", 0.05, "ttc_s"), "meets_goal"]
@@ -129,6 +130,9 @@ def test_policy_parity_covers_every_policy_at_every_penetration():
     assert parity.loc[("ours_safety", 0.6, "ttc_s"), "policies"] == "safety_leader + safety_follower_p60"
     assert parity.loc[("ours_safety", 0.05, "ttc_s"), "policies"] == "safety_leader"
     assert parity.loc[("wu", 0.2, "ttc_s"), "policies"] == "wu_p20"
+    assert parity.loc[("ours_safety", 0.6, "ttc_s"), "implausible"] == "authors"
+    assert parity.loc[("wu", 0.2, "ttc_s"), "implausible"] == "ours"
+    assert parity.loc[("ours_safety", 0.05, "ttc_s"), "implausible"] == ""
     # the 5 % table keeps to the two notebook 06 trains for parity: the safety rows are not among them
     assert parity_table(table).empty
 

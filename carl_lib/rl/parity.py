@@ -65,17 +65,26 @@ def parity_table(table: pd.DataFrame, penetration: float = 0.05, pairs: dict[str
     return pd.DataFrame(rows)
 
 
-def policy_parity(table: pd.DataFrame) -> pd.DataFrame:
+def policy_parity(table: pd.DataFrame, flags: dict | None = None) -> pd.DataFrame:
     """:func:`parity_table` of every method of :data:`ALL_AUTHORS_OF` at every penetration the Table II frame
-    holds, with the penetration and the policies that drove each row (our names)."""
+    holds, with the penetration, the policies that drove each row (our names) and whose RVs drove implausibly
+    (``flags`` of :func:`~carl_lib.evaluation.driving_checks.driving_flags`, keyed by method and penetration):
+    "ours", "authors", "both" or "". A ratio against a ring held still says nothing about the policy."""
+    flags = flags or {}
     frames = []
     for p in sorted(table.penetration.unique()):
         frame = parity_table(table, p, ALL_AUTHORS_OF)
         if not frame.empty:
             frame.insert(1, "penetration", p)
             frame.insert(2, "policies", [policies_of(m, p) for m in frame.method])
+            frame["implausible"] = [_implausible(flags, m, p) for m in frame.method]
             frames.append(frame)
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def _implausible(flags: dict, method: str, penetration: float) -> str:
+    ours, theirs = bool(flags.get((method, penetration))), bool(flags.get((ALL_AUTHORS_OF[method], penetration)))
+    return {(True, True): "both", (True, False): "ours", (False, True): "authors"}.get((ours, theirs), "")
 
 
 def policies_of(method: str, penetration: float) -> str:
