@@ -74,6 +74,23 @@ def test_settings_say_what_they_need():
         get_setting("fast")
 
 
+def test_a_setting_registers_once_with_a_budget_the_profile_has(monkeypatch):
+    import dataclasses
+
+    from carl_lib.rl import settings as S
+
+    monkeypatch.setitem(S.SETTINGS, "toy", None)  # undone after the test, with the registration below
+    del S.SETTINGS["toy"]
+    wu = get_setting("wu")
+    with pytest.raises(SettingError, match="budget must be one of .*timesteps_wu.*got 'timesteps_toy'"):
+        S.register_setting(dataclasses.replace(wu, name="toy", budget="timesteps_toy"))
+    with pytest.raises(SettingError, match="'wu' is registered already"):
+        S.register_setting(dataclasses.replace(wu))
+    toy = S.register_setting(dataclasses.replace(wu, name="toy", budget="timesteps_follower"))
+    assert S.register_setting(toy) is toy  # the same object again: a re-import, not a clash
+    assert budgets(CFG)["toy"] == CFG.rl.timesteps_follower  # its budget key, without a line in training
+
+
 def test_budgets_and_paper_policies():
     b = budgets(CFG)
     assert b == {

@@ -47,6 +47,17 @@ def figure(width: str = "single", height_in: float = 2.4, **kwargs):
     return plt.subplots(figsize=(w, height_in), layout="constrained", **kwargs)
 
 
+def panels(n: int, ncols: int = 4, row_in: float = 4.6 / 3, width: str = "double"):
+    """A figure of ``n`` panels in rows of ``ncols``, one per item however many there are (the unused cells of the
+    last row hidden): the figure and its ``n`` axes in reading order."""
+    nrows = max(1, -(-n // ncols))
+    fig, axes = figure(width, row_in * nrows, nrows=nrows, ncols=ncols, squeeze=False)
+    flat = axes.ravel()
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    return fig, flat[:n]
+
+
 class SavedFiles(list):
     """The files a figure was saved to; shown as one readable line when a notebook cell ends with the save."""
 

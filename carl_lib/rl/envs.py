@@ -6,7 +6,8 @@ lockstep and reset together, so every entry ends its episode at the same step, a
 (``TimeLimit.truncated`` and ``terminal_observation`` in the infos).
 
 The gymnasium classes run one SUMO ring, one class per setting: :class:`SafetyLeaderEnv`,
-:class:`EfficiencyLeaderEnv` and :class:`WuEnv` (at 5 %) with one agent; :class:`FollowerEnv` and
+:class:`EfficiencyLeaderEnv` and :class:`WuEnv` (at 5 %) with one agent, any other one-agent setting in
+:class:`SingleAgentEnv`; :class:`FollowerEnv` and
 :class:`SharedRingEnv` (any shared setting at any penetration; Wu's is :class:`WuSharedEnv`) with several agents
 sharing one policy, which :class:`AgentsVecEnv` turns into one VecEnv entry each. Use them in ``SubprocVecEnv``
 (:func:`sumo_vec_env`), never several in one process (libsumo).
@@ -245,7 +246,16 @@ class WuSharedEnv(SharedRingEnv):
         super().__init__(cfg, "wu", penetration, seed)
 
 
+class SingleAgentEnv(_SumoRingEnv):
+    """One SUMO ring of any one-agent setting (the classes above are the paper's, by name)."""
+
+    def __init__(self, cfg: Config, setting: str, penetration: float, seed: int = 0, classifier=None) -> None:
+        self.setting = setting
+        super().__init__(cfg, penetration, seed, classifier)
+
+
 SUMO_ENVS = {"safety": SafetyLeaderEnv, "efficiency": EfficiencyLeaderEnv, "wu": WuEnv}
+"""The paper's one-agent settings' envs; any other one-agent setting runs in :class:`SingleAgentEnv`."""
 
 
 def _make_sumo_env(
@@ -260,7 +270,9 @@ def _make_sumo_env(
         return FollowerEnv(cfg, penetration, load_policy(leader_path, cfg.rv.accel_bound_mps2), classifier, seed)
     if _shared(cfg, setting, penetration):
         return SharedRingEnv(cfg, setting, penetration, seed, classifier)
-    return SUMO_ENVS[setting](cfg, classifier, seed)
+    if setting in SUMO_ENVS:
+        return SUMO_ENVS[setting](cfg, classifier, seed)
+    return SingleAgentEnv(cfg, setting, penetration, seed, classifier)
 
 
 def _shared(cfg: Config, setting: str, penetration: float) -> bool:

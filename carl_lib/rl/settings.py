@@ -13,18 +13,20 @@ platoon (relative positions / L and relative speeds / 10 of the leader and every
 lambda4 dp + lambda5 dv + lambda6 |a| + lambda7 with respect to its immediate leader.
 ``wu``: Wu et al.'s RVs, each an agent with local observation [v, dv, gap]; all share 0.2 mean speed - 4 mean |a|.
 
-Each setting is a :class:`Setting` in :data:`SETTINGS`: who its agents are, what they observe and earn, and what
-it needs (the classifier, a frozen leader). Adding a setting is one entry there plus its functions.
+Each setting is a :class:`Setting`, registered with :func:`register_setting` into :data:`SETTINGS`: who its agents
+are, what they observe and earn, what it needs (the classifier, a frozen leader) and which ``rl`` key holds its
+training budget. Adding a setting is its functions plus one registration; training, the twin VecEnv and the SUMO
+envs take it up by name.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-from carl_lib.config import Config
+from carl_lib.config import Config, RLConfig
 from carl_lib.congestion.zones import CONGESTED, FORMING, LEAVING, UNDEFINED, zone_inputs
 from carl_lib.sim.ring import rv_columns
 
@@ -163,7 +165,9 @@ class Setting:
     reward: Callable[[RingView, np.ndarray], np.ndarray]
     """(view after the step, the charged accelerations (B, N)) -> rewards (B, n_agents)."""
     family: str
-    """"ours" or "wu": which network and budget it trains with."""
+    """"ours" or "wu": which network and PPO values it trains with."""
+    budget: str
+    """The ``rl`` key of its training timesteps (``timesteps_leader``, ...)."""
     observes_stage: bool = False
     """Observes the leader's congestion stage, so needs the classifier."""
     needs_leader: bool = False
@@ -217,39 +221,74 @@ def _wu(view: RingView, charged: np.ndarray) -> np.ndarray:
     return np.repeat(shared[:, None], len(view.columns), axis=1)
 
 
-SETTINGS: dict[str, Setting] = {
-    "safety": Setting(
-        "safety", _leader_only("safety"), lambda n_rv: 9, _observe_leader, _safety, "ours", observes_stage=True
-    ),
-    "efficiency": Setting(
+SETTINGS: dict[str, Setting] = {}
+"""The registered settings by name (:func:`register_setting`)."""
+
+BUDGET_KEYS = tuple(f.name for f in fields(RLConfig) if f.name.startswith("timesteps_"))
+"""The ``rl`` keys a setting's budget may name."""
+
+
+def register_setting(setting: Setting) -> Setting:
+    """Make ``setting`` known by its name to training, the twin VecEnv and the SUMO envs; refuses a name taken by
+    another setting and a budget that is no ``rl.timesteps_*`` key."""
+    if setting.budget not in BUDGET_KEYS:
+        known = list(BUDGET_KEYS)
+        raise SettingError(f"setting {setting.name!r}: budget must be one of {known}, got {setting.budget!r}")
+    if SETTINGS.get(setting.name, setting) is not setting:
+        raise SettingError(f"an RL setting named {setting.name!r} is registered already")
+    SETTINGS[setting.name] = setting
+    return setting
+
+
+register_setting(
+    Setting(
+        "safety",
+        _leader_only("safety"),
+        lambda n_rv: 9,
+        _observe_leader,
+        _safety,
+        "ours",
+        "timesteps_leader",
+        observes_stage=True,
+    )
+)
+register_setting(
+    Setting(
         "efficiency",
         _leader_only("efficiency"),
         lambda n_rv: 9,
         _observe_leader,
         _efficiency,
         "ours",
+        "timesteps_leader",
         observes_stage=True,
-    ),
-    "follower": Setting(
+    )
+)
+register_setting(
+    Setting(
         "follower",
         _followers,
         lambda n_rv: 2 * n_rv,
         lambda view: follower_observation(view.x, view.v, view.n_rv, view.cfg),
         _follower,
         "ours",
+        "timesteps_follower",
         needs_leader=True,
         shared=lambda n_rv: True,
-    ),
-    "wu": Setting(
+    )
+)
+register_setting(
+    Setting(
         "wu",
         _every_rv,
         lambda n_rv: 3,
         lambda view: wu_observation(view.x, view.v, view.columns, view.cfg),
         _wu,
         "wu",
+        "timesteps_wu",
         shared=lambda n_rv: n_rv > 1,
-    ),
-}
+    )
+)
 
 
 def get_setting(name: str) -> Setting:

@@ -20,7 +20,7 @@ import numpy as np
 
 from carl_lib.config import Config
 from carl_lib.rl.policies import follower_name, leader_name, load_policy, wu_name
-from carl_lib.rl.settings import get_setting
+from carl_lib.rl.settings import SETTINGS, get_setting
 
 
 @dataclass(frozen=True)
@@ -51,14 +51,9 @@ def paper_policies(penetrations=(0.05, 0.2, 0.4, 0.6)) -> list[PolicySpec]:
 
 
 def budgets(cfg: Config) -> dict[str, int]:
-    """Training timesteps of each setting: ``rl.timesteps_leader``, ``_follower`` and ``_wu``."""
-    rl = cfg.rl
-    return {
-        "wu": rl.timesteps_wu,
-        "safety": rl.timesteps_leader,
-        "efficiency": rl.timesteps_leader,
-        "follower": rl.timesteps_follower,
-    }
+    """Training timesteps of each registered setting, from the ``rl`` key it names (``rl.timesteps_leader``,
+    ``_follower``, ``_wu``)."""
+    return {name: getattr(cfg.rl, s.budget) for name, s in SETTINGS.items()}
 
 
 def schedule_value(knots, timestep: int, key: str) -> float:
