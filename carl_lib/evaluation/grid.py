@@ -19,6 +19,7 @@ from pathlib import Path
 
 from carl_lib.config import Config
 from carl_lib.evaluation.methods import get_method, registering_modules
+from carl_lib.evaluation.metric_registry import modules as metric_modules
 from carl_lib.parallel import worker_pool
 from carl_lib.sim.ring import check_ring, starting_ring
 
@@ -219,7 +220,8 @@ def run_grid(
 
         bar = tqdm(total=len(todo), desc="rollouts", disable=not progress)
         # spawned workers, one libsumo each, that import the modules registering the methods (e.g. carl_lib.rl's)
-        modules = registering_modules({t.method for t in todo})
+        # and the metrics they record
+        modules = sorted(set(registering_modules({t.method for t in todo})) | set(metric_modules()))
         with worker_pool(cfg.engine, workers, modules, address) as pool:
             jobs = batches(todo, cfg.rollout.backend, workers)
             futures = [pool.submit(_run_tasks, cfg.to_dict(), job, str(out)) for job in jobs]

@@ -20,8 +20,9 @@ import numpy as np
 from carl_lib import numeric_platform
 from carl_lib.artifacts import file_digest, provenance, publish_dir, relative_paths, write_json
 from carl_lib.config import REPO_ROOT, Config, RolloutConfig, choices
-from carl_lib.evaluation import metrics as m
 from carl_lib.evaluation.methods import get_method
+from carl_lib.evaluation.metric_registry import MetricWindow, compute_all
+from carl_lib.evaluation.metric_registry import versions as metric_versions
 from carl_lib.parallel import deferred_stop
 from carl_lib.perturbation.sampler import CloseHeadwayModel, PerturbationSchedule, for_family, sample_schedule
 from carl_lib.sim.control import FleetController
@@ -237,23 +238,17 @@ def safety_vehicles(cfg: Config, fleet: Fleet) -> np.ndarray:
 
 
 def rollout_metrics(cfg: Config, rec: Recording) -> dict[str, Any]:
-    """The paper's metrics over the metric window: worst-case TTC and DRAC of the safety vehicles, fuel economy
-    and throughput of all vehicles."""
+    """Every registered metric over the metric window (:mod:`carl_lib.evaluation.metric_registry`: worst-case TTC
+    and DRAC of the safety vehicles, fuel economy and throughput of all vehicles, ...), and what the window was."""
     w = rec.rows(cfg.rollout.window_start_step, cfg.rollout.window_end_step)
     ring = cfg.ring
     who = safety_vehicles(cfg, rec.fleet)
-    gap, speed, lead = rec.gap[w], rec.speed[w], rec.leader_speed[w]
-    ttc = m.time_to_collision(gap[:, who], speed[:, who], lead[:, who])
-    drac = m.drac(gap[:, who], speed[:, who], lead[:, who], cfg.metrics.drac_gap_factor)
-    mpg = m.fuel_economy_mpg(rec.travelled[w], rec.fuel_mg_per_s[w], ring.step_s, cfg.metrics.petrol_density_g_per_l)
+    window = MetricWindow(
+        cfg, rec.gap[w], rec.speed[w], rec.leader_speed[w], rec.travelled[w], rec.fuel_mg_per_s[w], who
+    )
     n_perturbations = 0 if rec.schedule is None else len(rec.schedule)
     return {
-        "ttc_s": float(ttc.min()),
-        "drac_mps2": float(drac.max()),
-        "fuel_economy_mpg": float(np.nanmean(mpg)),
-        "fuel_economy_vehicle_std_mpg": float(np.nanstd(mpg)),
-        "throughput_vph": m.throughput_vph(rec.travelled[w], ring.length_m, ring.step_s),
-        "mean_speed_mps": m.mean_speed(speed),
+        **compute_all(window),
         "window": {
             "start_step": cfg.rollout.window_start_step,
             "end_step": cfg.rollout.window_end_step,
@@ -417,6 +412,7 @@ def rollout_identity(cfg: Config, method: str, penetration: float, seed: int) ->
         json.dumps(
             {
                 "schema": ROLLOUT_SCHEMA,
+                "metrics": metric_versions(),  # a metric added or changed: the rollouts are redone
                 **({"twin_schema": TWIN_SCHEMA} if backend == "twin" else {}),
                 "numeric_platform": numeric_platform.describe()["id"],  # other kernels, other bits
                 "method": method,

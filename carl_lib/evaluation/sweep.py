@@ -16,8 +16,12 @@ import pandas as pd
 
 from carl_lib.config import Config
 from carl_lib.evaluation.grid import Task, grid_tasks, load_metrics, run_grid
+from carl_lib.evaluation.metric_registry import table_metrics
 
-METRICS = ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph", "mean_speed_mps", "wave_amplitude_mps")
+
+def sweep_metrics() -> list[str]:
+    """The sweep's columns: Table II's metrics (the registry's), the mean speed and the wave amplitude."""
+    return [metric.name for metric in table_metrics()] + ["mean_speed_mps", "wave_amplitude_mps"]
 
 
 def ring_length_m(n_vehicles: int, density_veh_per_km: float) -> float:
@@ -74,9 +78,10 @@ def sweep_table(cfg: Config, out: Path) -> pd.DataFrame:
     whether the ring counts as stabilised."""
     rows = []
     tasks = sweep_tasks(cfg)
+    metrics = sweep_metrics()
     for d in cfg.sweep.densities_veh_per_km:
         for task, m in zip(tasks, load_metrics(tasks, density_folder(out, d))):
-            values = {k: m[k] for k in METRICS if k in m}
+            values = {k: m[k] for k in metrics if k in m}
             if values.get("ttc_s") is None:  # metrics.json stores an infinite TTC (nobody ever closed in) as null
                 values["ttc_s"] = np.inf
             rows.append(
@@ -93,7 +98,7 @@ def sweep_table(cfg: Config, out: Path) -> pd.DataFrame:
     per_seed["ttc_infinite"] = np.isinf(per_seed.ttc_s)
     finite = per_seed.assign(ttc_s=per_seed.ttc_s.where(~per_seed.ttc_infinite))
     keys = ["method", "penetration", "density_veh_per_km"]
-    table = finite.groupby(keys, as_index=False)[list(METRICS)].mean()  # TTC: the mean of the finite ones
+    table = finite.groupby(keys, as_index=False)[metrics].mean()  # TTC: the mean of the finite ones
     table["ttc_infinite_seeds"] = per_seed.groupby(keys).ttc_infinite.sum().to_numpy()
     idm = table[table.method == "idm"].set_index("density_veh_per_km")
     reference = table.density_veh_per_km

@@ -13,11 +13,14 @@ import yaml
 
 from carl_lib.artifacts import write_text_atomic
 from carl_lib.config import PARAMS_DIR
+from carl_lib.evaluation.metric_registry import MetricField, get_metric, table_metrics
 from carl_lib.evaluation.metrics import summarise
 
 METRICS = ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph")
-LABELS = {"ttc_s": "TTC", "drac_mps2": "DRAC", "fuel_economy_mpg": "FE", "throughput_vph": "Throughput"}
-UNITS = {"ttc_s": "s", "drac_mps2": "m/s²", "fuel_economy_mpg": "mpg", "throughput_vph": "veh/h"}
+"""The paper's Table II metrics: what its numbers compare with. Table II itself has a column group for every
+registered metric with a group (:func:`~carl_lib.evaluation.metric_registry.table_metrics`)."""
+LABELS = MetricField("label")
+UNITS = MetricField("unit")
 METHOD_NAMES = {
     "idm": "IDM*",
     "fs": "FS",
@@ -42,7 +45,16 @@ the second."""
 PAPER_ROW = {"wu_authors": "wu", "ours_authors": "ours"}
 """Rows compared with another row of the paper's table: the authors' policies with the paper's own numbers."""
 ORDER = list(METHOD_NAMES)
-SAFETY_METRICS = ("ttc_s", "drac_mps2")
+
+
+def columns() -> list[str]:
+    """Table II's metrics by name, in column order (the registry's, read when a table is made)."""
+    return [metric.name for metric in table_metrics()]
+
+
+def safety_metrics() -> list[str]:
+    """The metrics the merged "Ours" rows take from the safety RV: Table II's "Safety" group."""
+    return [metric.name for metric in table_metrics() if metric.group == "Safety"]
 
 
 def paper_results() -> dict:
@@ -61,7 +73,7 @@ def aggregate(results: list[dict]) -> pd.DataFrame:
     frame = pd.DataFrame(results)
     for (method, pen), group in frame.groupby(["method", "penetration"], sort=False):
         row = {"method": method, "penetration": float(pen), "n_rollouts": len(group)}
-        for metric in METRICS:
+        for metric in columns():
             mean, std, n = summarise(list(group[metric]))
             row[f"{metric}_mean"], row[f"{metric}_std"] = mean, std
             row[f"{metric}_n_finite"] = n
@@ -88,7 +100,7 @@ def _merged_rows(table: pd.DataFrame, merged: str, safety_method: str, efficienc
     rows = []
     for pen in sorted(set(safety.index) & set(efficiency.index)):
         row = efficiency.loc[pen].to_dict()
-        for metric in SAFETY_METRICS:
+        for metric in safety_metrics():
             for suffix in ("_mean", "_std", "_n_finite"):
                 row[metric + suffix] = safety.loc[pen, metric + suffix]
         row.update(
@@ -105,7 +117,7 @@ def with_paper(table: pd.DataFrame, paper: dict | None = None) -> pd.DataFrame:
     """Add the paper's mean and the relative difference (ours - paper) / paper of each metric."""
     paper = paper_table() if paper is None else paper
     out = table.copy()
-    for metric in METRICS:
+    for metric in columns():
         ref = [
             paper.get(PAPER_ROW.get(m, m), {}).get(p, {}).get(metric, [np.nan])[0]
             for m, p in zip(out.method, out.penetration)
@@ -118,9 +130,7 @@ def with_paper(table: pd.DataFrame, paper: dict | None = None) -> pd.DataFrame:
 def _cell(mean: float, std: float, metric: str) -> str:
     if not np.isfinite(mean):
         return "n/a"
-    if metric == "throughput_vph":
-        return f"{mean:.0f} ± {std:.2f}"
-    return f"{mean:.2f} ± {std:.2f}"
+    return f"{mean:.{get_metric(metric).decimals}f} ± {std:.2f}"
 
 
 def display_table(table: pd.DataFrame, flags: dict | None = None) -> pd.DataFrame:
@@ -133,7 +143,7 @@ def display_table(table: pd.DataFrame, flags: dict | None = None) -> pd.DataFram
             "RV%": "0" if r.method == "idm" else f"{round(r.penetration * 100)}",
             "RV type": name + (" †" if flags and _flagged(flags, r.method, r.penetration) else ""),
         }
-        for metric in METRICS:
+        for metric in columns():
             text = _cell(r[f"{metric}_mean"], r[f"{metric}_std"], metric)
             paper = r.get(f"{metric}_paper", np.nan)
             if np.isfinite(paper):
@@ -170,13 +180,25 @@ def to_latex(table: pd.DataFrame, flags: dict | None = None) -> str:
     """A drop-in of the paper's Table II (booktabs): Safety and Efficiency column groups, a rule between
     penetrations, "mean $\\pm$ std" with the paper's mean beneath in brackets, and a dagger on RV types whose RVs
     drove implausibly (``flags``), explained in a footnote."""
+    metrics = table_metrics()
+    groups = list(dict.fromkeys(metric.group for metric in metrics))  # in column order
+    spans, rules, first = [], [], 3
+    for group in groups:
+        width = sum(metric.group == group for metric in metrics)
+        spans.append(rf"\multicolumn{{{width}}}{{c}}{{{group}}}")
+        rules.append(rf"\cmidrule(lr){{{first}-{first + width - 1}}}")
+        first += width
+    heads = [
+        f"{metric.label} ({metric.latex_unit or metric.unit}) "
+        + (r"$\uparrow$" if metric.higher_is_better else r"$\downarrow$")
+        for metric in metrics
+    ]
     lines = [
-        r"\begin{tabular}{llcccc}",
+        rf"\begin{{tabular}}{{ll{'c' * len(metrics)}}}",
         r"\toprule",
-        r" & & \multicolumn{2}{c}{Safety} & \multicolumn{2}{c}{Efficiency} \\",
-        r"\cmidrule(lr){3-4} \cmidrule(lr){5-6}",
-        r"RV\% & RV type & TTC (s) $\uparrow$ & DRAC (m/s$^2$) $\downarrow$ & FE (mpg) $\uparrow$ & "
-        r"Throughput (veh/h) $\uparrow$ \\",
+        " & & " + " & ".join(spans) + r" \\",
+        " ".join(rules),
+        "RV\\% & RV type & " + " & ".join(heads) + r" \\",
         r"\midrule",
     ]
     previous = None
@@ -189,16 +211,21 @@ def to_latex(table: pd.DataFrame, flags: dict | None = None) -> str:
         flagged = bool(flags) and bool(_flagged(flags, r.method, r.penetration))
         flagged_any |= flagged
         name = _latex_escape(METHOD_NAMES.get(r.method, r.method)) + (r"$^\dagger$" if flagged else "")
-        ours = [_cell(r[f"{m}_mean"], r[f"{m}_std"], m).replace("±", r"$\pm$") for m in METRICS]
+        ours = [_cell(r[f"{m}_mean"], r[f"{m}_std"], m).replace("±", r"$\pm$") for m in columns()]
         lines.append(f"{pct} & {name} & " + " & ".join(ours) + r" \\")
-        papers = [r.get(f"{m}_paper", np.nan) for m in METRICS]
+        papers = [r.get(f"{m}_paper", np.nan) for m in columns()]
         if any(np.isfinite(v) for v in papers):
             cells = [rf"{{\scriptsize [{v:g}]}}" if np.isfinite(v) else "" for v in papers]
             lines.append(" & & " + " & ".join(cells) + r" \\")
     note = r"Mean $\pm$ std over rollouts; [bracketed]: the paper's mean."
     if flagged_any:
         note += r" $^\dagger$RVs that drove implausibly (beyond the sensing zone, near standstill or bumper to bumper)."
-    lines += [r"\bottomrule", rf"\multicolumn{{6}}{{p{{0.95\linewidth}}}}{{\footnotesize {note}}} \\", r"\end{tabular}"]
+    width = 2 + len(metrics)
+    lines += [
+        r"\bottomrule",
+        rf"\multicolumn{{{width}}}{{p{{0.95\linewidth}}}}{{\footnotesize {note}}} \\",
+        r"\end{tabular}",
+    ]
     return "\n".join(lines) + "\n"
 
 

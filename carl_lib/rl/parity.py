@@ -15,6 +15,7 @@ import pandas as pd
 from carl_lib import products
 from carl_lib.config import Config
 from carl_lib.evaluation import grid
+from carl_lib.evaluation.metric_registry import table_metrics
 from carl_lib.reporting import tables
 from carl_lib.rl.policies import follower_name, leader_name, wu_name
 from carl_lib.rl.training import PolicySpec, train_all
@@ -31,7 +32,6 @@ ALL_AUTHORS_OF = {**AUTHORS_OF, "ours_safety": "ours_authors_safety"}
 four, each leader, and the leader with its followers above 5 %)."""
 
 
-HIGHER_IS_BETTER = {"ttc_s": True, "drac_mps2": False, "fuel_economy_mpg": True, "throughput_vph": True}
 GOAL_HIGHER, GOAL_LOWER = 0.9, 1.1
 """Ours / theirs at least 0.9 where higher is better; at most 1.1 on DRAC."""
 
@@ -52,7 +52,7 @@ def parity_table(table: pd.DataFrame, penetration: float = 0.05, pairs: dict[str
     for ours, theirs in pairs.items():
         if (ours, penetration) not in t.index or (theirs, penetration) not in t.index:
             continue
-        for metric, higher in HIGHER_IS_BETTER.items():
+        for metric, higher in ((m.name, m.higher_is_better) for m in table_metrics()):
             a, b = (
                 float(t.loc[(ours, penetration), f"{metric}_mean"]),
                 float(t.loc[(theirs, penetration), f"{metric}_mean"]),
