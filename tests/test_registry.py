@@ -85,9 +85,10 @@ def test_a_setting_registers_once_with_a_budget_the_profile_has(monkeypatch):
     with pytest.raises(SettingError, match="budget must be one of .*timesteps_wu.*got 'timesteps_toy'"):
         S.register_setting(dataclasses.replace(wu, name="toy", budget="timesteps_toy"))
     with pytest.raises(SettingError, match="'wu' is registered already"):
-        S.register_setting(dataclasses.replace(wu))
+        S.register_setting(dataclasses.replace(wu, budget="timesteps_leader"))
     toy = S.register_setting(dataclasses.replace(wu, name="toy", budget="timesteps_follower"))
-    assert S.register_setting(toy) is toy  # the same object again: a re-import, not a clash
+    assert S.register_setting(toy) == toy  # the same setting again: a re-import, not a clash
+    assert toy.module == "carl_lib.rl.settings" and S.registering_modules(["toy", "wu"]) == []
     assert budgets(CFG)["toy"] == CFG.rl.timesteps_follower  # its budget key, without a line in training
 
 

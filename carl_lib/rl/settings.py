@@ -22,7 +22,7 @@ envs take it up by name.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -174,6 +174,8 @@ class Setting:
     """Trains behind a frozen leader policy (which observes the stage: the classifier too)."""
     shared: Callable[[int], bool] = lambda n_rv: False
     """n_rv -> several agents per ring sharing one policy."""
+    module: str = ""
+    """The module that registered it, which training's worker processes import (set on registration)."""
 
     @property
     def needs_classifier(self) -> bool:
@@ -234,10 +236,17 @@ def register_setting(setting: Setting) -> Setting:
     if setting.budget not in BUDGET_KEYS:
         known = list(BUDGET_KEYS)
         raise SettingError(f"setting {setting.name!r}: budget must be one of {known}, got {setting.budget!r}")
-    if SETTINGS.get(setting.name, setting) is not setting:
+    setting = replace(setting, module=setting.module or setting.reward.__module__)
+    known = SETTINGS.get(setting.name)
+    if known is not None and known != setting:
         raise SettingError(f"an RL setting named {setting.name!r} is registered already")
     SETTINGS[setting.name] = setting
     return setting
+
+
+def registering_modules(names) -> list[str]:
+    """The modules outside this one that registered the settings ``names`` (worker processes import them)."""
+    return sorted({get_setting(n).module for n in names} - {__name__})
 
 
 register_setting(

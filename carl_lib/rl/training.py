@@ -21,6 +21,7 @@ import numpy as np
 from carl_lib.config import Config
 from carl_lib.rl.policies import follower_name, leader_name, load_policy, wu_name
 from carl_lib.rl.settings import SETTINGS, get_setting
+from carl_lib.rl.settings import registering_modules as setting_modules
 
 
 @dataclass(frozen=True)
@@ -378,7 +379,8 @@ def train_all(
     sweep = len(seeds) > 1
     records: dict[str, dict] = {}
     bar = tqdm(total=len(specs) * len(seeds), desc="policies" if not sweep else "policies x seeds")
-    with worker_pool(cfg.engine, workers) as pool:  # fresh processes (or Ray tasks): one torch thread each
+    modules = setting_modules({s.setting for s in specs})  # a setting of a plugin module: the workers import it
+    with worker_pool(cfg.engine, workers, modules) as pool:  # fresh processes (or Ray tasks): one torch thread each
         for stage in ([s for s in specs if not s.leader], [s for s in specs if s.leader]):
             futures = {
                 (s.name, k): pool.submit(

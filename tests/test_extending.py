@@ -1,0 +1,91 @@
+"""The README's "Extending the suite" made true: a controller, a metric and an RL setting, each one definition and
+one registration in ``tests/toy_plugins.py``, run through a rollout grid (in worker processes), Table II and a
+training run with nothing else changed."""
+
+import importlib
+import sys
+
+import numpy as np
+import pytest
+
+from carl_lib.config import load_profile
+from carl_lib.controllers import CONTROLLERS
+from carl_lib.evaluation.metric_registry import METRICS
+from carl_lib.rl.settings import SETTINGS
+
+pytestmark = pytest.mark.sumo
+
+CFG = load_profile("smoke").replace(
+    ring={"warmup_steps": 300},
+    perturbation={"start_step": 400, "end_step": 600},
+    rollout={"total_steps": 700, "window_start_step": 400, "window_end_step": 600, "trajectory": "none"},
+    rl={"horizon_steps": 40, "n_rings": 2, "n_steps": 32, "batch_size": 32, "checkpoint_every": 64},
+)
+
+
+@pytest.fixture
+def toy():
+    """The plugins registered for one test; every registry as it was afterwards."""
+    registries = (CONTROLLERS, METRICS, SETTINGS)
+    saved = [dict(r) for r in registries]
+    sys.modules.pop("toy_plugins", None)
+    yield importlib.import_module("toy_plugins")
+    for registry, before in zip(registries, saved):
+        registry.clear()
+        registry.update(before)
+    sys.modules.pop("toy_plugins", None)
+
+
+def test_a_new_controller_and_metric_reach_a_rollout_grid_and_table_ii(toy, tmp_path):
+    from carl_lib.evaluation.grid import Task, load_metrics, run_grid
+    from carl_lib.evaluation.rollout import rollout_metrics, simulate
+    from carl_lib.reporting import tables
+
+    rec = simulate(CFG, "toy_hold", 0.05, 0)
+    window = rec.rows(CFG.rollout.window_start_step, CFG.rollout.window_end_step)
+    here = rollout_metrics(CFG, rec)
+    assert here["top_speed_mps"] == rec.speed[window].max()
+    rv_speed = rec.speed[window][:, rec.fleet.is_rv]
+    assert np.abs(rv_speed - toy.HOLD_MPS).min() < 0.05  # the controller drove the RV
+
+    tasks = [Task("toy_hold", 0.05, 0), Task("idm", 0.0, 0)]
+    run_grid(CFG, tasks, tmp_path / "grid", workers=2, progress=False)  # spawned workers import toy_plugins
+    metrics = load_metrics(tasks, tmp_path / "grid")
+    assert metrics[0]["top_speed_mps"] == here["top_speed_mps"]  # a worker's rollout is this one
+    results = [{**m, "method": t.method, "penetration": t.penetration} for t, m in zip(tasks, metrics)]
+    table = tables.aggregate(results)
+    assert table.set_index("method").loc["toy_hold", "top_speed_mps_mean"] == here["top_speed_mps"]
+    paths = tables.export(table, tmp_path / "t")
+    md, tex = paths[1].read_text(), paths[2].read_text()
+    assert "Top speed (m/s)" in md.splitlines()[0] and "| toy_hold |" in md
+    assert r"\begin{tabular}{llccccc}" in tex and r"\multicolumn{3}{c}{Efficiency}" in tex
+    assert r"Top speed (m/s) $\downarrow$" in tex and r"\cmidrule(lr){5-7}" in tex
+
+
+def test_a_rollout_made_before_a_metric_existed_is_redone(toy, tmp_path):
+    from carl_lib.evaluation.grid import Task, load_metrics, run_grid
+
+    tasks = [Task("idm", 0.0, 0)]  # its workers import no plugin module
+    metric = METRICS.pop("top_speed_mps")
+    run_grid(CFG, tasks, tmp_path, workers=1, progress=False)
+    assert "top_speed_mps" not in load_metrics(tasks, tmp_path)[0]
+    assert run_grid(CFG, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 0
+    METRICS["top_speed_mps"] = metric
+    assert run_grid(CFG, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
+    assert "top_speed_mps" in load_metrics(tasks, tmp_path)[0]
+
+
+def test_a_new_rl_setting_trains_in_worker_processes_on_its_own_reward(toy, tmp_path):
+    from carl_lib.rl.policies import load_policy
+    from carl_lib.rl.training import PolicySpec, budgets, train_all
+
+    assert budgets(CFG)["toy_speed"] == CFG.rl.timesteps_leader  # its budget key, no line in training
+    spec = PolicySpec("toy_speed_p05", "toy_speed", 0.05)
+    records = train_all(CFG, [spec], tmp_path / "policies", {"toy_speed": 160}, workers=1)
+    record = records["toy_speed_p05"]
+    assert not record["loaded"] and record["timesteps"] >= 160
+    policy = load_policy(tmp_path / "policies" / "toy_speed_p05.zip", CFG.rv.accel_bound_mps2)
+    assert np.isfinite(policy(np.zeros((1, 3), dtype=np.float32))).all()
+    # its episodes' returns are its own reward's: a sum of speeds, never negative (Wu's pays -4 mean |a| too)
+    curve = np.asarray(record["curve"])
+    assert len(curve) and (curve[:, 1] > 0).all()

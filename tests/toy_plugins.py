@@ -1,0 +1,41 @@
+"""Extensions of the suite as a user would write them, each one definition and one registration (the README's
+"Extending the suite"); ``tests/test_extending.py`` imports this module and sees each of them work end to end.
+Worker processes import it by name, as they import any module that registers something."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from carl_lib.controllers import ControllerSpec, register
+from carl_lib.evaluation.metric_registry import Metric, register_metric
+from carl_lib.rl.settings import get_setting, register_setting
+
+HOLD_MPS = 5.0
+
+
+def hold_speed(nb, params, memory, dt):
+    """An RV controller that drives at 5 m/s: accelerate towards it within one step."""
+    return (HOLD_MPS - nb.speed) / dt, memory
+
+
+register("toy_hold", ControllerSpec(hold_speed, description="holds 5 m/s"))
+
+
+def top_speed(window) -> float:
+    """A metric: the highest speed any vehicle reached in the metric window."""
+    return float(window.speed.max())
+
+
+register_metric(Metric("top_speed_mps", top_speed, "Top speed", "m/s", False, "Efficiency", latex_unit="m/s"))
+
+
+def own_speed_reward(view, charged):
+    """An RL setting's reward: the front RV's own speed, nothing else."""
+    return view.v[:, -1:]
+
+
+# Wu's agents and observation, the leader's budget, a reward of its own
+toy_speed = dataclasses.replace(
+    get_setting("wu"), name="toy_speed", reward=own_speed_reward, budget="timesteps_leader", module=""
+)
+register_setting(toy_speed)
