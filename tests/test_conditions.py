@@ -1,7 +1,7 @@
 """The safety-leader conditions of notebook 07: each one a real change of the profile they were made for."""
 
-from carl_lib.authors.conditions import CONDITIONS
 from carl_lib.config import load_profile
+from carl_lib.rl.safety_leader_conditions import CONDITIONS
 
 
 def test_every_condition_changes_the_original_profiles_evaluation():

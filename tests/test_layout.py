@@ -96,3 +96,42 @@ def test_lower_layers_never_import_rl(lower):
 
 def test_config_imports_nothing_of_the_library():
     assert GRAPH["carl_lib.config"] == set()
+
+
+PACKAGES = sorted(p.name for p in LIB.iterdir() if (p / "__init__.py").is_file())
+
+
+def package_of(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[1] in PACKAGES else None
+
+
+PACKAGE_GRAPH = {
+    package: {package_of(d) for m, deps in GRAPH.items() if package_of(m) == package for d in deps} - {package, None}
+    for package in PACKAGES
+}
+
+PACKAGE_ARROWS = {
+    "controllers": set(),
+    "models": set(),
+    "perturbation": set(),
+    "sim": {"controllers", "perturbation"},
+    "congestion": {"models", "sim"},
+    "i24": {"sim"},
+    "evaluation": {"controllers", "models", "perturbation", "sim"},
+    "reporting": {"evaluation"},
+    "authors": {"congestion", "sim"},
+    "rl": {"authors", "congestion", "controllers", "evaluation", "reporting", "sim"},
+}
+"""The packages' order: each imports exactly these packages of the library (and its top-level modules). A new
+arrow is a decision: name it here."""
+
+
+def test_packages_import_only_the_packages_named_below_them():
+    assert set(PACKAGES) == set(PACKAGE_ARROWS)
+    assert PACKAGE_GRAPH == PACKAGE_ARROWS
+
+
+def test_no_package_cycle():
+    assert cycles(PACKAGE_GRAPH) == []
+    assert cycles({**PACKAGE_GRAPH, "sim": PACKAGE_GRAPH["sim"] | {"rl"}}) != []  # the finder sees one

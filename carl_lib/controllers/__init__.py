@@ -1,8 +1,8 @@
 """Car-following controllers as pure vectorised functions, and the registry that names them.
 
 Every controller has the signature ``f(nb, params, memory, dt) -> (accel, memory)``: ``nb`` is the
-:class:`~carl_lib.sim.ring.Neighbourhood` of the vehicles it drives, ``memory`` is whatever state it carries from step
-to step (None for memoryless ones). To add an RV type, write one such function and add one entry to
+:class:`~carl_lib.controllers.neighbourhood.Neighbourhood` of the vehicles it drives, ``memory`` is whatever state
+it carries from step to step (None for memoryless ones). To add an RV type, write one such function and add one entry to
 :data:`CONTROLLERS` (or call :func:`register`); every controller is also a method of the same name for rollouts
 (:mod:`carl_lib.evaluation.methods`). RL policies are methods with a driver instead (:mod:`carl_lib.rl.methods`).
 """

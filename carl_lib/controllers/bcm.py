@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from carl_lib.config import BCMParams
-from carl_lib.sim.ring import Neighbourhood
+from carl_lib.controllers.neighbourhood import Neighbourhood
 
 
 def bcm(nb: Neighbourhood, p: BCMParams, memory: None = None, dt: float = 0.1) -> tuple[np.ndarray, None]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from carl_lib.config import FollowerStopperParams
-from carl_lib.sim.ring import Neighbourhood
+from carl_lib.controllers.neighbourhood import Neighbourhood
 
 
 def follower_stopper(

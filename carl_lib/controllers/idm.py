@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from carl_lib.config import IDMParams
-from carl_lib.sim.ring import Neighbourhood
+from carl_lib.controllers.neighbourhood import Neighbourhood
 
 MIN_GAP_M = 1e-3
 """Gaps below this are raised to it (as FLOW does) so that the interaction term stays finite."""

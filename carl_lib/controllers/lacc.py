@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from carl_lib.config import LACCParams
-from carl_lib.sim.ring import Neighbourhood
+from carl_lib.controllers.neighbourhood import Neighbourhood
 
 
 @dataclass

@@ -16,7 +16,6 @@ import warnings
 import numpy as np
 import pandas as pd
 
-import carl_lib.rl  # noqa: F401  (registers the authors' methods)
 from carl_lib.config import Config
 from carl_lib.evaluation.rollout import rollout_metrics, simulate
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from carl_lib.config import RingConfig
+from carl_lib.controllers.neighbourhood import Neighbourhood  # noqa: F401  (built here, read by the controllers)
 
 
 class RingSetupError(ValueError):
@@ -141,28 +142,6 @@ class RingState:
 
     def ring_pos(self, length_m: float) -> np.ndarray:
         return np.mod(self.travelled, length_m)
-
-
-@dataclass(frozen=True)
-class Neighbourhood:
-    """What a car-following controller sees, one entry per vehicle (or per controlled vehicle)."""
-
-    speed: np.ndarray
-    gap: np.ndarray
-    """Bumper-to-bumper distance to the leader (m)."""
-    leader_speed: np.ndarray
-    follower_gap: np.ndarray
-    """The follower's gap to this vehicle (m)."""
-    follower_speed: np.ndarray
-
-    def subset(self, index: np.ndarray) -> Neighbourhood:
-        return Neighbourhood(
-            self.speed[index],
-            self.gap[index],
-            self.leader_speed[index],
-            self.follower_gap[index],
-            self.follower_speed[index],
-        )
 
 
 def neighbourhood(state: RingState, ring: RingConfig, n_rings: int = 1) -> Neighbourhood:
