@@ -159,6 +159,20 @@ def test_what_a_training_digest_depends_on(some_classifier):
     assert training_digest(ORIGINAL, leader, other) != base  # a retrained classifier retrains the leader
 
 
+def test_the_free_flow_hold_redoes_rollouts_and_never_retrains():
+    """The hold acts at test only: every one of its keys is in a rollout's identity, none in a training digest;
+    so ``original_head`` (the last commit's hold) trains exactly what ``original`` trains."""
+    from carl_lib.evaluation.rollout import rollout_identity
+    from carl_lib.rl.training import paper_policies
+
+    held = ORIGINAL.replace(rl={"hold_safety_leaders": True})
+    assert rollout_identity(held, "ours_safety", 0.05, 0) != rollout_identity(ORIGINAL, "ours_safety", 0.05, 0)
+    head = load_profile("original_head")
+    for spec in paper_policies():
+        assert training_digest(held, spec) == training_digest(ORIGINAL, spec)
+        assert training_digest(head, spec) == training_digest(ORIGINAL, spec)
+
+
 def test_followers_need_the_classifier_their_leader_sees():
     with pytest.raises(ValueError, match="needs the congestion classifier"):
         RingTask(SMOKE, "follower", 0.2, leader_policy=lambda obs: obs[:, 0] * 0)

@@ -19,7 +19,7 @@ import numpy as np
 
 from carl_lib import numeric_platform
 from carl_lib.artifacts import file_digest, provenance, publish_dir, relative_paths, write_json
-from carl_lib.config import REPO_ROOT, Config, RolloutConfig, choices
+from carl_lib.config import FREE_FLOW_HOLD_KEYS, REPO_ROOT, Config, RolloutConfig, choices
 from carl_lib.evaluation.methods import get_method
 from carl_lib.evaluation.metric_registry import MetricWindow, compute_all
 from carl_lib.evaluation.metric_registry import versions as metric_versions
@@ -382,10 +382,7 @@ READ_KEYS = {
         "follower_speed_norm_mps",
         "wu_gap_norm_m",
         "evaluation_actions",
-        "free_flow_hold_factor",
-        "free_flow_hold_steps",
-        "platoon_hold_factor",
-        "platoon_hold_steps",
+        *FREE_FLOW_HOLD_KEYS,
     },
     "congestion": {"zone_m", "max_rows", "speed_scale_mps"},
 }

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from carl_lib.config import Config
+from carl_lib.config import FREE_FLOW_HOLD_KEYS, Config
 from carl_lib.rl.policies import follower_name, leader_name, load_policy, wu_name
 from carl_lib.rl.settings import SETTINGS, get_setting
 from carl_lib.rl.settings import registering_modules as setting_modules
@@ -106,10 +106,7 @@ NOT_TRAINING_KEYS = (
     "policy_dir",
     "classifier_path",
     "evaluation_actions",
-    "free_flow_hold_factor",
-    "free_flow_hold_steps",
-    "platoon_hold_factor",
-    "platoon_hold_steps",
+    *FREE_FLOW_HOLD_KEYS,  # a hold at test only
     "checkpoint_every",
     "timesteps_leader",
     "timesteps_follower",
