@@ -97,9 +97,9 @@ def _profile(tmp_path, name, text):
 
 
 def test_a_base_cycle_is_named(tmp_path, monkeypatch):
-    import carl_lib.config as c
+    import carl_lib.config.loader as loader
 
-    monkeypatch.setattr(c, "PARAMS_DIR", tmp_path)
+    monkeypatch.setattr(loader, "PARAMS_DIR", tmp_path)
     _profile(tmp_path, "a", "profile: a\nconfig:\n  base: b\n")
     _profile(tmp_path, "b", "profile: b\nconfig:\n  base: a\n")
     with pytest.raises(ConfigError, match="cycle: a -> b -> a"):
@@ -162,11 +162,14 @@ def test_every_config_field_says_what_it_is():
     import ast
     import inspect
 
-    import carl_lib.config as config
+    from carl_lib.config import loader, sections
 
-    tree = ast.parse(inspect.getsource(config))
+    classes = [
+        n for m in (sections, loader) for n in ast.parse(inspect.getsource(m)).body if isinstance(n, ast.ClassDef)
+    ]
+    assert len(classes) > 20  # the sections and the whole profile
     undocumented = []
-    for cls in (node for node in tree.body if isinstance(node, ast.ClassDef)):
+    for cls in classes:
         for field_node, after in zip(cls.body, [*cls.body[1:], None]):
             if isinstance(field_node, ast.AnnAssign) and isinstance(field_node.target, ast.Name):
                 documented = isinstance(after, ast.Expr) and isinstance(getattr(after, "value", None), ast.Constant)

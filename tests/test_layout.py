@@ -95,7 +95,10 @@ def test_lower_layers_never_import_rl(lower):
 
 
 def test_config_imports_nothing_of_the_library():
-    assert GRAPH["carl_lib.config"] == set()
+    inside = {m for m in MODULES if m.startswith("carl_lib.config")}
+    assert inside == {"carl_lib.config", "carl_lib.config.sections", "carl_lib.config.loader"}
+    assert set().union(*(GRAPH[m] for m in inside)) <= inside
+    assert GRAPH["carl_lib.config.sections"] == set()  # the sections know nothing of files
 
 
 PACKAGES = sorted(p.name for p in LIB.iterdir() if (p / "__init__.py").is_file())
@@ -106,12 +109,16 @@ def package_of(module: str) -> str | None:
     return parts[1] if len(parts) > 1 and parts[1] in PACKAGES else None
 
 
+BASE = {"config"}
+"""What every package may import: the profiles' sections and loader, which import nothing of the library."""
 PACKAGE_GRAPH = {
-    package: {package_of(d) for m, deps in GRAPH.items() if package_of(m) == package for d in deps} - {package, None}
+    package: {package_of(d) for m, deps in GRAPH.items() if package_of(m) == package for d in deps}
+    - {package, None, *BASE}
     for package in PACKAGES
 }
 
 PACKAGE_ARROWS = {
+    "config": set(),
     "controllers": set(),
     "models": set(),
     "perturbation": set(),
