@@ -1,6 +1,6 @@
-"""The README's "Extending the suite" made true: a controller, a metric and an RL setting, each one definition and
-one registration in ``tests/toy_plugins.py``, run through a rollout grid (in worker processes), Table II and a
-training run with nothing else changed."""
+"""The README's "Extending the suite" made true: a controller, a metric, an RL setting and a trajectory source, each
+one definition and one registration in ``tests/toy_plugins.py``, run through a rollout grid (in worker processes),
+Table II, a training run and the car-following filter with nothing else changed."""
 
 import importlib
 import sys
@@ -11,6 +11,7 @@ import pytest
 from carl_lib.config import load_profile
 from carl_lib.controllers import CONTROLLERS
 from carl_lib.evaluation.metric_registry import METRICS
+from carl_lib.i24.sources import SOURCES
 from carl_lib.rl.settings import SETTINGS
 
 pytestmark = pytest.mark.sumo
@@ -26,7 +27,7 @@ CFG = load_profile("smoke").replace(
 @pytest.fixture
 def toy():
     """The plugins registered for one test; every registry as it was afterwards."""
-    registries = (CONTROLLERS, METRICS, SETTINGS)
+    registries = (CONTROLLERS, METRICS, SETTINGS, SOURCES)
     saved = [dict(r) for r in registries]
     sys.modules.pop("toy_plugins", None)
     yield importlib.import_module("toy_plugins")
@@ -89,3 +90,33 @@ def test_a_new_rl_setting_trains_in_worker_processes_on_its_own_reward(toy, tmp_
     # its episodes' returns are its own reward's: a sum of speeds, never negative (Wu's pays -4 mean |a| too)
     curve = np.asarray(record["curve"])
     assert len(curve) and (curve[:, 1] > 0).all()
+
+
+def test_a_new_trajectory_source_feeds_the_filter_the_same_samples(toy, tmp_path, monkeypatch):
+    """The stand-in day as one document per line, read by the toy source: the filter's samples are the JSON
+    array's byte for byte, in one process and in two; the original notebook's parser refuses it."""
+    import json
+
+    import carl_lib.i24.cf_filter as cf
+    from carl_lib.i24.cf_filter import filter_day
+    from carl_lib.i24.synthetic import SyntheticDay, write_day
+
+    day = tmp_path / "day.json"
+    write_day(day, SyntheticDay(minutes=0.3, warmup_s=30.0, road_length_m=600.0, bottleneck_length_m=100.0), 1)
+    lines = tmp_path / "day.ndjson"
+    lines.write_text("".join(json.dumps(doc) + "\n" for doc in json.loads(day.read_text())))
+    i24 = CFG.i24
+    ndjson = CFG.replace(i24={"source": "toy_ndjson"}).i24
+    counts = filter_day(day, tmp_path / "array.parquet", i24, progress=False)
+    assert counts["samples"] > 100
+    assert filter_day(lines, tmp_path / "lines.parquet", ndjson, progress=False) == counts
+    assert (tmp_path / "lines.parquet").read_bytes() == (tmp_path / "array.parquet").read_bytes()
+    monkeypatch.setattr(cf, "PARALLEL_MIN_BYTES", 0)  # the filter's second process
+    assert filter_day(lines, tmp_path / "two.parquet", ndjson, progress=False) == counts
+    assert (tmp_path / "two.parquet").read_bytes() == (tmp_path / "array.parquet").read_bytes()
+    from carl_lib.i24.pipeline import run_filter
+
+    with pytest.raises(ValueError, match="carl_compat is the original notebook's I-24 MOTION parser"):
+        run_filter(lines, tmp_path / "x.parquet", ndjson, mode="carl_compat")
+    with pytest.raises(ValueError, match="unknown trajectory source 'nope'.*i24_motion"):
+        filter_day(lines, tmp_path / "x.parquet", CFG.replace(i24={"source": "nope"}).i24, progress=False)

@@ -5,9 +5,11 @@ Worker processes import it by name, as they import any module that registers som
 from __future__ import annotations
 
 import dataclasses
+import json
 
 from carl_lib.controllers import ControllerSpec, register
 from carl_lib.evaluation.metric_registry import Metric, register_metric
+from carl_lib.i24.sources import I24FormatError, TrajectorySource, register_source, validate
 from carl_lib.rl.settings import get_setting, register_setting
 
 HOLD_MPS = 5.0
@@ -39,3 +41,17 @@ toy_speed = dataclasses.replace(
     get_setting("wu"), name="toy_speed", reward=own_speed_reward, budget="timesteps_leader", module=""
 )
 register_setting(toy_speed)
+
+
+def ndjson_documents(path, span=None):
+    """A trajectory source: one I-24 MOTION document per line, as a converter from another data set might write."""
+    with open(path) as f:
+        for index, line in enumerate(f):
+            doc = json.loads(line)
+            reason = validate(doc)
+            if reason:
+                raise I24FormatError(reason, index, None)
+            yield doc
+
+
+register_source(TrajectorySource("toy_ndjson", ndjson_documents, description="one document per line"))

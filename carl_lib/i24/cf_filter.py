@@ -354,9 +354,10 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
     large = Path(path).stat().st_size >= PARALLEL_MIN_BYTES
     try:
         if large:
+            from carl_lib.i24.sources import worker_modules
             from carl_lib.parallel import process_pool
 
-            workers = process_pool(1)
+            workers = process_pool(1, worker_modules(cfg.source))  # a plugin's source: the worker imports it
         else:
             workers = nullcontext()
         with workers as pool:

@@ -26,6 +26,10 @@ def run_filter(day_file: Path, out: Path, cfg: I24Config, mode: str | None = Non
         raise IsADirectoryError(f"{out} is a folder: give the samples file's path, e.g. {example}")
     if mode == "corrected":
         return filter_day(day_file, out, cfg, progress=progress)
+    if cfg.source != "i24_motion":
+        raise ValueError(
+            f"mode carl_compat is the original notebook's I-24 MOTION parser; i24.source is {cfg.source!r}"
+        )
     frame, counts = compat_filter(day_file)
     from carl_lib.artifacts import write_bytes_atomic
 

@@ -23,8 +23,9 @@ import pyarrow.parquet as pq
 
 from carl_lib.config import I24Config
 from carl_lib.i24 import FEET_TO_M, FRAME_S
-from carl_lib.i24.reader import I24FormatError, iter_documents, split_offset
+from carl_lib.i24.reader import I24FormatError
 from carl_lib.i24.smoothing import correlate_valid, savgol_taps
+from carl_lib.i24.sources import get_source
 
 DIRECTIONS = (-1, 1)
 """Westbound, eastbound: no vehicle follows one of the other direction."""
@@ -134,7 +135,7 @@ def stage_points(
         cols, pending = {}, 0
 
     seen: set[str] = set()
-    for doc in iter_documents(path, span):
+    for doc in get_source(cfg.source).documents(path, span):
         staged.documents += 1
         oid = doc["_id"]["$oid"]
         if oid in seen:  # a second document under one id would make the vehicle its own leader: keep the first
@@ -186,7 +187,7 @@ def stage_day(path: Path, cfg: I24Config, folder: Path, pool=None) -> tuple[list
     ObjectIds by vehicle number.
     """
     size = Path(path).stat().st_size
-    comma = split_offset(path) if pool is not None else None
+    comma = get_source(cfg.source).split(path) if pool is not None else None
     kernels = savgol_kernels(cfg)  # computed here: the worker need not import scipy
     if comma is not None:
         later = pool.submit(stage_points, Path(path), cfg, Path(folder), (comma + 1, size), "b", kernels)
