@@ -205,6 +205,7 @@ def publish_pretrained(
 
 
 VOLATILE_RECORD_KEYS = ("wall_s", "loaded", "restarted_after", "curve")
+"""Training record fields that differ between runs that train the same policy."""
 
 SUMMARY_RECORD_KEYS = (
     "timesteps",
@@ -219,4 +220,3 @@ SUMMARY_RECORD_KEYS = (
 )
 """What notebook 06 keeps of each training record (``selection`` only after a sweep); all but the volatile keys
 go into the shipped provenance."""
-"""Training record fields that differ between runs that train the same policy."""
