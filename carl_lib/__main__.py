@@ -24,8 +24,8 @@ def _evaluation_profile(profile: str, methods: list[str] | None = None):
     import carl_lib.rl  # noqa: F401  (registers the RL methods)
     from carl_lib.config import load_profile, profile_name
     from carl_lib.evaluation.methods import get_method
-    from carl_lib.perturbation.hybrid import with_hybrid_perturbations
-    from carl_lib.rl.policies import with_trained_policies
+    from carl_lib.stages.perturbations import with_hybrid_perturbations
+    from carl_lib.stages.training import with_trained_policies
 
     name = profile_name(profile)
     cfg, notes = with_hybrid_perturbations(load_profile(profile), name)
@@ -109,7 +109,7 @@ def _import_authors(args: argparse.Namespace) -> int:
 
 
 def _parity(args: argparse.Namespace) -> int:
-    from carl_lib.rl.parity import run_parity
+    from carl_lib.stages.training import run_parity
 
     name, cfg, note = _evaluation_profile(args.profile)
     records, table = run_parity(cfg, name, note["classifier"], workers=args.workers or cfg.rl.workers)

@@ -16,6 +16,16 @@ from typing import Any
 from carl_lib import numeric_platform
 from carl_lib.config import REPO_ROOT, check_profile_name
 
+PRETRAINED_DIR = REPO_ROOT / "carl_lib" / "pretrained"
+"""The shipped models: the paper profile's policies and classifier, the original profile's (``original/``), the
+authors' converted ones (``authors/``)."""
+
+
+def pct(penetration: float) -> str:
+    """Folder and file tag of a penetration: 0.05 -> ``p05``, 0.2 -> ``p20``."""
+    return f"p{round(penetration * 100):02d}"
+
+
 PROVENANCE_PACKAGES = ("numpy", "eclipse-sumo", "libsumo", "torch", "stable-baselines3", "pandas", "pyarrow")
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from carl_lib.artifacts import MissingArtifactError, artifacts_root, file_digest, notebook_dir
+from carl_lib.artifacts import PRETRAINED_DIR, MissingArtifactError, artifacts_root, file_digest, notebook_dir
 from carl_lib.artifacts import require as require_file
 from carl_lib.config import REPO_ROOT, check_profile_name
 
@@ -42,7 +42,6 @@ PRODUCTS: dict[str, tuple[str, str]] = {
 
 SUMMARY = "summary.json"
 
-PRETRAINED_DIR = REPO_ROOT / "carl_lib" / "pretrained"
 SHIPS_POLICIES = ("paper", "original")
 """Profiles whose notebook 06 ships its policies and classifier (:func:`pretrained_dir`), so that notebook 07 runs
 without retraining."""
@@ -147,8 +146,3 @@ def figure_dirs(profile: str, notebook: str, publish: bool = True) -> list[Path]
     """The notebook's own folder, then :func:`published_dirs` unless ``publish`` is False (e.g. figures of
     synthetic stand-in data, which never go to ``figures/``)."""
     return [notebook_dir(profile, notebook)] + (published_dirs(profile, notebook) if publish else [])
-
-
-def pct(penetration: float) -> str:
-    """Folder and file tag of a penetration: 0.05 -> ``p05``, 0.2 -> ``p20``."""
-    return f"p{round(penetration * 100):02d}"

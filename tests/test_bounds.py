@@ -79,7 +79,7 @@ def test_a_profile_named_outside_the_artifacts_writes_nothing(tmp_path, monkeypa
 
 
 def test_a_profiles_policy_dir_is_honoured_or_refused(tmp_path, paper):
-    from carl_lib.rl.policies import with_trained_policies
+    from carl_lib.stages.training import with_trained_policies
 
     mine = tmp_path / "my_policies"
     mine.mkdir()

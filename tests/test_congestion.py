@@ -117,7 +117,7 @@ def test_stratified_split_keeps_class_shares():
 
 
 def test_missing_classifier_names_the_notebook(tmp_path):
-    with pytest.raises(FileNotFoundError, match="run notebook 05_congestion_classifier first"):
+    with pytest.raises(FileNotFoundError, match=r"run notebook 05 \(the congestion classifier\) first"):
         StageClassifier.load(tmp_path / "nope.npz")
 
 

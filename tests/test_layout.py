@@ -128,7 +128,8 @@ PACKAGE_ARROWS = {
     "evaluation": {"controllers", "models", "perturbation", "sim"},
     "reporting": {"evaluation"},
     "authors": {"congestion", "sim"},
-    "rl": {"authors", "congestion", "controllers", "evaluation", "reporting", "sim"},
+    "rl": {"authors", "congestion", "controllers", "evaluation", "sim"},
+    "stages": {"evaluation", "perturbation", "reporting", "rl"},
 }
 """The packages' order: each imports exactly these packages of the library (and its top-level modules). A new
 arrow is a decision: name it here."""
@@ -142,3 +143,14 @@ def test_packages_import_only_the_packages_named_below_them():
 def test_no_package_cycle():
     assert cycles(PACKAGE_GRAPH) == []
     assert cycles({**PACKAGE_GRAPH, "sim": PACKAGE_GRAPH["sim"] | {"rl"}}) != []  # the finder sees one
+
+
+def test_only_the_stages_know_the_notebooks_products():
+    """Below :mod:`carl_lib.stages` the library takes files as arguments: no package module imports
+    ``carl_lib.products`` (where the notebooks' products live) or names a notebook's folder."""
+    import re
+
+    notebook = re.compile(r"\b0[1-8]_[a-z_]+\b")  # a notebook folder, e.g. 06_rv_training
+    below = [m for m in MODULES if package_of(m) not in (None, "stages")]
+    assert below and {m for m in below if "carl_lib.products" in GRAPH[m]} == set()
+    assert {m for m in below if notebook.search(MODULES[m].read_text())} == set()

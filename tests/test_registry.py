@@ -8,6 +8,7 @@ import pytest
 
 import carl_lib.rl  # noqa: F401  (registers the RL methods)
 from carl_lib import products
+from carl_lib.artifacts import pct
 from carl_lib.config import ConfigError, from_dict, load_profile
 from carl_lib.evaluation.methods import MethodSpec, UnknownMethodError, available, get_method, registering_modules
 from carl_lib.models.imitation import training_sets
@@ -115,7 +116,7 @@ def test_products_name_every_notebooks_files(tmp_path, monkeypatch):
         products.require("smoke", "classifier")
     assert products.figure_dirs("smoke", products.RESULTS) == [tmp_path / "smoke" / "07_results"]  # never figures/
     assert products.published_dirs("original", products.CLASSIFIER) == []  # the original profile publishes 07 only
-    assert products.pct(0.05) == "p05" and products.pct(0.6) == "p60"
+    assert pct(0.05) == "p05" and pct(0.6) == "p60"
 
 
 def test_judge_marks_claims_resting_on_flagged_rvs():
@@ -177,7 +178,7 @@ def test_the_profiles_that_ship_policies_ship_them_where_notebook_07_looks(tmp_p
     assert products.pretrained_dir("original") == products.PRETRAINED_DIR / "original"
     assert products.pretrained_dir("smoke") is None  # a smoke run never overwrites shipped policies
     from carl_lib.config import resolve
-    from carl_lib.rl.policies import with_trained_policies
+    from carl_lib.stages.training import with_trained_policies
 
     monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path))  # no local notebook 06 run: the shipped ones
     _, note = with_trained_policies(resolve("original"), "original")

@@ -130,7 +130,7 @@ def test_hybrid_perturbations_come_from_the_notebook_artifacts(tiny, tmp_path, m
     from carl_lib import products
     from carl_lib.artifacts import write_json, write_summary
     from carl_lib.models.imitation import BCModel
-    from carl_lib.perturbation.hybrid import with_hybrid_perturbations
+    from carl_lib.stages.perturbations import with_hybrid_perturbations
 
     def bc_model_file(profile):
         return products.path(profile, "bc_model")

@@ -138,7 +138,7 @@ def test_trained_policies_drive_sumo_rollouts(tmp_path):
         rec = simulate(cfg, method, pen, 0)
         rv = rec.fleet.is_rv
         assert rec.collisions == 0 and np.isfinite(rec.speed[:, rv]).all()
-    with pytest.raises(FileNotFoundError, match="run notebook 06_rv_training first"):
+    with pytest.raises(FileNotFoundError, match=r"run notebook 06 \(the RV training\)"):
         simulate(cfg, "ours_efficiency", 0.05, 0)
     assert json.loads((tmp_path / "wu_p20" / "record.json").read_text())["backend"] == "twin"
 
@@ -221,7 +221,8 @@ def test_a_frozen_policy_acts_as_sb3s_predict_bit_for_bit(name):
 
 def test_a_profile_ships_its_own_policies_and_borrows_the_rest_as_pairs(tmp_path, monkeypatch):
     from carl_lib.products import PRETRAINED_DIR
-    from carl_lib.rl.policies import policy_files, with_trained_policies
+    from carl_lib.rl.policies import policy_files
+    from carl_lib.stages.training import with_trained_policies
 
     monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path))  # no notebook 06 run: the shipped policies
     own = PRETRAINED_DIR / "original"

@@ -17,18 +17,18 @@ from pathlib import Path
 
 import numpy as np
 
+from carl_lib.artifacts import PRETRAINED_DIR, pct
 from carl_lib.authors import observations as O
 from carl_lib.authors.networks import AuthorsPolicy
 from carl_lib.config import Config
 from carl_lib.congestion.classifier import StageClassifier
 from carl_lib.congestion.free_flow_hold import FreeFlowHold, zone_mean_speed
-from carl_lib.products import PRETRAINED_DIR, pct
 from carl_lib.sim.ring import RingState, rv_columns, rv_count
 
 AUTHORS_DIR = PRETRAINED_DIR / "authors"
+"""The converted copies of the authors' models (``python -m carl_lib import-authors`` makes them)."""
 TRAINED_AGENT_ZONE_M = 55.0
 """The zone their platoon leader's code hard-coded (facts §2.8), whatever the environment was given."""
-"""The converted copies of the authors' models (``python -m carl_lib import-authors`` makes them)."""
 
 PENETRATIONS = (0.05, 0.2, 0.4, 0.6)
 """The penetrations the authors trained policies for."""

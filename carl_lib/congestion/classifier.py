@@ -34,7 +34,7 @@ class StageClassifier(SavedMLP):
     """Numpy forward pass of the trained MLP (ReLU hidden layers, logits out); ``meta`` holds the zone layout."""
 
     meta_key = "layout"
-    made_by = "notebook 05_congestion_classifier"
+    made_by = "notebook 05 (the congestion classifier)"
     activation = staticmethod(relu)
 
     def logits(self, X: np.ndarray) -> np.ndarray:

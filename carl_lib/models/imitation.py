@@ -36,7 +36,7 @@ class BCModel(SavedMLP):
     """Numpy forward pass of the trained network (dropout off), with its stored input standardisation."""
 
     meta_key = "info"
-    made_by = "notebook 03_imitation_model"
+    made_by = "notebook 03 (the behavioural-cloning model)"
 
     @property
     def info(self) -> dict:

@@ -1,32 +1,25 @@
-"""CARL's hybrid perturbations from the artifacts of notebooks 03 and 04.
+"""CARL's hybrid perturbations: which of a measured perturbation model's ranges a ring run takes.
 
-Ring runs take the behavioural-cloning model (perturbed HVs at headway <= 5 m) when notebook 03 has run for the
-profile, else sampling at every headway. They take notebook 04's duration and frequency ranges as
-``perturbation.data_ranges`` says: by default only when those come from real I-24 MOTION data, since ranges
-measured on the synthetic stand-in describe its generator, not human drivers. The returned note says what was used.
+Ring runs take the measured duration and frequency ranges as ``perturbation.data_ranges`` says: by default only
+when they come from real I-24 MOTION data, since ranges measured on the synthetic stand-in describe its generator,
+not human drivers. :mod:`carl_lib.stages.perturbations` applies them (and the behavioural-cloning model) to a
+profile from the notebooks' products.
 """
 
 from __future__ import annotations
 
-import json
-
-from carl_lib import products
-from carl_lib.config import Config, PerturbationConfig, choices
-
-
-def perturbation_model_file(profile: str):
-    """Where notebook 04 writes the perturbation model (before its ring run, which reads it)."""
-    return products.path(profile, "perturbation_model")
-
+from carl_lib.config import PerturbationConfig, choices
 
 DATA_RANGES = choices(PerturbationConfig, "data_ranges")
 
 
-def _ranges_apply(rule: str, model: dict) -> bool:
+def ranges_apply(rule: str, model: dict) -> bool:
+    """Whether ``perturbation.data_ranges`` = ``rule`` takes the ranges of ``model``."""
     return rule == "always" or (rule == "real_only" and model.get("synthetic") is False)
 
 
-def _data_ranges(model: dict) -> dict:
+def data_ranges(model: dict) -> dict:
+    """The ``perturbation`` keys a perturbation model's measured ranges set (those it measured)."""
     used = {}
     lo, hi = model.get("tau_min_s"), model.get("tau_max_s")
     if lo is not None and hi is not None and lo < hi:
@@ -35,35 +28,3 @@ def _data_ranges(model: dict) -> dict:
     if lo is not None and hi is not None:  # null when no vehicle was followed long enough
         used["frequency_range"] = [int(round(lo)), max(int(round(lo)), int(round(hi)))]
     return used
-
-
-def with_hybrid_perturbations(cfg: Config, profile: str, perturbation_model: dict | None = None) -> tuple[Config, dict]:
-    """``cfg`` with the BC model path and the perturbation model of ``profile``'s artifacts, where the last complete
-    runs of notebooks 03 and 04 made them; ``perturbation_model`` instead of notebook 04's (its own run uses it)."""
-    rule = cfg.perturbation.data_ranges
-    if rule not in DATA_RANGES:
-        raise ValueError(f"perturbation.data_ranges must be one of {DATA_RANGES}, got {rule!r}")
-    updates: dict = {}
-    note = {"bc_model": None, "perturbation_model": None}
-    bc = products.complete(profile, "bc_model")
-    if cfg.perturbation.bc_model_path:  # the profile names its model (e.g. the authors'): it stays
-        note["bc_model"] = cfg.perturbation.bc_model_path
-    elif bc is not None:
-        updates["bc_model_path"] = str(bc)
-        note["bc_model"] = str(bc)
-    model_path = (
-        perturbation_model_file(profile)
-        if perturbation_model is not None
-        else products.complete(profile, "perturbation_model")
-    )
-    if model_path is not None:
-        m = perturbation_model if perturbation_model is not None else json.loads(model_path.read_text())
-        used = _data_ranges(m) if _ranges_apply(rule, m) else {}
-        updates.update(used)
-        note["perturbation_model"] = {
-            "path": str(model_path),
-            "source": m.get("source", "data"),
-            "ranges_used": bool(used),
-            "used": used,
-        }
-    return (cfg.replace(perturbation=updates) if updates else cfg), note

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from carl_lib import products
 from carl_lib.artifacts import require
 from carl_lib.authors import drivers as authors
 from carl_lib.config import Config
@@ -45,7 +44,8 @@ class CarlDriver:
         files = policy_files(cfg, kind, penetration)
         self.cfg = cfg
         self.n_rv = rv_count(cfg.ring.n_vehicles, penetration)
-        self.classifier = StageClassifier.load(require(files["classifier"], f"notebook {products.CLASSIFIER}"))
+        classifier = require(files["classifier"], "notebook 05 (the congestion classifier)")
+        self.classifier = StageClassifier.load(classifier)
         self.leader = load_policy(files["leader"], cfg.rv.accel_bound_mps2)
         self.followers = load_policy(files["followers"], cfg.rv.accel_bound_mps2) if "followers" in files else None
         self.hold = FreeFlowHold.of(cfg, kind, with_followers=self.followers is not None)

@@ -12,11 +12,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from carl_lib import products
 from carl_lib.config import Config
-from carl_lib.evaluation import grid
 from carl_lib.evaluation.metric_registry import table_metrics
-from carl_lib.reporting import tables
 from carl_lib.rl.policies import follower_name, leader_name, wu_name
 from carl_lib.rl.training import PolicySpec, train_all
 
@@ -95,19 +92,3 @@ def policies_of(method: str, penetration: float) -> str:
     if penetration <= 0.05:
         return leader_name(kind)
     return f"{leader_name(kind)} + {follower_name(kind, penetration)}"
-
-
-def run_parity(cfg: Config, profile: str, classifier_path: str, workers: int = 2) -> tuple[dict, pd.DataFrame]:
-    """Train (or load) the parity policies of ``profile``, run ``parity.n_seeds`` Table II rollouts of ours and the
-    authors' at 5 % in SUMO (``cfg`` as evaluated: perturbations, BC model), and write ``parity.{csv,md}`` to the
-    training notebook's folders. Returns the training records and the parity table."""
-    policy_dir = products.path(profile, "parity_policies")
-    records = train_parity(cfg, policy_dir, classifier_path, workers=workers, seed=cfg.seed)
-    eval_cfg = cfg.replace(rl={"policy_dir": str(policy_dir), "classifier_path": str(classifier_path)})
-    tasks = grid.grid_tasks([*AUTHORS_OF, *AUTHORS_OF.values()], [0.05], range(cfg.parity.n_seeds))
-    out = products.path(profile, "parity_rollouts")
-    grid.run_grid(eval_cfg, tasks, out, workers=workers, progress=False)
-    table = parity_table(tables.aggregate(grid.load_metrics(tasks, out)))
-    for folder in products.figure_dirs(profile, products.TRAINING):
-        tables.write_frame(table.round(4), folder, "parity")
-    return records, table

@@ -8,17 +8,14 @@ RL methods of the rollout engine (:mod:`carl_lib.rl.methods`) all load and name 
 from __future__ import annotations
 
 import shutil
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 
-from carl_lib import products
-from carl_lib.artifacts import require, stable_provenance, write_json
+from carl_lib.artifacts import PRETRAINED_DIR, pct, require, stable_provenance, write_json
 from carl_lib.config import REPO_ROOT, Config
-from carl_lib.products import PRETRAINED_DIR, pct
 from carl_lib.rl.policy_file import load_actor_critic
 from carl_lib.sim.ring import rv_count
 
@@ -90,7 +87,8 @@ def load_policy(path: Path, action_bound: float) -> Policy:
     """A saved SB3 policy (zip) as a deterministic policy function, read as data
     (:func:`carl_lib.rl.policy_file.load_actor_critic`); ``action_bound``: the profile's RV acceleration bound,
     for a file that does not record the one it trained with."""
-    policy = load_actor_critic(require(Path(path), f"notebook {products.TRAINING}"), action_bound)
+    found = require(Path(path), "notebook 06 (the RV training), or python -m carl_lib train,")
+    policy = load_actor_critic(found, action_bound)
     return frozen(SimpleNamespace(policy=policy, predict=policy.predict))
 
 
@@ -142,52 +140,6 @@ def all_policy_names() -> list[str]:
     specs; training imports this module, so the names are spelled here from the same naming functions)."""
     names = [wu_name(p) for p in (0.05, 0.2, 0.4, 0.6)] + [leader_name(k) for k in ("safety", "efficiency")]
     return names + [follower_name(k, p) for k in ("safety", "efficiency") for p in (0.2, 0.4, 0.6)]
-
-
-def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
-    """``cfg`` pointing at notebook 06's policies and notebook 05's classifier of ``profile`` when they exist,
-    else at the pretrained ones shipped in ``carl_lib/pretrained``; a profile that names its own
-    (``rl.policy_dir``, ``rl.classifier_path``) keeps them."""
-    if cfg.rl.policy_dir:
-        given = (REPO_ROOT / cfg.rl.policy_dir).resolve()  # relative: to the repository, wherever a run starts
-        if not given.is_dir():
-            raise FileNotFoundError(f"rl.policy_dir {given} is not a folder: point it at a folder of policy zips")
-        beside = given / "classifier.npz"  # the classifier the policies trained with, when it travels with them
-        classifier = REPO_ROOT / (
-            cfg.rl.classifier_path or (beside if beside.is_file() else PRETRAINED_DIR / "classifier.npz")
-        )
-        if not cfg.rl.classifier_path and not beside.is_file():
-            warnings.warn(
-                f"rl.policy_dir {given} holds no classifier.npz and the profile names no rl.classifier_path: the "
-                "CARL leaders there observe the pretrained classifier",
-                stacklevel=2,
-            )
-        note = {"policies": str(given), "classifier": str(classifier), "pretrained": False}
-        note["paper_profile_policies"] = []
-        return cfg.replace(rl={"policy_dir": str(given), "classifier_path": str(classifier)}), note
-    policies = products.complete(profile, "policies")  # only notebook 06's last complete run
-    borrowed: list[str] = []
-    if policies is not None and any(policies.glob("*.zip")):
-        # the classifier the policies trained with: notebook 05's, which notebook 06 required
-        use_policies, use_classifier = policies, products.require(profile, "classifier")
-    else:
-        own = products.pretrained_dir(profile)  # where notebook 06 of the profile ships them
-        use_policies = own if own is not None and any(own.glob("*.zip")) else PRETRAINED_DIR
-        use_classifier = shipped(use_policies, "classifier.npz")
-        borrowed = [n for n in all_policy_names() if shipped(use_policies, f"{n}.zip").parent != use_policies]
-        # a leader of its own still gives way to the paper's above 5 % when the followers are the paper's
-        borrowed += [
-            f"{leader_name(kind)} (above 5 %, with the paper's followers)"
-            for kind in ("safety", "efficiency")
-            if leader_name(kind) not in borrowed and any(follower_name(kind, p) in borrowed for p in (0.2, 0.4, 0.6))
-        ]
-    note = {
-        "policies": str(use_policies),
-        "classifier": str(use_classifier),
-        "pretrained": use_policies.parent == PRETRAINED_DIR or use_policies == PRETRAINED_DIR,
-        "paper_profile_policies": borrowed,  # shipped for this profile by the paper profile's training
-    }
-    return cfg.replace(rl={"policy_dir": str(use_policies), "classifier_path": str(use_classifier)}), note
 
 
 def publish_pretrained(

@@ -1,0 +1,50 @@
+"""The perturbations a ring run of a profile takes from notebooks 03 and 04: the behavioural-cloning model (HVs
+perturbed at headway <= 5 m) when notebook 03 has run for the profile, else sampling at every headway, and notebook
+04's measured ranges as ``perturbation.data_ranges`` says (:mod:`carl_lib.perturbation.hybrid`). The returned note
+says what was used.
+"""
+
+from __future__ import annotations
+
+import json
+
+from carl_lib import products
+from carl_lib.config import Config
+from carl_lib.perturbation.hybrid import DATA_RANGES, data_ranges, ranges_apply
+
+
+def perturbation_model_file(profile: str):
+    """Where notebook 04 writes the perturbation model (before its ring run, which reads it)."""
+    return products.path(profile, "perturbation_model")
+
+
+def with_hybrid_perturbations(cfg: Config, profile: str, perturbation_model: dict | None = None) -> tuple[Config, dict]:
+    """``cfg`` with the BC model path and the perturbation model of ``profile``'s artifacts, where the last complete
+    runs of notebooks 03 and 04 made them; ``perturbation_model`` instead of notebook 04's (its own run uses it)."""
+    rule = cfg.perturbation.data_ranges
+    if rule not in DATA_RANGES:
+        raise ValueError(f"perturbation.data_ranges must be one of {DATA_RANGES}, got {rule!r}")
+    updates: dict = {}
+    note = {"bc_model": None, "perturbation_model": None}
+    bc = products.complete(profile, "bc_model")
+    if cfg.perturbation.bc_model_path:  # the profile names its model (e.g. the authors'): it stays
+        note["bc_model"] = cfg.perturbation.bc_model_path
+    elif bc is not None:
+        updates["bc_model_path"] = str(bc)
+        note["bc_model"] = str(bc)
+    model_path = (
+        perturbation_model_file(profile)
+        if perturbation_model is not None
+        else products.complete(profile, "perturbation_model")
+    )
+    if model_path is not None:
+        m = perturbation_model if perturbation_model is not None else json.loads(model_path.read_text())
+        used = data_ranges(m) if ranges_apply(rule, m) else {}
+        updates.update(used)
+        note["perturbation_model"] = {
+            "path": str(model_path),
+            "source": m.get("source", "data"),
+            "ranges_used": bool(used),
+            "used": used,
+        }
+    return (cfg.replace(perturbation=updates) if updates else cfg), note

@@ -1,0 +1,80 @@
+"""What notebook 06 and the results after it read of a profile's training: its policies and classifier (notebook
+06's and 05's last complete runs, else those shipped in ``carl_lib/pretrained``), and the training parity run that
+notebook 06 makes beside the authors' policies (:mod:`carl_lib.rl.parity`).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import pandas as pd
+
+from carl_lib import products
+from carl_lib.artifacts import PRETRAINED_DIR
+from carl_lib.config import REPO_ROOT, Config
+from carl_lib.evaluation import grid
+from carl_lib.reporting import tables
+from carl_lib.rl.parity import AUTHORS_OF, parity_table, train_parity
+from carl_lib.rl.policies import all_policy_names, follower_name, leader_name, shipped
+
+
+def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
+    """``cfg`` pointing at notebook 06's policies and notebook 05's classifier of ``profile`` when they exist,
+    else at the pretrained ones shipped in ``carl_lib/pretrained``; a profile that names its own
+    (``rl.policy_dir``, ``rl.classifier_path``) keeps them."""
+    if cfg.rl.policy_dir:
+        given = (REPO_ROOT / cfg.rl.policy_dir).resolve()  # relative: to the repository, wherever a run starts
+        if not given.is_dir():
+            raise FileNotFoundError(f"rl.policy_dir {given} is not a folder: point it at a folder of policy zips")
+        beside = given / "classifier.npz"  # the classifier the policies trained with, when it travels with them
+        classifier = REPO_ROOT / (
+            cfg.rl.classifier_path or (beside if beside.is_file() else PRETRAINED_DIR / "classifier.npz")
+        )
+        if not cfg.rl.classifier_path and not beside.is_file():
+            warnings.warn(
+                f"rl.policy_dir {given} holds no classifier.npz and the profile names no rl.classifier_path: the "
+                "CARL leaders there observe the pretrained classifier",
+                stacklevel=2,
+            )
+        note = {"policies": str(given), "classifier": str(classifier), "pretrained": False}
+        note["paper_profile_policies"] = []
+        return cfg.replace(rl={"policy_dir": str(given), "classifier_path": str(classifier)}), note
+    policies = products.complete(profile, "policies")  # only notebook 06's last complete run
+    borrowed: list[str] = []
+    if policies is not None and any(policies.glob("*.zip")):
+        # the classifier the policies trained with: notebook 05's, which notebook 06 required
+        use_policies, use_classifier = policies, products.require(profile, "classifier")
+    else:
+        own = products.pretrained_dir(profile)  # where notebook 06 of the profile ships them
+        use_policies = own if own is not None and any(own.glob("*.zip")) else PRETRAINED_DIR
+        use_classifier = shipped(use_policies, "classifier.npz")
+        borrowed = [n for n in all_policy_names() if shipped(use_policies, f"{n}.zip").parent != use_policies]
+        # a leader of its own still gives way to the paper's above 5 % when the followers are the paper's
+        borrowed += [
+            f"{leader_name(kind)} (above 5 %, with the paper's followers)"
+            for kind in ("safety", "efficiency")
+            if leader_name(kind) not in borrowed and any(follower_name(kind, p) in borrowed for p in (0.2, 0.4, 0.6))
+        ]
+    note = {
+        "policies": str(use_policies),
+        "classifier": str(use_classifier),
+        "pretrained": use_policies.parent == PRETRAINED_DIR or use_policies == PRETRAINED_DIR,
+        "paper_profile_policies": borrowed,  # shipped for this profile by the paper profile's training
+    }
+    return cfg.replace(rl={"policy_dir": str(use_policies), "classifier_path": str(use_classifier)}), note
+
+
+def run_parity(cfg: Config, profile: str, classifier_path: str, workers: int = 2) -> tuple[dict, pd.DataFrame]:
+    """Train (or load) the parity policies of ``profile``, run ``parity.n_seeds`` Table II rollouts of ours and the
+    authors' at 5 % in SUMO (``cfg`` as evaluated: perturbations, BC model), and write ``parity.{csv,md}`` to the
+    training notebook's folders. Returns the training records and the parity table."""
+    policy_dir = products.path(profile, "parity_policies")
+    records = train_parity(cfg, policy_dir, classifier_path, workers=workers, seed=cfg.seed)
+    eval_cfg = cfg.replace(rl={"policy_dir": str(policy_dir), "classifier_path": str(classifier_path)})
+    tasks = grid.grid_tasks([*AUTHORS_OF, *AUTHORS_OF.values()], [0.05], range(cfg.parity.n_seeds))
+    out = products.path(profile, "parity_rollouts")
+    grid.run_grid(eval_cfg, tasks, out, workers=workers, progress=False)
+    table = parity_table(tables.aggregate(grid.load_metrics(tasks, out)))
+    for folder in products.figure_dirs(profile, products.TRAINING):
+        tables.write_frame(table.round(4), folder, "parity")
+    return records, table
