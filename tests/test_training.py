@@ -220,25 +220,38 @@ def test_a_frozen_policy_acts_as_sb3s_predict_bit_for_bit(name):
 
 
 def test_a_profile_ships_its_own_policies_and_borrows_the_rest_as_pairs(tmp_path, monkeypatch):
-    from carl_lib.products import PRETRAINED_DIR
-    from carl_lib.rl.policies import policy_files
+    """A shipping profile with only some policies of its own (here: Wu 5 % and the efficiency leader) borrows the
+    rest from the paper profile's, followers with the leader they trained behind."""
+    import carl_lib.products as products
+    import carl_lib.rl.policies as policies
+    import carl_lib.stages.training as stage
+    from carl_lib.rl.policies import all_policy_names, policy_files
     from carl_lib.stages.training import with_trained_policies
 
-    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path))  # no notebook 06 run: the shipped policies
-    own = PRETRAINED_DIR / "original"
+    shipped = tmp_path / "pretrained"  # a copy of the shipped folder: the paper's twelve, two of the original's
+    (shipped / "original").mkdir(parents=True)
+    for name in [*all_policy_names(), "classifier"]:
+        suffix = ".npz" if name == "classifier" else ".zip"
+        (shipped / f"{name}{suffix}").symlink_to(products.PRETRAINED_DIR / f"{name}{suffix}")
+    for name in ("wu_p05.zip", "efficiency_leader.zip", "classifier.npz"):
+        (shipped / "original" / name).symlink_to(products.PRETRAINED_DIR / name)
+    for module in (products, policies, stage):
+        monkeypatch.setattr(module, "PRETRAINED_DIR", shipped)
+    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path / "artifacts"))  # no notebook 06 run: the shipped policies
+    own = shipped / "original"
     cfg, note = with_trained_policies(load_profile("original"), "original")
     assert note["policies"] == str(own) and note["pretrained"]
     assert "wu_p05" not in note["paper_profile_policies"] and "wu_p20" in note["paper_profile_policies"]
     assert policy_files(cfg, "wu", 0.05)["policy"] == own / "wu_p05.zip"
-    assert policy_files(cfg, "wu", 0.2)["policy"] == PRETRAINED_DIR / "wu_p20.zip"
+    assert policy_files(cfg, "wu", 0.2)["policy"] == shipped / "wu_p20.zip"
     assert policy_files(cfg, "efficiency", 0.05)["leader"] == own / "efficiency_leader.zip"
     platoon = policy_files(cfg, "efficiency", 0.2)  # borrowed followers drive behind the leader they trained with
-    assert platoon["followers"] == PRETRAINED_DIR / "efficiency_follower_p20.zip"
-    assert platoon["leader"] == PRETRAINED_DIR / "efficiency_leader.zip"
+    assert platoon["followers"] == shipped / "efficiency_follower_p20.zip"
+    assert platoon["leader"] == shipped / "efficiency_leader.zip"
     assert "efficiency_leader (above 5 %, with the paper's followers)" in note["paper_profile_policies"]
     paper_cfg, paper_note = with_trained_policies(load_profile("paper"), "paper")
-    assert paper_note["policies"] == str(PRETRAINED_DIR) and paper_note["paper_profile_policies"] == []
-    assert policy_files(paper_cfg, "wu", 0.05)["policy"] == PRETRAINED_DIR / "wu_p05.zip"
+    assert paper_note["policies"] == str(shipped) and paper_note["paper_profile_policies"] == []
+    assert policy_files(paper_cfg, "wu", 0.05)["policy"] == shipped / "wu_p05.zip"
 
 
 def test_a_profiles_own_followers_without_their_leader_are_refused(tmp_path, monkeypatch):
