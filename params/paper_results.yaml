@@ -45,7 +45,9 @@ claims:
   drac_reduction_vs_idm: 0.80           # "reducing DRAC by up to 80 %"
   throughput_gain_vs_idm: 0.49          # "improvements in throughput of up to 49 %"
   fuel_economy_rank: 2                  # "consistently maintaining the second-highest fuel economy"
-# Fig. 1 and §Introduction: shares of accelerations within [-0.5, 0.5] m/s^2 (the original's numbers, facts §3);
+# Fig. 1 and §Introduction: shares of accelerations within [-0.5, 0.5] m/s^2. The paper prints only their gap,
+# "24 %"; the two shares are CARL's I-24 set and its IDM simulation as ../shared/reference/i24_motion.md ("sanity
+# anchors") gives them (92.4 - 68.9 = 23.5 points), not numbers of the paper's LaTeX or of the original's code;
 # §Congestion Classifier: the classifier's validation accuracy. Percent, as the paper prints them.
 fig1: {real_share_pct: 68.9, idm_share_pct: 92.4}
 classifier: {validation_accuracy_pct: 95.5}
