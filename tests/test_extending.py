@@ -58,7 +58,12 @@ def test_a_new_controller_and_metric_reach_a_rollout_grid_and_table_ii(toy, tmp_
     assert table.set_index("method").loc["toy_hold", "top_speed_mps_mean"] == here["top_speed_mps"]
     paths = tables.export(table, tmp_path / "t")
     md, tex = paths[1].read_text(), paths[2].read_text()
-    assert "Top speed (m/s)" in md.splitlines()[0] and "| toy_hold |" in md
+    assert "Top speed (m/s)" in md.splitlines()[0] and "| Hold 5 m/s |" in md  # its label, its row
+    from carl_lib.controllers import classic_controllers
+    from carl_lib.reporting.attribution import SWITCHES
+
+    assert classic_controllers()[-1] == "toy_hold"  # ranked against CARL in the claims
+    assert SWITCHES["RV acceleration bound"].moves("toy_hold")  # moved by the attribution's RV switches
     assert r"\begin{tabular}{llccccc}" in tex and r"\multicolumn{3}{c}{Efficiency}" in tex
     assert r"Top speed (m/s) $\downarrow$" in tex and r"\cmidrule(lr){5-7}" in tex
 

@@ -126,7 +126,7 @@ PACKAGE_ARROWS = {
     "congestion": {"models", "sim"},
     "i24": {"sim"},
     "evaluation": {"controllers", "models", "perturbation", "sim"},
-    "reporting": {"evaluation"},
+    "reporting": {"controllers", "evaluation"},
     "authors": {"congestion", "sim"},
     "rl": {"authors", "congestion", "controllers", "evaluation", "sim"},
     "stages": {"evaluation", "perturbation", "reporting", "rl"},

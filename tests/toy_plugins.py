@@ -20,7 +20,7 @@ def hold_speed(nb, params, memory, dt):
     return (HOLD_MPS - nb.speed) / dt, memory
 
 
-register("toy_hold", ControllerSpec(hold_speed, description="holds 5 m/s"))
+register("toy_hold", ControllerSpec(hold_speed, description="holds 5 m/s", label="Hold 5 m/s"))
 
 
 def top_speed(window) -> float:

@@ -31,15 +31,27 @@ class ControllerSpec:
     init_memory: Callable[[int, Any], Any] = lambda n, params: None
     """Memory for n controlled vehicles, made when the controller takes over after warm-up."""
     description: str = ""
+    label: str = ""
+    """Its name in Table II and the figures (default: the registered name)."""
+    family: str = "classic"
+    """"classic": an RV controller, a row of Table II ranked against CARL in the claims and moved by the
+    attribution's RV switches; "baseline": the 100 % HV ring (IDM*)."""
 
 
 CONTROLLERS: dict[str, ControllerSpec] = {
-    "idm": ControllerSpec(idm, lambda cfg: cfg.idm, description="IDM, the 100 % HV baseline (IDM*)"),
-    "fs": ControllerSpec(follower_stopper, lambda cfg: cfg.follower_stopper, description="FollowerStopper"),
-    "piws": ControllerSpec(piws, lambda cfg: cfg.piws, lambda n, p: piws_memory(n, p), "PI with saturation"),
-    "bcm": ControllerSpec(bcm, lambda cfg: cfg.bcm, description="bilateral control module"),
-    "lacc": ControllerSpec(lacc, lambda cfg: cfg.lacc, lambda n, p: lacc_memory(n), "linear adaptive cruise control"),
+    "idm": ControllerSpec(
+        idm, lambda cfg: cfg.idm, description="IDM, the 100 % HV baseline (IDM*)", label="IDM*", family="baseline"
+    ),
+    "fs": ControllerSpec(follower_stopper, lambda cfg: cfg.follower_stopper, description="FollowerStopper", label="FS"),
+    "piws": ControllerSpec(
+        piws, lambda cfg: cfg.piws, lambda n, p: piws_memory(n, p), "PI with saturation", label="PIwS"
+    ),
+    "bcm": ControllerSpec(bcm, lambda cfg: cfg.bcm, description="bilateral control module", label="BCM"),
+    "lacc": ControllerSpec(
+        lacc, lambda cfg: cfg.lacc, lambda n, p: lacc_memory(n), "linear adaptive cruise control", label="LACC"
+    ),
 }
+"""The registered controllers, in Table II's row order."""
 
 
 class UnknownControllerError(KeyError):
@@ -59,6 +71,11 @@ def get_controller(name: str) -> ControllerSpec:
         ) from None
 
 
+def classic_controllers() -> tuple[str, ...]:
+    """The RV controllers of Table II's classical rows, in registration order."""
+    return tuple(name for name, spec in CONTROLLERS.items() if spec.family == "classic")
+
+
 def register(name: str, spec: ControllerSpec) -> None:
     """Add an RV controller under ``name`` (it must not shadow an existing one)."""
     if name in CONTROLLERS:
@@ -71,6 +88,7 @@ __all__ = [
     "ControllerSpec",
     "UnknownControllerError",
     "bcm",
+    "classic_controllers",
     "follower_stopper",
     "get_controller",
     "idm",

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from carl_lib.config import FREE_FLOW_HOLD_KEYS, SUMO_CAP_KEYS, Config
+from carl_lib.controllers import classic_controllers
 from carl_lib.evaluation.grid import grid_tasks, load_metrics, run_grid
 from carl_lib.evaluation.rollout import RolloutConfigError, check_rollout
 from carl_lib.reporting.tables import METRICS, aggregate
@@ -29,14 +30,18 @@ class Switch:
     keys: dict[str, tuple[str, ...]]
     methods: tuple[str, ...] | None = None
     """None: every method."""
+    classic: bool = False
+    """Also every classical RV controller (the registry's, when the switch is applied)."""
+
+    def moves(self, method: str) -> bool:
+        return self.methods is None or method in self.methods or (self.classic and method in classic_controllers())
 
 
-CLASSIC = ("fs", "piws", "bcm", "lacc")
 CARL = ("ours_safety", "ours_efficiency", "ours_authors_safety", "ours_authors_efficiency")
 RL = ("wu", "wu_authors", *CARL)
 
 SWITCHES: dict[str, Switch] = {
-    "RV acceleration bound": Switch({"rv": ("accel_bound_mps2",)}, CLASSIC + RL),
+    "RV acceleration bound": Switch({"rv": ("accel_bound_mps2",)}, RL, classic=True),
     "LACC gains and lag": Switch({"lacc": ("k1", "k2", "h_s", "command_delay_steps")}, ("lacc",)),
     "FollowerStopper third region": Switch({"follower_stopper": ("third_branch_uses_ego_speed",)}, ("fs",)),
     "perturbation count": Switch(
@@ -91,7 +96,7 @@ def attribute(
         cfg = switched(base, other, switch)
         if cfg == base:
             continue  # the two profiles agree here
-        rows = [m for m in methods if switch.methods is None or m in switch.methods]
+        rows = [m for m in methods if switch.moves(m)]
         if not rows:
             continue
         folder = out / name.lower().replace(" ", "_").replace("*", "")

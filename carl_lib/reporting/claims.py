@@ -7,8 +7,8 @@ import pandas as pd
 import yaml
 
 from carl_lib.config import PARAMS_DIR
+from carl_lib.controllers import classic_controllers
 
-CLASSIC_METHODS = ("fs", "piws", "bcm", "lacc")
 COLUMNS = {"ours": "wu", "ours_authors": "wu_authors"}
 """The merged CARL row of each column and the Wu row it is ranked with (this replication's policies, the
 authors')."""
@@ -38,7 +38,7 @@ def check_claims(table: pd.DataFrame, tolerance: float = 0.1, ours: str = "ours"
     gain = {p: float(t.loc[(ours, p), "throughput_vph_mean"] / idm["throughput_vph_mean"] - 1) for p in pens}
     rank = {}
     for p in pens:
-        ranked = (*CLASSIC_METHODS, COLUMNS[ours], ours)
+        ranked = (*classic_controllers(), COLUMNS[ours], ours)  # the RV types of the table
         fe = {m: t.loc[(m, p), "fuel_economy_mpg_mean"] for m in ranked if (m, p) in t.index}
         order = sorted(fe, key=lambda m: -fe[m] if np.isfinite(fe[m]) else np.inf)
         rank[p] = order.index(ours) + 1

@@ -5,6 +5,7 @@ Exports CSV, Markdown and LaTeX (booktabs) with byte-stable formatting.
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,7 @@ import yaml
 
 from carl_lib.artifacts import write_text_atomic
 from carl_lib.config import PARAMS_DIR
+from carl_lib.controllers import CONTROLLERS
 from carl_lib.evaluation.metric_registry import MetricField, get_metric, table_metrics
 from carl_lib.evaluation.metrics import summarise
 
@@ -21,12 +23,7 @@ METRICS = ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph")
 registered metric with a group (:func:`~carl_lib.evaluation.metric_registry.table_metrics`)."""
 LABELS = MetricField("label")
 UNITS = MetricField("unit")
-METHOD_NAMES = {
-    "idm": "IDM*",
-    "fs": "FS",
-    "piws": "PIwS",
-    "bcm": "BCM",
-    "lacc": "LACC",
+RL_NAMES = {
     "wu": "Wu",
     "ours": "Ours",
     "ours_safety": "Ours (safety RV)",
@@ -36,6 +33,27 @@ METHOD_NAMES = {
     "ours_authors_safety": "Ours, authors' safety RV",
     "ours_authors_efficiency": "Ours, authors' efficiency RV",
 }
+"""The RL rows' names, after the controllers' in Table II's order."""
+
+
+class MethodNames(Mapping):
+    """Every Table II row's name, in the table's order: the registered controllers' labels (live: a controller
+    registered later is in it), then :data:`RL_NAMES`."""
+
+    def _names(self) -> dict[str, str]:
+        return {**{name: spec.label or name for name, spec in CONTROLLERS.items()}, **RL_NAMES}
+
+    def __getitem__(self, method: str) -> str:
+        return self._names()[method]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+
+METHOD_NAMES = MethodNames()
 MERGED = {
     "ours": ("ours_safety", "ours_efficiency"),
     "ours_authors": ("ours_authors_safety", "ours_authors_efficiency"),
@@ -44,7 +62,6 @@ MERGED = {
 the second."""
 PAPER_ROW = {"wu_authors": "wu", "ours_authors": "ours"}
 """Rows compared with another row of the paper's table: the authors' policies with the paper's own numbers."""
-ORDER = list(METHOD_NAMES)
 
 
 def columns() -> list[str]:
@@ -90,7 +107,8 @@ def merge_ours(table: pd.DataFrame) -> pd.DataFrame:
     for merged, (safety_method, efficiency_method) in MERGED.items():
         rows += _merged_rows(table, merged, safety_method, efficiency_method)
     out = pd.concat([table, pd.DataFrame(rows)], ignore_index=True) if rows else table.copy()
-    out["_order"] = out.method.map({m: i for i, m in enumerate(ORDER)}).fillna(len(ORDER))
+    order = list(METHOD_NAMES)
+    out["_order"] = out.method.map({m: i for i, m in enumerate(order)}).fillna(len(order))
     return out.sort_values(["penetration", "_order"], kind="stable").drop(columns="_order").reset_index(drop=True)
 
 
