@@ -75,7 +75,8 @@ config:
               ours_authors_efficiency]  # *_authors: the original authors' own trained policies
     penetrations: [0.05, 0.2, 0.4, 0.6]   # paper §Experiments
     workers: 2
-    trajectory: full           # full | window | none: what trajectory.parquet holds
+    trajectory: rv_window      # full | window | rv_window | none: the RVs' rows of the metric window (what the
+                               # driving checks read; `full` for every vehicle and step, about 10 GB more)
   metrics:                     # paper §Experiments; facts §4
     drac_gap_factor: 1.0       # the original: v_rel^2 / gap; the textbook DRAC divides by 2 * gap
     baseline_safety_scope: all # paper: worst case over all vehicles for IDM*; the original used one vehicle ("first")

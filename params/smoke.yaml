@@ -13,7 +13,7 @@ config:
     window_start_step: 1400    # one-minute metric window (paper: 8000-11600)
     window_end_step: 2000
     n_seeds: 2                 # paper: 10
-    trajectory: window         # only the metric window is written
+    trajectory: rv_window      # the RVs' rows of the metric window (as the paper profile)
   congestion:
     runs_per_length: 1         # paper: 10
     steps_per_run: 2500        # paper: 3500

@@ -390,3 +390,28 @@ def test_two_penetrations_never_share_a_rollout_folder(tiny, tmp_path):
     assert {p.name for p in (tmp_path / "fs").iterdir()} == {"p20.5", "p20"}
     rvs = [json.loads((t.folder(tmp_path) / "metrics.json").read_text())["identity"]["n_rv"] for t in first + second]
     assert rvs == [5, 4]
+
+
+def test_rv_window_trajectories_keep_what_the_driving_checks_read(tiny, tmp_path):
+    """``rollout.trajectory: rv_window`` writes only the RVs' rows of the metric window: the same metrics (the
+    speed series included) and the same driving checks as a full trajectory, a fraction of the rows."""
+    from carl_lib.evaluation.driving_checks import rv_headways
+
+    window = (tiny.rollout.window_start_step, tiny.rollout.window_end_step)
+    tasks = grid_tasks(["fs"], [0.2], [0])
+    found = {}
+    for scope in ("full", "rv_window"):
+        cfg = tiny.replace(rollout={"trajectory": scope})
+        run_grid(cfg, tasks, tmp_path / scope, workers=1, progress=False)
+        folder = tasks[0].folder(tmp_path / scope)
+        metrics = json.loads((folder / "metrics.json").read_text())
+        found[scope] = (
+            {k: v for k, v in metrics.items() if k not in ("parameters", "identity", "provenance")},
+            rv_headways(tasks, tmp_path / scope, window),
+            pq.read_table(folder / "trajectory.parquet").to_pandas(),
+        )
+    (full_metrics, full_checks, full), (rv_metrics, rv_checks, rv) = found["full"], found["rv_window"]
+    assert rv_metrics == full_metrics and rv_checks.equals(full_checks) and not rv_checks.empty
+    in_window = full[(full.kind == "rv") & full.step.between(window[0], window[1] - 1)]
+    assert len(rv) == len(in_window) == 4 * (window[1] - window[0]) and len(rv) < len(full) / 10
+    assert (rv.reset_index(drop=True).astype(str) == in_window.reset_index(drop=True).astype(str)).all().all()

@@ -442,8 +442,9 @@ class RolloutConfig:
     """RV shares of the fleet; rounded to whole vehicles."""
     workers: int = 2
     """Parallel worker processes of the grid (one SUMO each)."""
-    trajectory: Literal["full", "window", "none"] = "full"
-    """What trajectory.parquet holds: "full" (every step), "window" (the metric window) or "none"."""
+    trajectory: Literal["full", "window", "rv_window", "none"] = "full"
+    """What trajectory.parquet holds: "full" (every step), "window" (the metric window), "rv_window" (the RVs'
+    rows of the metric window: what notebook 07's driving checks read, a fraction of the size) or "none"."""
     backend: Literal["libsumo", "twin"] = "libsumo"
     """Simulator of the rollouts: SUMO through libsumo (the reference) or the NumPy twin (many rings at once)."""
 

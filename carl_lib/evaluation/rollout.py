@@ -464,8 +464,11 @@ def write_rollout(
         tmp_dir.mkdir()
         scope = cfg.rollout.trajectory
         if scope != "none":
-            rows = rec.rows(cfg.rollout.window_start_step, cfg.rollout.window_end_step) if scope == "window" else None
+            in_window = scope in ("window", "rv_window")
+            rows = rec.rows(cfg.rollout.window_start_step, cfg.rollout.window_end_step) if in_window else None
             table = trajectory_table(cfg, rec, rows)
+            if scope == "rv_window":  # the driving checks' rows only
+                table = table.filter(pa.array(np.tile(rec.fleet.is_rv, table.num_rows // len(rec.fleet.ids))))
             # dictionaries for the string columns only (the numbers' cost time and space); the floats' bytes split
             # by significance, which LZ4 packs smaller than zstd packs them whole and in four fifths of its time
             strings = [f.name for f in table.schema if pa.types.is_dictionary(f.type)]
