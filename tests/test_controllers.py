@@ -21,8 +21,8 @@ from carl_lib.controllers import (
     register,
 )
 from carl_lib.controllers.lacc import lacc_memory
+from carl_lib.controllers.neighbourhood import Neighbourhood
 from carl_lib.controllers.piws import piws_memory
-from carl_lib.sim.ring import Neighbourhood
 
 
 def nb(speed, gap, leader_speed, follower_gap=None, follower_speed=None):
@@ -157,7 +157,10 @@ def test_registry_names_and_extension():
     register("constant_test", ControllerSpec(constant))
     try:
         assert get_controller("constant_test").accel(nb(1, 1, 1), None, None, 0.1)[0][0] == 0.5
-        with pytest.raises(ValueError, match="already registered"):
-            register("constant_test", ControllerSpec(constant))
+        assert get_controller("constant_test").module == __name__  # the grid's workers import this module
+        register("constant_test", ControllerSpec(constant, label="again"))  # this module again: a re-import
+        assert get_controller("constant_test").label == "again"
+        with pytest.raises(ValueError, match="'fs' is already registered"):
+            register("fs", ControllerSpec(constant))  # another module's name
     finally:
         CONTROLLERS.pop("constant_test")

@@ -2,6 +2,7 @@
 one definition and one registration in ``tests/toy_plugins.py``, run through a rollout grid (in worker processes),
 Table II, a training run and the car-following filter with nothing else changed."""
 
+import dataclasses
 import importlib
 import sys
 
@@ -79,6 +80,12 @@ def test_a_rollout_made_before_a_metric_existed_is_redone(toy, tmp_path):
     METRICS["top_speed_mps"] = metric
     assert run_grid(CFG, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 1
     assert "top_speed_mps" in load_metrics(tasks, tmp_path)[0]
+    # a new version of the metric's code is another identity too
+    from carl_lib.evaluation.rollout import rollout_identity
+
+    now = rollout_identity(CFG, "idm", 0.0, 0)
+    METRICS["top_speed_mps"] = dataclasses.replace(metric, version=2)
+    assert rollout_identity(CFG, "idm", 0.0, 0) != now
 
 
 def test_a_new_rl_setting_trains_in_worker_processes_on_its_own_reward(toy, tmp_path):
@@ -97,9 +104,21 @@ def test_a_new_rl_setting_trains_in_worker_processes_on_its_own_reward(toy, tmp_
     assert len(curve) and (curve[:, 1] > 0).all()
 
 
+def test_a_new_rl_setting_trains_in_sumo_too(toy, tmp_path):
+    """On ``rl.backend: libsumo`` the SUMO rings run in subprocesses of the training worker: they import the
+    setting's module as well (a one-agent setting of its own: :class:`~carl_lib.rl.envs.SingleAgentEnv`)."""
+    from carl_lib.rl.training import PolicySpec, train_all
+
+    cfg = CFG.replace(rl={"backend": "libsumo"})
+    spec = PolicySpec("toy_speed_p05", "toy_speed", 0.05)
+    record = train_all(cfg, [spec], tmp_path, {"toy_speed": 80}, workers=1)["toy_speed_p05"]
+    assert record["backend"] == "libsumo" and record["timesteps"] >= 80 and (tmp_path / "toy_speed_p05.zip").is_file()
+
+
 def test_a_new_trajectory_source_feeds_the_filter_the_same_samples(toy, tmp_path, monkeypatch):
     """The stand-in day as one document per line, read by the toy source: the filter's samples are the JSON
-    array's byte for byte, in one process and in two; the original notebook's parser refuses it."""
+    array's, in one process and in two (its worker imports the source's module); the original notebook's parser
+    refuses it."""
     import json
 
     import carl_lib.i24.cf_filter as cf
@@ -110,15 +129,25 @@ def test_a_new_trajectory_source_feeds_the_filter_the_same_samples(toy, tmp_path
     write_day(day, SyntheticDay(minutes=0.3, warmup_s=30.0, road_length_m=600.0, bottleneck_length_m=100.0), 1)
     lines = tmp_path / "day.ndjson"
     lines.write_text("".join(json.dumps(doc) + "\n" for doc in json.loads(day.read_text())))
+    import pyarrow.parquet as pq
+
+    import carl_lib.i24.staging as staging
+
     i24 = CFG.i24
     ndjson = CFG.replace(i24={"source": "toy_ndjson"}).i24
     counts = filter_day(day, tmp_path / "array.parquet", i24, progress=False)
     assert counts["samples"] > 100
     assert filter_day(lines, tmp_path / "lines.parquet", ndjson, progress=False) == counts
-    assert (tmp_path / "lines.parquet").read_bytes() == (tmp_path / "array.parquet").read_bytes()
-    monkeypatch.setattr(cf, "PARALLEL_MIN_BYTES", 0)  # the filter's second process
+    monkeypatch.setattr(cf, "PARALLEL_MIN_BYTES", 0)  # the source's split: the filter's worker reads a half
+    spans, join = [], staging.joined
+    monkeypatch.setattr(staging, "joined", lambda halves: spans.append(len(halves)) or join(halves))
     assert filter_day(lines, tmp_path / "two.parquet", ndjson, progress=False) == counts
-    assert (tmp_path / "two.parquet").read_bytes() == (tmp_path / "array.parquet").read_bytes()
+    assert spans == [2]
+    array = pq.read_table(tmp_path / "array.parquet")
+    for name in ("lines.parquet", "two.parquet"):
+        samples = pq.read_table(tmp_path / name)
+        assert samples.equals(array)  # the same samples, column by column, row by row
+        assert b"toy_ndjson" in samples.schema.metadata[b"source"]  # and the file says where they came from
     from carl_lib.i24.pipeline import run_filter
 
     with pytest.raises(ValueError, match="carl_compat is the original notebook's I-24 MOTION parser"):

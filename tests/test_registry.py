@@ -85,11 +85,11 @@ def test_a_setting_registers_once_with_a_budget_the_profile_has(monkeypatch):
     wu = get_setting("wu")
     with pytest.raises(SettingError, match="budget must be one of .*timesteps_wu.*got 'timesteps_toy'"):
         S.register_setting(dataclasses.replace(wu, name="toy", budget="timesteps_toy"))
-    with pytest.raises(SettingError, match="'wu' is registered already"):
-        S.register_setting(dataclasses.replace(wu, budget="timesteps_leader"))
+    with pytest.raises(SettingError, match="'wu' is registered already \\(by carl_lib.rl.settings\\)"):
+        S.register_setting(dataclasses.replace(wu))  # the same setting, from another module
     toy = S.register_setting(dataclasses.replace(wu, name="toy", budget="timesteps_follower"))
-    assert S.register_setting(toy) == toy  # the same setting again: a re-import, not a clash
-    assert toy.module == "carl_lib.rl.settings" and S.registering_modules(["toy", "wu"]) == []
+    assert S.register_setting(toy) == toy  # the same module again: a re-import, not a clash
+    assert toy.module == __name__ and S.registering_modules(["toy", "wu"]) == [__name__]
     assert budgets(CFG)["toy"] == CFG.rl.timesteps_follower  # its budget key, without a line in training
 
 

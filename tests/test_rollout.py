@@ -357,8 +357,8 @@ def test_every_trajectory_column_describes_the_same_step(tiny):
     row): exactly the steps at which the schedule perturbed a vehicle, one row later; on the other HV rows the
     realised acceleration minus IDM is FLOW's noise (sqrt(dt) * 0.2 = 0.063 m/s^2, median |.| 0.043)."""
     from carl_lib.controllers.idm import idm
+    from carl_lib.controllers.neighbourhood import Neighbourhood
     from carl_lib.evaluation.rollout import trajectory_table
-    from carl_lib.sim.ring import Neighbourhood
 
     cfg = tiny.replace(perturbation={"frequency_range": [40, 60]})
     rec = simulate(cfg, "idm", 0.0, 3)

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from carl_lib.reporting import tables
 
@@ -44,3 +45,41 @@ def test_no_footnote_without_a_flagged_row_and_names_escaped():
     tex = tables.to_latex(small_table(), flags={("lacc", 0.4): ["near standstill"]})  # not in this table
     assert r"\dagger" not in tex
     assert tables._latex_escape("my_rv & co") == r"my\_rv \& co"
+
+
+def test_the_latex_header_and_footer_are_the_papers_to_the_byte():
+    """The header the metric registry builds for the paper's four metrics, and the footer's width, as written
+    by hand before the registry (a drop-in for the paper's table must not move)."""
+    lines = tables.to_latex(small_table()).splitlines()
+    assert lines[:6] == [
+        r"\begin{tabular}{llcccc}",
+        r"\toprule",
+        r" & & \multicolumn{2}{c}{Safety} & \multicolumn{2}{c}{Efficiency} \\",
+        r"\cmidrule(lr){3-4} \cmidrule(lr){5-6}",
+        r"RV\% & RV type & TTC (s) $\uparrow$ & DRAC (m/s$^2$) $\downarrow$ & FE (mpg) $\uparrow$ & "
+        r"Throughput (veh/h) $\uparrow$ \\",
+        r"\midrule",
+    ]
+    assert lines[-1] == r"\end{tabular}"
+    assert lines[-2].startswith(r"\multicolumn{6}{p{0.95\linewidth}}{\footnotesize Mean $\pm$ std over rollouts;")
+
+
+def test_a_metric_registered_late_joins_its_group_and_names_are_checked():
+    from carl_lib.evaluation import metric_registry as R
+
+    table = small_table().assign(gap_min_m_mean=1.0, gap_min_m_std=0.0)
+    before = dict(R.METRICS)
+    try:
+        R.register_metric(R.Metric("gap_min_m", lambda w: 0.0, "Min gap", "m", True, "Safety"))
+        order = [m.name for m in R.table_metrics()]
+        assert order == ["ttc_s", "drac_mps2", "gap_min_m", "fuel_economy_mpg", "throughput_vph"]
+        tex = tables.to_latex(table)
+        assert r"\multicolumn{3}{c}{Safety} & \multicolumn{2}{c}{Efficiency}" in tex and r"\cmidrule(lr){3-5}" in tex
+        assert r"Min gap (m) $\uparrow$ & FE (mpg)" in tex  # under its group, not after throughput
+        with pytest.raises(ValueError, match="may not be named 'collisions'"):
+            R.register_metric(R.Metric("collisions", lambda w: 0.0, "Collisions", "", False))
+        with pytest.raises(ValueError, match="'ttc_s' is registered already"):
+            R.register_metric(R.Metric("ttc_s", lambda w: 0.0, "TTC", "s", True, "Safety"))
+    finally:
+        R.METRICS.clear()
+        R.METRICS.update(before)

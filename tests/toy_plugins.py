@@ -37,21 +37,34 @@ def own_speed_reward(view, charged):
 
 
 # Wu's agents and observation, the leader's budget, a reward of its own
-toy_speed = dataclasses.replace(
-    get_setting("wu"), name="toy_speed", reward=own_speed_reward, budget="timesteps_leader", module=""
-)
+toy_speed = dataclasses.replace(get_setting("wu"), name="toy_speed", reward=own_speed_reward, budget="timesteps_leader")
 register_setting(toy_speed)
 
 
 def ndjson_documents(path, span=None):
-    """A trajectory source: one I-24 MOTION document per line, as a converter from another data set might write."""
-    with open(path) as f:
-        for index, line in enumerate(f):
-            doc = json.loads(line)
-            reason = validate(doc)
-            if reason:
-                raise I24FormatError(reason, index, None)
-            yield doc
+    """A trajectory source: one I-24 MOTION document per line, as a converter from another data set might write;
+    ``span``: the bytes (start, end) of whole lines."""
+    start, end = span or (0, None)
+    with open(path, "rb") as f:
+        f.seek(start)
+        data = f.read() if end is None else f.read(end - start)
+    for index, line in enumerate(data.splitlines()):
+        doc = json.loads(line)
+        reason = validate(doc)
+        if reason:
+            raise I24FormatError(reason, index, None)
+        yield doc
 
 
-register_source(TrajectorySource("toy_ndjson", ndjson_documents, description="one document per line"))
+def ndjson_split(path):
+    """The newline that ends the line across the file's middle: the first span ends before it, the second starts
+    after it."""
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        f.seek(size // 2)
+        f.readline()
+        newline = f.tell() - 1
+    return newline if 0 < newline < size - 1 else None
+
+
+register_source(TrajectorySource("toy_ndjson", ndjson_documents, ndjson_split, "one document per line"))

@@ -9,8 +9,9 @@ it carries from step to step (None for memoryless ones). To add an RV type, writ
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from carl_lib.config import Config
@@ -36,6 +37,8 @@ class ControllerSpec:
     family: str = "classic"
     """"classic": an RV controller, a row of Table II ranked against CARL in the claims and moved by the
     attribution's RV switches; "baseline": the 100 % HV ring (IDM*)."""
+    module: str = ""
+    """The module that registered it, which the grid's workers import (set by :func:`register`)."""
 
 
 CONTROLLERS: dict[str, ControllerSpec] = {
@@ -76,9 +79,13 @@ def classic_controllers() -> tuple[str, ...]:
     return tuple(name for name, spec in CONTROLLERS.items() if spec.family == "classic")
 
 
-def register(name: str, spec: ControllerSpec) -> None:
-    """Add an RV controller under ``name`` (it must not shadow an existing one)."""
-    if name in CONTROLLERS:
+def register(name: str, spec: ControllerSpec, module: str | None = None) -> None:
+    """Add an RV controller under ``name``, as registered by ``module`` (default: the caller's module, which the
+    grid's workers import); it must not shadow one another module registered (the same module again, a
+    re-import, replaces it)."""
+    spec = replace(spec, module=module or sys._getframe(1).f_globals["__name__"])
+    known = CONTROLLERS.get(name)
+    if known is not None and known.module != spec.module:
         raise ValueError(f"a controller named {name!r} is already registered")
     CONTROLLERS[name] = spec
 

@@ -78,7 +78,7 @@ def get_method(name: str) -> MethodSpec:
         return METHODS[name]
     if name in CONTROLLERS:
         spec = CONTROLLERS[name]
-        return MethodSpec(spec.description, controller=name, module=spec.accel.__module__)
+        return MethodSpec(spec.description, controller=name, module=spec.module or spec.accel.__module__)
     hint = "" if any(s.family == "rl" for s in METHODS.values()) else " (RL methods: import carl_lib.rl)"
     raise UnknownMethodError(
         f"unknown method {name!r}; registered: {available()}{hint} "

@@ -8,6 +8,7 @@ take their columns from here. The paper's four and the window's mean speed are r
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, replace
 
@@ -56,7 +57,7 @@ class Metric:
     version: int = 1
     """Raise it when ``compute`` changes: rollouts recorded at another version are redone."""
     module: str = ""
-    """The module that defines ``compute``, which the grid's worker processes import (set on registration)."""
+    """The module that registered it, which the grid's worker processes import (set by :func:`register_metric`)."""
 
     @property
     def in_table(self) -> bool:
@@ -67,13 +68,37 @@ METRICS: dict[str, Metric] = {}
 """The registered metrics by name, in registration order (Table II's column order)."""
 
 
-def register_metric(metric: Metric) -> Metric:
-    """Make ``metric`` one that every rollout records (and, with a ``group``, a column of Table II); refuses a
-    name taken by another metric."""
-    metric = replace(metric, module=metric.module or metric.compute.__module__)
+RESERVED = (
+    "window",
+    "safety_vehicles",
+    "collisions",
+    "n_rv",
+    "n_perturbations",
+    "bc_model_used",
+    "bc_model_calls",
+    "speed_series",
+    "method",
+    "penetration",
+    "seed",
+    "parameters",
+    "inputs",
+    "identity",
+    "provenance",
+)
+"""The other keys of ``metrics.json``: no metric may take one."""
+
+
+def register_metric(metric: Metric, module: str | None = None) -> Metric:
+    """Make ``metric`` one that every rollout records (and, with a ``group``, a column of Table II), as
+    registered by ``module`` (default: the caller's module, which the grid's workers import); refuses a name
+    another module registered or ``metrics.json`` uses for something else. The same module registering it again
+    (a re-import) replaces it."""
+    if metric.name in RESERVED:
+        raise ValueError(f"a metric may not be named {metric.name!r}: metrics.json holds it already")
+    metric = replace(metric, module=module or sys._getframe(1).f_globals["__name__"])
     known = METRICS.get(metric.name)
-    if known is not None and known != metric:
-        raise ValueError(f"a metric named {metric.name!r} is registered already")
+    if known is not None and known.module != metric.module:
+        raise ValueError(f"a metric named {metric.name!r} is registered already (by {known.module})")
     METRICS[metric.name] = metric
     return metric
 
@@ -86,8 +111,11 @@ def get_metric(name: str) -> Metric:
 
 
 def table_metrics() -> list[Metric]:
-    """Table II's metrics, in column order."""
-    return [metric for metric in METRICS.values() if metric.in_table]
+    """Table II's metrics in column order: by group (in the order the groups first appear), then by registration
+    (the paper's four: TTC, DRAC | FE, throughput)."""
+    tabled = [metric for metric in METRICS.values() if metric.in_table]
+    groups = list(dict.fromkeys(metric.group for metric in tabled))
+    return sorted(tabled, key=lambda metric: groups.index(metric.group))
 
 
 def compute_all(window: MetricWindow) -> dict[str, float]:

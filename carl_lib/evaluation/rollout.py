@@ -1,9 +1,9 @@
 """One evaluation rollout: warm-up, RVs switch on, perturbations, metric window (facts §1 "Timing").
 
 :func:`simulate` runs the ring and returns the recorded arrays (:func:`simulate_batch`: one method's rollouts at
-any penetrations, one per seed, side by side on the twin); :func:`rollout_metrics` turns them into the paper's four
-metrics; :func:`write_rollout` stores ``trajectory.parquet`` and ``metrics.json`` atomically (:func:`run_rollouts`
-a batch of them).
+any penetrations, one per seed, side by side on the twin); :func:`rollout_metrics` turns them into every
+registered metric (:mod:`carl_lib.evaluation.metric_registry`: the paper's four and more); :func:`write_rollout`
+stores ``trajectory.parquet`` and ``metrics.json`` atomically (:func:`run_rollouts` a batch of them).
 """
 
 from __future__ import annotations

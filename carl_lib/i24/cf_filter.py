@@ -390,6 +390,8 @@ def filter_day(path: Path, out: Path, cfg: I24Config, progress: bool = True) -> 
         check_samples(counts)  # nothing is published (an older result stays) when there is nothing to publish
         # the counts are known only now: the metadata of the file says what every stage kept
         source = "SYNTHETIC stand-in, not I-24 MOTION data" if counts["synthetic_documents"] else "I-24 MOTION"
+        if cfg.source != "i24_motion":  # another data set's converter: say which
+            source = f"{source} (read by trajectory source {cfg.source!r})"
         final = work / "final.parquet"
         merged = [(files[d], groups) for d, _, groups in followed]
         write_samples(merged, ids, final, {"source": source, "counts": json.dumps(counts)})

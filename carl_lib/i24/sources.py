@@ -6,6 +6,7 @@ another data set is one function and one :func:`register_source`, chosen by the 
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -32,19 +33,21 @@ class TrajectorySource:
     second starts after it), or None: one pass."""
     description: str = ""
     module: str = ""
-    """The module that registered it, which the filter's worker process imports (set on registration)."""
+    """The module that registered it, which the filter's worker process imports (set by :func:`register_source`)."""
 
 
 SOURCES: dict[str, TrajectorySource] = {}
 """The registered sources by name."""
 
 
-def register_source(source: TrajectorySource) -> TrajectorySource:
-    """Make ``source`` one that ``i24.source`` can name; refuses a name another source holds."""
-    source = replace(source, module=source.module or source.documents.__module__)
+def register_source(source: TrajectorySource, module: str | None = None) -> TrajectorySource:
+    """Make ``source`` one that ``i24.source`` can name, as registered by ``module`` (default: the caller's
+    module, which the filter's worker imports); refuses a name another module registered. The same module
+    registering it again (a re-import) replaces it."""
+    source = replace(source, module=module or sys._getframe(1).f_globals["__name__"])
     known = SOURCES.get(source.name)
-    if known is not None and known != source:
-        raise ValueError(f"a trajectory source named {source.name!r} is registered already")
+    if known is not None and known.module != source.module:
+        raise ValueError(f"a trajectory source named {source.name!r} is registered already (by {known.module})")
     SOURCES[source.name] = source
     return source
 
@@ -61,7 +64,7 @@ def get_source(name: str) -> TrajectorySource:
 
 def worker_modules(name: str) -> list[str]:
     """The module a worker process imports so that it knows the source ``name``."""
-    return sorted({get_source(name).module} - {"carl_lib.i24.reader", __name__})
+    return sorted({get_source(name).module} - {__name__})
 
 
 register_source(

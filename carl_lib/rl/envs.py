@@ -25,7 +25,7 @@ from carl_lib.config import Config
 from carl_lib.rl.policies import Policy, load_policy
 from carl_lib.rl.policy_file import spaces
 from carl_lib.rl.ring_task import RingTask
-from carl_lib.rl.settings import get_setting
+from carl_lib.rl.settings import get_setting, registering_modules
 from carl_lib.sim.ring import rv_count
 
 
@@ -259,10 +259,21 @@ SUMO_ENVS = {"safety": SafetyLeaderEnv, "efficiency": EfficiencyLeaderEnv, "wu":
 
 
 def _make_sumo_env(
-    cfg_dict: dict, setting: str, penetration: float, classifier_path: str | None, leader_path: str | None, seed: int
+    cfg_dict: dict,
+    setting: str,
+    penetration: float,
+    classifier_path: str | None,
+    leader_path: str | None,
+    seed: int,
+    modules: tuple[str, ...] = (),
 ):
+    import importlib
+
     from carl_lib.config import from_dict
     from carl_lib.congestion.classifier import StageClassifier
+
+    for module in modules:  # a plugin's setting: this spawned process learns it as its parent did
+        importlib.import_module(module)
 
     cfg = from_dict(cfg_dict)
     classifier = StageClassifier.load(classifier_path) if classifier_path else None
@@ -298,8 +309,11 @@ def sumo_vec_env(
 
     if get_setting(setting).needs_leader and not leader_path:
         raise ValueError("the follower setting needs the frozen leader's policy file (leader_path)")
+    modules = tuple(registering_modules([setting]))
     make = [
-        functools.partial(_make_sumo_env, cfg.to_dict(), setting, penetration, classifier_path, leader_path, seed + k)
+        functools.partial(
+            _make_sumo_env, cfg.to_dict(), setting, penetration, classifier_path, leader_path, seed + k, modules
+        )
         for k in range(cfg.rl.n_rings)
     ]
     venv = SubprocVecEnv(make, start_method="spawn")

@@ -14,9 +14,9 @@ import pandas as pd
 from carl_lib.config import Config
 from carl_lib.congestion.zones import LABELS
 from carl_lib.controllers.idm import idm
+from carl_lib.controllers.neighbourhood import Neighbourhood
 from carl_lib.rl.policies import Policy
 from carl_lib.rl.ring_task import RingTask
-from carl_lib.sim.ring import Neighbourhood
 
 
 def idm_policy(cfg: Config) -> Policy:

@@ -21,6 +21,7 @@ envs take it up by name.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 
@@ -175,7 +176,8 @@ class Setting:
     shared: Callable[[int], bool] = lambda n_rv: False
     """n_rv -> several agents per ring sharing one policy."""
     module: str = ""
-    """The module that registered it, which training's worker processes import (set on registration)."""
+    """The module that registered it, which training's worker processes and the SUMO envs' subprocesses import
+    (set by :func:`register_setting`)."""
 
     @property
     def needs_classifier(self) -> bool:
@@ -230,16 +232,18 @@ BUDGET_KEYS = tuple(f.name for f in fields(RLConfig) if f.name.startswith("times
 """The ``rl`` keys a setting's budget may name."""
 
 
-def register_setting(setting: Setting) -> Setting:
-    """Make ``setting`` known by its name to training, the twin VecEnv and the SUMO envs; refuses a name taken by
-    another setting and a budget that is no ``rl.timesteps_*`` key."""
+def register_setting(setting: Setting, module: str | None = None) -> Setting:
+    """Make ``setting`` known by its name to training, the twin VecEnv and the SUMO envs, as registered by
+    ``module`` (default: the caller's module, which worker processes import); refuses a name another module
+    registered and a budget that is no ``rl.timesteps_*`` key. The same module registering it again (a re-import)
+    replaces it."""
     if setting.budget not in BUDGET_KEYS:
         known = list(BUDGET_KEYS)
         raise SettingError(f"setting {setting.name!r}: budget must be one of {known}, got {setting.budget!r}")
-    setting = replace(setting, module=setting.module or setting.reward.__module__)
+    setting = replace(setting, module=module or sys._getframe(1).f_globals["__name__"])
     known = SETTINGS.get(setting.name)
-    if known is not None and known != setting:
-        raise SettingError(f"an RL setting named {setting.name!r} is registered already")
+    if known is not None and known.module != setting.module:
+        raise SettingError(f"an RL setting named {setting.name!r} is registered already (by {known.module})")
     SETTINGS[setting.name] = setting
     return setting
 

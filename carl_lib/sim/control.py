@@ -17,8 +17,9 @@ import numpy as np
 
 from carl_lib.config import Config, FailsafeConfig, choices
 from carl_lib.controllers import get_controller, idm, idm_noise
+from carl_lib.controllers.neighbourhood import Neighbourhood
 from carl_lib.perturbation.sampler import CloseHeadwayModel, PerturbationSchedule
-from carl_lib.sim.ring import Fleet, Neighbourhood
+from carl_lib.sim.ring import Fleet
 from carl_lib.sim.sumo_idm import SumoIDMType, sumo_idm_speed
 
 FAILSAFE_SCOPES = choices(FailsafeConfig, "scope")

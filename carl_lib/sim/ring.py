@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from carl_lib.config import RingConfig
-from carl_lib.controllers.neighbourhood import Neighbourhood  # noqa: F401  (built here, read by the controllers)
+from carl_lib.controllers.neighbourhood import Neighbourhood
 
 
 class RingSetupError(ValueError):
