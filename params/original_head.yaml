@@ -12,5 +12,7 @@ config:
   authors:
     zone_m: 55.0               # facts §2.7: LOCAL_ZONE 55 at the last commit (50 in the Table era)
   rl:
+    policy_dir: carl_lib/pretrained/original   # the original profile's twelve: this profile trains exactly what
+                               # it trains (the differences below act at test only; tests/test_parity.py)
     free_flow_hold_factor: 0.6   # facts §2.7: 0.60 at the last commit
     hold_safety_leaders: true  # facts §2.7, §2.8: the last commit's code held both kinds (FLOW's runs)

@@ -267,3 +267,30 @@ def test_a_profiles_own_followers_without_their_leader_are_refused(tmp_path, mon
         P.policy_files(cfg, "efficiency", 0.2)
     (own / "efficiency_leader.zip").write_bytes(b"")
     assert P.policy_files(cfg, "efficiency", 0.2)["leader"] == own / "efficiency_leader.zip"
+
+
+@pytest.mark.parametrize("profile", ["paper", "original"])
+def test_each_shipping_profile_ships_all_twelve_policies_trained_to_its_budgets(profile):
+    """``carl_lib/pretrained`` (paper) and ``carl_lib/pretrained/original``: the twelve policies and the
+    classifier they trained with, each policy trained at least to its setting's budget in the profile, loading
+    as a policy that acts."""
+    import json
+
+    from carl_lib import products
+    from carl_lib.congestion.classifier import StageClassifier
+    from carl_lib.rl.policies import all_policy_names, load_policy
+    from carl_lib.rl.settings import get_setting
+    from carl_lib.rl.training import budgets
+    from carl_lib.sim.ring import rv_count
+
+    cfg = load_profile(profile)
+    folder = products.pretrained_dir(profile)
+    provenance = json.loads((folder / "provenance.json").read_text())
+    assert provenance["profile"] == profile and sorted(provenance["policies"]) == sorted(all_policy_names())
+    StageClassifier.load(folder / "classifier.npz")
+    for name, record in provenance["policies"].items():
+        assert record["timesteps"] >= budgets(cfg)[record["setting"]], name
+        policy = load_policy(folder / f"{name}.zip", cfg.rv.accel_bound_mps2)
+        setting = get_setting(record["setting"])
+        size = setting.obs_size(rv_count(cfg.ring.n_vehicles, record["penetration"]))
+        assert np.isfinite(policy(np.zeros((2, size), dtype=np.float32))).all(), name
