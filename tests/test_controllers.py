@@ -160,7 +160,7 @@ def test_registry_names_and_extension():
         assert get_controller("constant_test").module == __name__  # the grid's workers import this module
         register("constant_test", ControllerSpec(constant, label="again"))  # this module again: a re-import
         assert get_controller("constant_test").label == "again"
-        with pytest.raises(ValueError, match="'fs' is already registered"):
+        with pytest.raises(ValueError, match="'fs' is registered already"):
             register("fs", ControllerSpec(constant))  # another module's name
     finally:
         CONTROLLERS.pop("constant_test")

@@ -9,9 +9,8 @@ it carries from step to step (None for memoryless ones). To add an RV type, writ
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 from carl_lib.config import Config
@@ -20,6 +19,7 @@ from carl_lib.controllers.follower_stopper import follower_stopper
 from carl_lib.controllers.idm import idm, idm_equilibrium_speed, idm_noise
 from carl_lib.controllers.lacc import lacc, lacc_memory
 from carl_lib.controllers.piws import piws, piws_memory
+from carl_lib.registry import add
 
 
 @dataclass(frozen=True)
@@ -83,11 +83,7 @@ def register(name: str, spec: ControllerSpec, module: str | None = None) -> None
     """Add an RV controller under ``name``, as registered by ``module`` (default: the caller's module, which the
     grid's workers import); it must not shadow one another module registered (the same module again, a
     re-import, replaces it)."""
-    spec = replace(spec, module=module or sys._getframe(1).f_globals["__name__"])
-    known = CONTROLLERS.get(name)
-    if known is not None and known.module != spec.module:
-        raise ValueError(f"a controller named {name!r} is already registered")
-    CONTROLLERS[name] = spec
+    add(CONTROLLERS, name, spec, module, "a controller")
 
 
 __all__ = [

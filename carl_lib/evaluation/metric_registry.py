@@ -8,14 +8,14 @@ take their columns from here. The paper's four and the window's mean speed are r
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from carl_lib.config import Config
 from carl_lib.evaluation import metrics as m
+from carl_lib.registry import add
 
 
 @dataclass(frozen=True)
@@ -95,12 +95,7 @@ def register_metric(metric: Metric, module: str | None = None) -> Metric:
     (a re-import) replaces it."""
     if metric.name in RESERVED:
         raise ValueError(f"a metric may not be named {metric.name!r}: metrics.json holds it already")
-    metric = replace(metric, module=module or sys._getframe(1).f_globals["__name__"])
-    known = METRICS.get(metric.name)
-    if known is not None and known.module != metric.module:
-        raise ValueError(f"a metric named {metric.name!r} is registered already (by {known.module})")
-    METRICS[metric.name] = metric
-    return metric
+    return add(METRICS, metric.name, metric, module, "a metric")
 
 
 def get_metric(name: str) -> Metric:

@@ -6,12 +6,12 @@ another data set is one function and one :func:`register_source`, chosen by the 
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 from carl_lib.i24.reader import I24FormatError, iter_documents, split_offset, validate
+from carl_lib.registry import add
 
 __all__ = ["SOURCES", "I24FormatError", "TrajectorySource", "get_source", "register_source", "validate"]
 
@@ -44,12 +44,7 @@ def register_source(source: TrajectorySource, module: str | None = None) -> Traj
     """Make ``source`` one that ``i24.source`` can name, as registered by ``module`` (default: the caller's
     module, which the filter's worker imports); refuses a name another module registered. The same module
     registering it again (a re-import) replaces it."""
-    source = replace(source, module=module or sys._getframe(1).f_globals["__name__"])
-    known = SOURCES.get(source.name)
-    if known is not None and known.module != source.module:
-        raise ValueError(f"a trajectory source named {source.name!r} is registered already (by {known.module})")
-    SOURCES[source.name] = source
-    return source
+    return add(SOURCES, source.name, source, module, "a trajectory source")
 
 
 def get_source(name: str) -> TrajectorySource:

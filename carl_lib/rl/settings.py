@@ -21,14 +21,14 @@ envs take it up by name.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from carl_lib.config import Config, RLConfig
 from carl_lib.congestion.zones import CONGESTED, FORMING, LEAVING, UNDEFINED, zone_inputs
+from carl_lib.registry import add
 from carl_lib.sim.ring import rv_columns
 
 
@@ -240,12 +240,7 @@ def register_setting(setting: Setting, module: str | None = None) -> Setting:
     if setting.budget not in BUDGET_KEYS:
         known = list(BUDGET_KEYS)
         raise SettingError(f"setting {setting.name!r}: budget must be one of {known}, got {setting.budget!r}")
-    setting = replace(setting, module=module or sys._getframe(1).f_globals["__name__"])
-    known = SETTINGS.get(setting.name)
-    if known is not None and known.module != setting.module:
-        raise SettingError(f"an RL setting named {setting.name!r} is registered already (by {known.module})")
-    SETTINGS[setting.name] = setting
-    return setting
+    return add(SETTINGS, setting.name, setting, module, "an RL setting", SettingError)
 
 
 def registering_modules(names) -> list[str]:
