@@ -30,6 +30,13 @@ PARENT_POLL_S = 1.0
 """How often a worker checks that its parent is still alive."""
 
 
+def import_modules(modules) -> None:
+    """Import ``modules`` in this (spawned) process: those that registered what it is to run (a method, a metric,
+    an RL setting, a trajectory source), so that it knows them as its parent does."""
+    for module in modules:
+        importlib.import_module(module)
+
+
 def _watch_parent(parent: int) -> None:
     while True:
         time.sleep(PARENT_POLL_S)
@@ -119,8 +126,7 @@ def _init_worker(parent: int, modules: tuple[str, ...]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops us; a Ctrl-C must not kill a task half-way
     signal.signal(signal.SIGTERM, _exit_cleanly)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
-    for module in modules:  # e.g. the modules that registered the methods the tasks run
-        importlib.import_module(module)
+    import_modules(modules)  # e.g. the modules that registered the methods the tasks run
 
 
 @contextmanager
@@ -148,8 +154,7 @@ ENGINES = ("local", "ray")
 
 def _ray_task(fn, modules: tuple[str, ...], platform_id: str, *args):
     one_thread_each()  # Ray sets OMP_NUM_THREADS for its workers; torch may be loaded already
-    for module in modules:
-        importlib.import_module(module)
+    import_modules(modules)
     here = numeric_platform.describe()["id"]
     if here != platform_id:  # a node of another CPU kind would make other bits than the driver's
         raise RuntimeError(f"a Ray worker runs on numeric platform {here}, the driver on {platform_id}")

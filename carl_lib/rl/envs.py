@@ -267,13 +267,11 @@ def _make_sumo_env(
     seed: int,
     modules: tuple[str, ...] = (),
 ):
-    import importlib
-
     from carl_lib.config import from_dict
     from carl_lib.congestion.classifier import StageClassifier
+    from carl_lib.parallel import import_modules
 
-    for module in modules:  # a plugin's setting: this spawned process learns it as its parent did
-        importlib.import_module(module)
+    import_modules(modules)  # a plugin's setting: this spawned process learns it as its parent did
 
     cfg = from_dict(cfg_dict)
     classifier = StageClassifier.load(classifier_path) if classifier_path else None
