@@ -49,6 +49,7 @@ without retraining."""
 PUBLISHED: dict[str, tuple[str, tuple[str, ...] | None]] = {
     "paper": ("", None),
     "original": ("original", (TRAINING, RESULTS)),
+    "original_head": ("original_head", (RESULTS,)),
 }
 """Profiles that export to ``figures/``: their subfolder, and which notebooks do (None: all). Others never do."""
 
@@ -122,8 +123,8 @@ def complete(profile: str, product: str) -> Path | None:
 
 def published_dirs(profile: str, notebook: str = RESULTS) -> list[Path]:
     """Where ``notebook`` of ``profile`` also exports figures and tables (created): ``figures/`` for the paper
-    profile, ``figures/original/`` for the original profile's results; none for other profiles, so that smoke runs
-    never overwrite committed results."""
+    profile, ``figures/<profile>/`` for the results of the original profile and of ``original_head``; none for
+    other profiles, so that smoke runs never overwrite committed results."""
     if profile not in PUBLISHED:
         return []
     sub, notebooks = PUBLISHED[profile]

@@ -34,6 +34,7 @@ MANIFEST_DIR = REPO_ROOT / "figures" / "manifests"
 COMMITTED = {
     "paper": ("figures/*", "carl_lib/pretrained/*", "carl_lib/pretrained/authors/*"),
     "original": ("figures/original/*", "carl_lib/pretrained/original/*"),
+    "original_head": ("figures/original_head/*",),  # its policies are the original profile's
 }
 """Profiles whose products are committed, as globs under the repository."""
 MAX_TABLE_BYTES = 200_000

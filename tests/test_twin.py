@@ -191,3 +191,56 @@ def test_the_twin_wraps_arcs_at_the_length_sumo_reads(tmp_path):
         lanes = {float(x) for x in re.findall(r'<lane [^>]*length="([0-9.]+)"', net)}
         assert lanes == {sumo_lane_length(sized)}, length
     assert sumo_lane_length(dataclasses.replace(ring, length_m=22 / 0.070)) != 22 / 0.070 / 4
+
+
+# -- the standing check: a grid on the twin runs a sample in SUMO too -------------------------------------------------
+SHORT = {"total_steps": 1200, "window_start_step": 800, "window_end_step": 1200, "trajectory": "none"}
+
+
+def short_twin(cfg, **rollout):
+    return cfg.replace(
+        ring={"warmup_steps": 600},
+        perturbation={"start_step": 800, "end_step": 1200},
+        rollout={**SHORT, "backend": "twin", **rollout},
+    )
+
+
+def test_a_twin_grid_checks_a_seed_of_every_cell_in_sumo(cfg, tmp_path):
+    from carl_lib.evaluation.grid import SUMO_CHECK, Task, check_sample, load_metrics, run_grid
+
+    tasks = [Task("idm", 0.0, s) for s in (0, 1)] + [Task("piws", p, s) for p in (0.05, 0.2) for s in (2, 1)]
+    assert check_sample(tasks, 1) == [Task("idm", 0.0, 0), Task("piws", 0.05, 1), Task("piws", 0.2, 1)]
+    timing = run_grid(short_twin(cfg), tasks, tmp_path / "grid", workers=2, progress=False)
+    assert timing["sumo_check"]["compared"] == 3
+    sumo = load_metrics(check_sample(tasks, 1), tmp_path / "grid" / SUMO_CHECK)
+    assert all(m["identity"]["parameters"]["rollout"].get("backend") is None for m in sumo)  # SUMO's, not twin's
+    assert not (tmp_path / "grid" / SUMO_CHECK / "piws" / "p05" / "seed_2").exists()  # a sample, not the grid
+    again = run_grid(short_twin(cfg, sumo_check_seeds=0), tasks, tmp_path / "grid", workers=2, progress=False)
+    assert again["rollouts_run"] == 0 and "sumo_check" not in again  # the check's count is not the rollouts' identity
+
+
+def test_a_twin_that_drifts_from_sumo_stops_the_grid_and_names_the_rollout(cfg, tmp_path):
+    """A twin whose fuel runs 1 % high (``tests/broken_twin.py``, imported by the workers as a method's module)."""
+    import importlib
+    import sys
+
+    from carl_lib.controllers import CONTROLLERS
+    from carl_lib.evaluation.grid import Task, TwinDriftError, run_grid, twin_differences
+
+    sys.modules.pop("broken_twin", None)
+    broken = importlib.import_module("broken_twin")
+    try:
+        tasks = [Task("fs_on_a_broken_twin", 0.2, s) for s in (0, 1)]
+        with pytest.raises(TwinDriftError, match=r"fs_on_a_broken_twin 0.2 seed 0: fuel_economy_mpg: twin"):
+            run_grid(short_twin(cfg), tasks, tmp_path / "grid", workers=2, progress=False)
+    finally:
+        broken.mend()
+        CONTROLLERS.pop("fs_on_a_broken_twin")
+        sys.modules.pop("broken_twin", None)
+    from carl_lib.evaluation.metric_registry import METRICS
+
+    same = {**{name: 1.0 for name in METRICS}, "ttc_s": 2.0, "fuel_economy_mpg": 10.0, "collisions": 0}
+    assert twin_differences(same, dict(same)) == []
+    assert twin_differences({**same, "fuel_economy_mpg": 10.0005}, same) == []  # inside fuel's 1e-4
+    assert twin_differences({**same, "ttc_s": 2.0 + 1e-12}, same) == ["ttc_s: twin 2.000000000001, SUMO 2.0"]
+    assert twin_differences({**same, "collisions": 1}, same) == ["collisions: twin 1, SUMO 0"]

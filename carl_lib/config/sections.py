@@ -447,6 +447,10 @@ class RolloutConfig:
     rows of the metric window: what notebook 07's driving checks read, a fraction of the size) or "none"."""
     backend: Literal["libsumo", "twin"] = "libsumo"
     """Simulator of the rollouts: SUMO through libsumo (the reference) or the NumPy twin (many rings at once)."""
+    sumo_check_seeds: int = 1
+    """With the twin: the first this many seeds of every method and penetration of a grid also run in SUMO, and
+    the run stops, naming the rollout, unless both give the same metrics (each metric's ``twin_tolerance``). 0:
+    no check."""
 
     def __post_init__(self) -> None:
         if not 0 <= self.window_start_step < self.window_end_step <= self.total_steps:
@@ -457,6 +461,8 @@ class RolloutConfig:
         for key in ("n_seeds", "workers"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"rollout.{key} must be at least 1, got {getattr(self, key)}")
+        if self.sumo_check_seeds < 0:
+            raise ConfigError(f"rollout.sumo_check_seeds must be 0 or more, got {self.sumo_check_seeds}")
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,6 @@
 """The rollout grid: methods x penetrations x seeds, in local worker processes or Ray tasks, resumable: one rollout
-per task on SUMO, up to ``TWIN_BATCH_RINGS`` of one method's rollouts per task on the twin.
+per task on SUMO, up to ``TWIN_BATCH_RINGS`` of one method's rollouts per task on the twin. A grid on the twin also
+runs a sample of its rollouts in SUMO, its standing check (:func:`check_twin`), and stops if the two differ.
 
 Each rollout lands in ``<out>/<method>/p<percent>/seed_<k>/`` (the exact percent: ``p20``, ``p20.5``) by one
 directory rename once it is complete, so a grid that was interrupted resumes by skipping the rollouts whose files
@@ -232,7 +233,7 @@ def run_grid(
         bar.close()
     wall = time.perf_counter() - start
     steps = len(todo) * (cfg.rollout.total_steps + 1)
-    return {
+    timing = {
         "wall_s": wall,
         "rollouts_run": len(todo),
         "rollouts_skipped": len(tasks) - len(todo),
@@ -240,6 +241,61 @@ def run_grid(
         "steps_per_s": steps / wall if todo else float("nan"),
         "rollout_mean_s": sum(durations) / len(durations) if durations else float("nan"),
     }
+    if cfg.rollout.backend == "twin" and cfg.rollout.sumo_check_seeds:
+        timing["sumo_check"] = check_twin(cfg, tasks, out, workers, progress, address)
+    return timing
+
+
+SUMO_CHECK = "_sumo_check"
+"""The folder, inside a twin grid's, of its standing check's SUMO rollouts."""
+
+
+class TwinDriftError(RuntimeError):
+    """A twin rollout's metrics differ from SUMO's for the same rollout."""
+
+
+def check_sample(tasks: list[Task], n_seeds: int) -> list[Task]:
+    """The standing check's sample: the ``n_seeds`` lowest seeds of every method and penetration of ``tasks``."""
+    cells: dict[tuple[str, float], list[Task]] = {}
+    for t in tasks:
+        cells.setdefault((t.method, t.penetration), []).append(t)
+    return [t for cell in cells.values() for t in sorted(cell, key=lambda t: t.seed)[:n_seeds]]
+
+
+def twin_differences(twin: dict, sumo: dict) -> list[str]:
+    """The metrics (and collision counts) of one rollout on which the twin and SUMO disagree beyond each metric's
+    ``twin_tolerance``."""
+    from carl_lib.evaluation.metric_registry import METRICS
+
+    found = []
+    for name, metric in METRICS.items():
+        a, b = float(twin[name]), float(sumo[name])
+        if a == b or (a != a and b != b):  # equal, or both NaN (a metric of no vehicle)
+            continue
+        if not abs(a - b) <= metric.twin_tolerance * max(abs(a), abs(b)):
+            found.append(f"{name}: twin {a!r}, SUMO {b!r}")
+    if twin["collisions"] != sumo["collisions"]:
+        found.append(f"collisions: twin {twin['collisions']}, SUMO {sumo['collisions']}")
+    return found
+
+
+def check_twin(cfg: Config, tasks: list[Task], out: Path, workers: int, progress: bool, address: str | None) -> dict:
+    """The twin's standing check: :func:`check_sample` of ``tasks`` runs again in SUMO (under ``<out>/_sumo_check``,
+    resumable like any grid) and every rollout's metrics must be the twin's; raises :class:`TwinDriftError`, naming
+    each rollout and metric that differ, otherwise returns how many rollouts were compared."""
+    sample = check_sample(tasks, cfg.rollout.sumo_check_seeds)
+    on_sumo = cfg.replace(rollout={"backend": "libsumo"})
+    folder = Path(out) / SUMO_CHECK
+    run_grid(on_sumo, sample, folder, workers=workers, progress=progress, address=address)
+    drift = []
+    for t, twin, sumo in zip(sample, load_metrics(sample, out), load_metrics(sample, folder)):
+        drift += [f"{t.method} {t.penetration:g} seed {t.seed}: {d}" for d in twin_differences(twin, sumo)]
+    if drift:
+        raise TwinDriftError(
+            f"the twin no longer runs as SUMO does on {len(drift)} metric(s) of the standing check ({folder}); "
+            "run these methods with rollout.backend: libsumo until the twin is mended:\n  " + "\n  ".join(drift)
+        )
+    return {"compared": len(sample), "folder": str(folder)}
 
 
 def load_metrics(tasks: list[Task], out: Path) -> list[dict]:

@@ -56,6 +56,10 @@ class Metric:
     """The unit as LaTeX, where it differs from ``unit``."""
     version: int = 1
     """Raise it when ``compute`` changes: rollouts recorded at another version are redone."""
+    twin_tolerance: float = 0.0
+    """Relative difference allowed between a twin rollout's value and SUMO's in the grid's standing check
+    (:func:`carl_lib.evaluation.grid.check_twin`): 0, equal, for what positions and speeds alone decide (the twin
+    equals SUMO there bit for bit); fuel rates come from HBEFA3 in NumPy, which rounds otherwise than SUMO's C++."""
     module: str = ""
     """The module that registered it, which the grid's worker processes import (set by :func:`register_metric`)."""
 
@@ -164,9 +168,29 @@ def _drac(w: MetricWindow) -> float:
 # then what the rollout also records
 register_metric(Metric("ttc_s", _ttc, "TTC", "s", True, "Safety"))
 register_metric(Metric("drac_mps2", _drac, "DRAC", "m/s²", False, "Safety", latex_unit="m/s$^2$"))
-register_metric(Metric("fuel_economy_mpg", lambda w: np.nanmean(_mpg(w)), "FE", "mpg", True, "Efficiency"))
+FUEL_TWIN_TOLERANCE = 1e-4
+"""Fuel rates of the twin and SUMO differ by up to 1e-6 a step (``tests/test_twin.py``); a 6-minute window's fuel
+economy by up to 5e-5 (``make bench``)."""
 register_metric(
-    Metric("fuel_economy_vehicle_std_mpg", lambda w: np.nanstd(_mpg(w)), "FE spread across vehicles", "mpg", False)
+    Metric(
+        "fuel_economy_mpg",
+        lambda w: np.nanmean(_mpg(w)),
+        "FE",
+        "mpg",
+        True,
+        "Efficiency",
+        twin_tolerance=FUEL_TWIN_TOLERANCE,
+    )
+)
+register_metric(
+    Metric(
+        "fuel_economy_vehicle_std_mpg",
+        lambda w: np.nanstd(_mpg(w)),
+        "FE spread across vehicles",
+        "mpg",
+        False,
+        twin_tolerance=10 * FUEL_TWIN_TOLERANCE,  # a spread of near-equal values: the difference over a small std
+    )
 )
 register_metric(
     Metric(

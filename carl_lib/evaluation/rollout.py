@@ -371,7 +371,7 @@ NOT_READ_BY_ROLLOUTS = {
 """Profile keys no rollout reads (Fig. 4's values reach its rollouts through the ring and rollout sections; the
 engine only says where a rollout runs)."""
 IGNORED_KEYS = {
-    "rollout": {"workers", "n_seeds", "methods", "penetrations"},
+    "rollout": {"workers", "n_seeds", "methods", "penetrations", "sumo_check_seeds"},
     "perturbation": {"bc_model_path", "data_ranges"},  # the model is an input file; the ranges are applied already
     "authors": {"condition_seeds", "models_dir"},  # a count for notebook 07's table; the files are inputs
 }
