@@ -190,11 +190,18 @@ def _compare(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from carl_lib.config import REPO_ROOT
-    from carl_lib.reporting.compare import export
+    from carl_lib.reporting.compare import PROFILES, export
+    from carl_lib.reporting.flow_reference import flow_table2
 
     figures = REPO_ROOT / "figures"
-    paper, original = (pd.read_csv(p) for p in (figures / "table2.csv", figures / "original" / "table2.csv"))
-    for path in export(paper, original, Path(args.out) if args.out else figures):
+    tables = {}
+    for profile in PROFILES:
+        path = figures / ("" if profile == "paper" else profile) / "table2.csv"
+        if path.is_file():
+            tables[profile] = pd.read_csv(path)
+        else:
+            print(f"note: no {path} (the {profile} profile's notebook 07 has not published): its columns stay empty")
+    for path in export(tables, Path(args.out) if args.out else figures, flow_table2()):
         print(f"written: {path}")
     return 0
 

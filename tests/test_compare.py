@@ -25,17 +25,19 @@ ORIGINAL = _table([("idm", 0.0, (2.0, 1.2, 7.7, 1000)), ("ours", 0.05, (1.0, 3.0
 
 
 def test_every_cell_beside_the_papers():
-    frame = compare(PAPER_PROFILE, ORIGINAL).set_index(["method", "penetration"])
+    flow = _table([("idm", 0.0, (1.7, 1.6, 7.7, 970))])
+    frame = compare({"paper": PAPER_PROFILE, "original": ORIGINAL}, flow).set_index(["method", "penetration"])
     ours = frame.loc[("ours", 0.05)]
     assert (ours.ttc_s_paper, ours.ttc_s_paper_profile, ours.ttc_s_original_profile) == (7.95, 5.0, 1.0)
     assert ours.ttc_s_authors_paper_profile == 8.0 and np.isnan(ours.ttc_s_authors_original_profile)
     assert np.isnan(frame.loc[("fs", 0.05), "ttc_s_authors_paper_profile"])  # no authors' FollowerStopper
     assert np.isnan(frame.loc[("fs", 0.2), "ttc_s_paper_profile"])  # not in this table
+    assert frame.loc[("idm", 0.0), "ttc_s_flow"] == 1.7 and np.isnan(ours.ttc_s_flow)  # FLOW: IDM* only
     assert len(frame) == 25  # the paper's Table II: IDM* and six methods at four penetrations
 
 
 def test_claims_are_judged_per_column(tmp_path):
-    claims = claims_by_column(PAPER_PROFILE, ORIGINAL)
+    claims = claims_by_column({"paper": PAPER_PROFILE, "original": ORIGINAL})
     assert set(claims.columns) == {
         "paper profile, our policies",
         "paper profile, the authors' policies",
@@ -47,7 +49,7 @@ def test_claims_are_judged_per_column(tmp_path):
         claims.loc["safety RV TTC above 4.0 s at every penetration", "paper profile, the authors' policies"]
         == "reproduces"
     )
-    paths = export(PAPER_PROFILE, ORIGINAL, tmp_path)
+    paths = export({"paper": PAPER_PROFILE, "original": ORIGINAL}, tmp_path)
     assert {p.name for p in paths} == {
         "table2_compare.csv",
         "table2_compare.md",
@@ -55,3 +57,19 @@ def test_claims_are_judged_per_column(tmp_path):
         "claims_compare.md",
     }
     assert "only mechanically" in (tmp_path / "claims_compare.md").read_text()
+
+
+def test_a_third_profile_is_a_column_of_its_own_and_of_the_authors(tmp_path):
+    head = _table([("idm", 0.0, (1.8, 1.5, 7.6, 975)), ("ours_authors", 0.05, (9.0, 0.1, 13.0, 1300))])
+    tables = {"paper": PAPER_PROFILE, "original": ORIGINAL, "original_head": head}
+    frame = compare(tables).set_index(["method", "penetration"])
+    assert frame.loc[("idm", 0.0), "ttc_s_original_head_profile"] == 1.8
+    assert frame.loc[("ours", 0.05), "ttc_s_authors_original_head_profile"] == 9.0
+    export(tables, tmp_path)
+    md = (tmp_path / "table2_compare.md").read_text()
+    assert "TTC orig. head prof." in md and "TTC authors', orig. head prof." in md and "TTC FLOW" in md
+    tex = (tmp_path / "table2_compare.tex").read_text()
+    assert "% P paper, pp paper prof., op original prof., oh orig. head prof., F FLOW" in tex
+    assert tex.count(r"\multicolumn{8}{c}") == 4  # 8 sources per metric
+    claims = (tmp_path / "claims_compare.md").read_text()
+    assert "original_head profile, the authors' policies" in claims

@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 from carl_lib.config import REPO_ROOT, load_profile
-from carl_lib.evaluation import metrics as m
 
 HERE = REPO_ROOT / "tests" / "data" / "flow_reference"
 RAW = Path(os.environ.get("CARL_FLOW_REFERENCE", REPO_ROOT.parent / "shared" / "data" / "flow_reference"))
@@ -140,18 +139,10 @@ def test_the_twin_runs_the_authors_wu_in_original_head_as_sumo_does(head):
 # -- the IDM* ring -------------------------------------------------------------------------------------------------
 def flow_idm_metrics(seed: int) -> dict[str, float]:
     """Table II's metrics by the suite's own code on FLOW's IDM* trajectories (vehicle 0 for TTC and DRAC, as the
-    original; the original's DRAC without the factor 2; throughput from lap counts)."""
-    d = np.load(HERE / "idm_classic_window.npz")
-    gap, v, lead = (d[f"s{seed}_{k}"].astype(float)[:, None] for k in ("gap0", "speed0", "leader_speed0"))
-    x = d[f"s{seed}_x"].astype(float)
-    length = FLOW["ring_length_m"]
-    step = np.diff(x, axis=0)
-    travelled = np.vstack([x[:1], x[:1] + np.cumsum(np.where(step < -length / 2, step + length, step), axis=0)])
-    return {
-        "ttc_s": float(m.time_to_collision(gap, v, lead).min()),
-        "drac_mps2": float(m.drac(gap, v, lead).max()),
-        "throughput_vph": m.throughput_vph(travelled, length, 0.1),
-    }
+    original; the original's DRAC without the factor 2; throughput from lap counts; fuel by HBEFA3)."""
+    from carl_lib.reporting.flow_reference import idm_metrics
+
+    return idm_metrics(seed, HERE)
 
 
 def test_our_metric_code_on_flows_idm_trajectories_gives_the_references_numbers():
@@ -161,6 +152,7 @@ def test_our_metric_code_on_flows_idm_trajectories_gives_the_references_numbers(
         got = flow_idm_metrics(seed)
         assert round(got["ttc_s"], 2) == ttc and round(got["drac_mps2"], 2) == drac
         assert round(got["throughput_vph"], -1) == throughput
+        assert 7.5 < got["fuel_economy_mpg"] < 7.8  # a stop-and-go ring of 22 HVs (the paper's IDM*: 7.63 mpg)
 
 
 @pytest.fixture(scope="module")

@@ -1,8 +1,10 @@
-"""One comparison table: every Table II cell as the paper printed it, as the paper profile and the original profile
-reproduce it, and, for the RL rows, with the authors' own policies in both profiles; the claims judged per column.
+"""One comparison table: every Table II cell as the paper printed it, as the profiles reproduce it (paper,
+original and ``original_head``, the last of these beside the same metrics on FLOW's own runs of it where they
+exist), and, for the RL rows, with the authors' own policies in each profile; the claims judged per column.
 
-Made from the two profiles' exported Table II (``figures/table2.csv`` and ``figures/original/table2.csv``) by
-``python -m carl_lib compare``, into ``figures/table2_compare.{csv,md,tex}`` and ``figures/claims_compare.md``.
+Made from the profiles' exported Table II (``figures/table2.csv``, ``figures/<profile>/table2.csv``) and FLOW's
+Table II rows (:mod:`carl_lib.reporting.flow_reference`) by ``python -m carl_lib compare``, into
+``figures/table2_compare.{csv,md,tex}`` and ``figures/claims_compare.md``.
 """
 
 from __future__ import annotations
@@ -18,13 +20,47 @@ from carl_lib.reporting.tables import LABELS, METHOD_NAMES, METRICS, paper_table
 
 AUTHORS_ROW = {"wu": "wu_authors", "ours": "ours_authors"}
 """The row of the same method with the authors' policies."""
-COLUMNS = ("paper", "paper_profile", "original_profile", "authors_paper_profile", "authors_original_profile")
-CLAIM_COLUMNS = {
-    "paper profile, our policies": ("paper_profile", "ours"),
-    "paper profile, the authors' policies": ("paper_profile", "ours_authors"),
-    "original profile, our policies": ("original_profile", "ours"),
-    "original profile, the authors' policies": ("original_profile", "ours_authors"),
-}
+PROFILES = {"paper": "paper prof.", "original": "original prof.", "original_head": "orig. head prof."}
+"""The profiles compared, by their column heads."""
+FLOW = "flow"
+"""The column of FLOW's own runs (of ``original_head``'s set-up)."""
+
+
+def columns(profiles) -> list[tuple[str, str]]:
+    """(column, head) in table order: the paper, each profile, FLOW, the authors' policies in each profile."""
+    out = [("paper", "paper")]
+    out += [(f"{name}_profile", PROFILES.get(name, name)) for name in profiles]
+    out += [(FLOW, "FLOW")]
+    out += [(f"authors_{name}_profile", f"authors', {PROFILES.get(name, name)}") for name in profiles]
+    return out
+
+
+def compare(tables: dict[str, pd.DataFrame], flow: pd.DataFrame | None = None) -> pd.DataFrame:
+    """One row per method and penetration of the paper's Table II, the mean of each metric in every column:
+    ``tables`` maps a profile to its exported Table II, ``flow`` holds FLOW's rows (NaN where it has none)."""
+    paper = paper_table()
+    indexed = {name: t.set_index(["method", "penetration"]) for name, t in tables.items()}
+    flow_indexed = flow.set_index(["method", "penetration"]) if flow is not None else None
+    rows = []
+    for method, by_pen in paper.items():
+        for pen, cells in by_pen.items():
+            row = {"method": method, "penetration": float(pen)}
+            for metric in METRICS:
+                row[f"{metric}_paper"] = cells[metric][0]
+                for name, t in indexed.items():
+                    row[f"{metric}_{name}_profile"] = _mean(t, method, pen, metric)
+                row[f"{metric}_{FLOW}"] = _mean(flow_indexed, method, pen, metric) if flow is not None else np.nan
+                for name, t in indexed.items():
+                    authors = AUTHORS_ROW.get(method)
+                    row[f"{metric}_authors_{name}_profile"] = _mean(t, authors, pen, metric) if authors else np.nan
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _mean(table: pd.DataFrame, method: str, pen: float, metric: str) -> float:
+    key = (method, float(pen))
+    column = f"{metric}_mean"
+    return float(table.loc[key, column]) if key in table.index and column in table.columns else np.nan
 
 
 CLAIMS_NOTE = (
@@ -33,44 +69,27 @@ CLAIMS_NOTE = (
 )
 
 
-def compare(paper_profile: pd.DataFrame, original_profile: pd.DataFrame) -> pd.DataFrame:
-    """One row per method and penetration of the paper's Table II, the mean of each metric in every column."""
-    paper = paper_table()
-    tables = {
-        "paper_profile": paper_profile.set_index(["method", "penetration"]),
-        "original_profile": original_profile.set_index(["method", "penetration"]),
-    }
-    rows = []
-    for method, by_pen in paper.items():
-        for pen, cells in by_pen.items():
-            row = {"method": method, "penetration": float(pen)}
-            for metric in METRICS:
-                row[f"{metric}_paper"] = cells[metric][0]
-                for name, t in tables.items():
-                    row[f"{metric}_{name}"] = _mean(t, method, pen, metric)
-                    authors = AUTHORS_ROW.get(method)
-                    row[f"{metric}_authors_{name}"] = _mean(t, authors, pen, metric) if authors else np.nan
-            rows.append(row)
-    return pd.DataFrame(rows)
+def claim_columns(profiles) -> dict[str, tuple[str, str]]:
+    """Claims' column -> (profile, the row of "Ours"): our policies and the authors' in each profile."""
+    out = {}
+    for name in profiles:
+        out[f"{name} profile, our policies"] = (name, "ours")
+        out[f"{name} profile, the authors' policies"] = (name, "ours_authors")
+    return out
 
 
-def _mean(table: pd.DataFrame, method: str, pen: float, metric: str) -> float:
-    key = (method, float(pen))
-    return float(table.loc[key, f"{metric}_mean"]) if key in table.index else np.nan
-
-
-def claims_by_column(paper_profile: pd.DataFrame, original_profile: pd.DataFrame) -> pd.DataFrame:
-    """Whether each paper claim reproduces in each column (our policies or the authors', in either profile):
+def claims_by_column(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """Whether each paper claim reproduces in each column (our policies or the authors', in each profile):
     "reproduces", "does not", or "not evaluated" (the table lacks the column's rows)."""
-    tables = {"paper_profile": paper_profile, "original_profile": original_profile}
     words = {True: "reproduces", False: "does not"}
     out: dict[str, dict[str, str]] = {}
-    for column, (profile, row) in CLAIM_COLUMNS.items():
+    heads = claim_columns(tables)
+    for column, (profile, row) in heads.items():
         for c in check_claims(tables[profile], ours=row):
             if c["reproduced"] is None:  # no rows for this column: every claim unevaluated
                 continue
             out.setdefault(c["claim"], {})[column] = words[bool(c["reproduced"])]
-    frame = pd.DataFrame.from_dict(out, orient="index").reindex(columns=list(CLAIM_COLUMNS))
+    frame = pd.DataFrame.from_dict(out, orient="index").reindex(columns=list(heads))
     return frame.astype(object).fillna("not evaluated").rename_axis("claim")
 
 
@@ -80,15 +99,20 @@ def _cell(value: float, metric: str) -> str:
     return f"{value:.0f}" if metric == "throughput_vph" else f"{value:.2f}"
 
 
+def _profiles(frame: pd.DataFrame) -> list[str]:
+    """The profiles of a :func:`compare` frame, in its column order."""
+    metric = METRICS[0]
+    prefix, suffix = f"{metric}_", "_profile"
+    return [
+        c[len(prefix) : -len(suffix)]
+        for c in frame.columns
+        if c.startswith(prefix) and c.endswith(suffix) and not c.startswith(f"{prefix}authors_")
+    ]
+
+
 def display(frame: pd.DataFrame) -> pd.DataFrame:
     """Strings, one column per metric and source."""
-    heads = {
-        "paper": "paper",
-        "paper_profile": "paper prof.",
-        "original_profile": "original prof.",
-        "authors_paper_profile": "authors', paper prof.",
-        "authors_original_profile": "authors', original prof.",
-    }
+    heads = columns(_profiles(frame))
     rows = []
     for _, r in frame.iterrows():
         row = {
@@ -96,38 +120,41 @@ def display(frame: pd.DataFrame) -> pd.DataFrame:
             "RV type": METHOD_NAMES.get(r.method, r.method),
         }
         for metric in METRICS:
-            for column in COLUMNS:
-                row[f"{LABELS[metric]} {heads[column]}"] = _cell(r[f"{metric}_{column}"], metric)
+            for column, head in heads:
+                row[f"{LABELS[metric]} {head}"] = _cell(r[f"{metric}_{column}"], metric)
         rows.append(row)
     return pd.DataFrame(rows)
 
 
+SHORT = {"paper": "pp", "original": "op", "original_head": "oh"}
+"""Column keys of the LaTeX table, per profile."""
+
+
 def to_latex(frame: pd.DataFrame) -> str:
-    """booktabs: per metric, the paper's value, the paper profile, the original profile, the authors' policies."""
-    sub = r"P & pp & op & ap & ao"
+    """booktabs: per metric, the paper's value, each profile, FLOW, the authors' policies in each profile."""
+    profiles = _profiles(frame)
+    keys = ["P"] + [SHORT.get(p, p) for p in profiles] + ["F"] + ["a" + SHORT.get(p, p)[0] for p in profiles]
+    heads = columns(profiles)
+    n = len(heads)
     lines = [
-        r"\begin{tabular}{ll" + "ccccc" * len(METRICS) + "}",
+        r"\begin{tabular}{ll" + "c" * n * len(METRICS) + "}",
         r"\toprule",
-        "& & " + " & ".join(rf"\multicolumn{{5}}{{c}}{{{LABELS[m]}}}" for m in METRICS) + r" \\",
-        "RV\\% & RV type & " + " & ".join([sub] * len(METRICS)) + r" \\",
+        "& & " + " & ".join(rf"\multicolumn{{{n}}}{{c}}{{{LABELS[m]}}}" for m in METRICS) + r" \\",
+        "RV\\% & RV type & " + " & ".join([" & ".join(keys)] * len(METRICS)) + r" \\",
         r"\midrule",
     ]
     for _, r in frame.iterrows():
         pct = "0" if r.method == "idm" else f"{round(r.penetration * 100)}"
-        cells = [_cell(r[f"{m}_{c}"], m).replace("–", "--") for m in METRICS for c in COLUMNS]
+        cells = [_cell(r[f"{m}_{c}"], m).replace("–", "--") for m in METRICS for c, _ in heads]
         lines.append(f"{pct} & {METHOD_NAMES.get(r.method, r.method)} & " + " & ".join(cells) + r" \\")
-    lines += [
-        r"\bottomrule",
-        r"\end{tabular}",
-        "% P paper, pp paper profile, op original profile, ap / ao the authors' policies in them",
-        "",
-    ]
+    legend = ", ".join(f"{k} {h}" for k, (_, h) in zip(keys, heads))
+    lines += [r"\bottomrule", r"\end{tabular}", f"% {legend}", ""]
     return "\n".join(lines)
 
 
-def export(paper_profile: pd.DataFrame, original_profile: pd.DataFrame, folder: Path) -> list[Path]:
-    frame = compare(paper_profile, original_profile)
-    claims = claims_by_column(paper_profile, original_profile)
+def export(tables: dict[str, pd.DataFrame], folder: Path, flow: pd.DataFrame | None = None) -> list[Path]:
+    frame = compare(tables, flow)
+    claims = claims_by_column(tables)
     folder = Path(folder)
     return [
         write_text_atomic(folder / "table2_compare.csv", frame.to_csv(index=False, float_format="%.6g")),

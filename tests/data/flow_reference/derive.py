@@ -5,8 +5,8 @@
 ``flow_windows.json``: the per-window summaries of the authors' three 5 % policies in FLOW (3 seeds each), and per
 IDM ring the onset of stop-and-go and the speed spread, straight from the runs' files. ``idm_classic_window.npz``:
 the metric window (rows 8000-11600) of FLOW's three IDM* runs, only the arrays Table II's metrics read (vehicle 0's
-gap, speed and leader speed; every vehicle's position). ``tests/test_flow_oracle.py`` checks both against the
-runs whenever they are on disk.
+gap, speed and leader speed; every vehicle's position, and its speed from row 7999 on).
+``tests/test_flow_oracle.py`` checks both against the runs whenever they are on disk.
 """
 
 from __future__ import annotations
@@ -55,6 +55,7 @@ def derive(raw: Path) -> tuple[dict, dict[str, np.ndarray]]:
             arrays[f"s{seed}_speed0"] = d["v"][lo:hi, 0]
             arrays[f"s{seed}_leader_speed0"] = lead[lo:hi, 0]
             arrays[f"s{seed}_x"] = d["x"][lo:hi]
+            arrays[f"s{seed}_v"] = d["v"][lo - 1 : hi]  # and the row before: each step's acceleration, for fuel
     table["idm_rings"] = rings
     table["ring_length_m"] = RING_M
     return table, arrays
