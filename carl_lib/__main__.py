@@ -18,21 +18,17 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _evaluation_profile(profile: str, methods: list[str] | None = None):
-    """(name, config, notes) of a profile as its rollouts run: the BC model and perturbation ranges of notebooks 03
-    and 04 and, when RL methods run (any, or one of ``methods``), notebook 06's policies with notebook 05's
-    classifier, else the pretrained ones."""
+    """(name, config, note) of a profile as its rollouts run (:func:`carl_lib.stages.results.evaluation_config`),
+    with notebook 06's policies (or the shipped ones) when RL methods run (any, or one of ``methods``)."""
     import carl_lib.rl  # noqa: F401  (registers the RL methods)
     from carl_lib.config import load_profile, profile_name
     from carl_lib.evaluation.methods import get_method
-    from carl_lib.stages.perturbations import with_hybrid_perturbations
-    from carl_lib.stages.training import with_trained_policies
+    from carl_lib.stages.results import evaluation_config
 
     name = profile_name(profile)
-    cfg, notes = with_hybrid_perturbations(load_profile(profile), name)
-    if methods is None or any(get_method(m).family == "rl" for m in methods):
-        cfg, policies = with_trained_policies(cfg, name)
-        notes = {**notes, **policies}
-    return name, cfg, notes
+    rl = methods is None or any(get_method(m).family == "rl" for m in methods)
+    cfg, note = evaluation_config(load_profile(profile), name, rl=rl)
+    return name, cfg, note
 
 
 def _with_engine(cfg, args: argparse.Namespace):
@@ -51,7 +47,7 @@ def _rollout(args: argparse.Namespace) -> int:
     if args.backend:
         cfg = dataclasses.replace(cfg, rollout=dataclasses.replace(cfg.rollout, backend=args.backend))
     cfg = _with_engine(cfg, args)
-    if note["bc_model"] is None:
+    if note["perturbations"]["bc_model"] is None:
         print(
             "note: no behavioural-cloning model for this profile (notebook 03): perturbed HVs at close headway "
             "use the sampled intensity"
@@ -112,7 +108,7 @@ def _parity(args: argparse.Namespace) -> int:
     from carl_lib.stages.training import run_parity
 
     name, cfg, note = _evaluation_profile(args.profile)
-    records, table = run_parity(cfg, name, note["classifier"], workers=args.workers or cfg.rl.workers)
+    records, table = run_parity(cfg, name, note["policies"]["classifier"], workers=args.workers or cfg.rl.workers)
     for name, r in records.items():
         print(f"{name}: {r['timesteps']} steps ({'loaded' if r['loaded'] else 'trained'})")
     for r in table.itertuples():
@@ -129,7 +125,7 @@ def _train(args: argparse.Namespace) -> int:
 
     name, cfg, note = _evaluation_profile(args.profile)
     # the classifier the leaders observe: notebook 05's of this profile when it ran, else the shipped one
-    classifier = args.classifier or products.complete(name, "classifier") or note["classifier"]
+    classifier = args.classifier or products.complete(name, "classifier") or note["policies"]["classifier"]
     cfg = _with_engine(cfg, args)
     if args.address:  # training's pool joins the cluster that RAY_ADDRESS names
         import os

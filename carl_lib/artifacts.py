@@ -140,9 +140,12 @@ def provenance() -> dict[str, Any]:
     }
 
 
-def write_meta(folder: Path, parameters: dict[str, Any], seed: int | None = None) -> Path:
-    """``meta.json``: parameters, seed, git commit, package versions."""
-    return write_json(Path(folder) / "meta.json", {"parameters": parameters, "seed": seed, **provenance()})
+def write_meta(
+    folder: Path, parameters: dict[str, Any], seed: int | None = None, inputs: dict[str, Any] | None = None
+) -> Path:
+    """``meta.json``: parameters, seed, the earlier products read (``inputs``), git commit, package versions."""
+    meta = {"parameters": parameters, "seed": seed, **({"inputs": relative_paths(inputs)} if inputs else {})}
+    return write_json(Path(folder) / "meta.json", {**meta, **provenance()})
 
 
 def write_summary(folder: Path, summary: dict[str, Any]) -> Path:

@@ -1,3 +1,5 @@
+import dataclasses
+
 import pytest
 
 from carl_lib.config import ConfigError, from_dict, load_profile, profile_parameters
@@ -56,8 +58,11 @@ def test_original_head_is_the_original_at_its_last_commit():
     assert (head.authors.zone_m, original.authors.zone_m) == (55.0, 50.0)
     assert (head.rl.free_flow_hold_factor, original.rl.free_flow_hold_factor) == (0.6, 0.8)
     assert head.perturbation.bc_model_path == "carl_lib/pretrained/authors/bc_model.npz"
-    same = {"ring", "idm", "rv", "failsafe", "rollout", "lacc", "follower_stopper", "congestion", "metrics"}
+    same = {"ring", "idm", "rv", "failsafe", "lacc", "follower_stopper", "congestion", "metrics"}
     assert all(getattr(head, s) == getattr(original, s) for s in same)
+    # its rollouts run on the twin (with SUMO's standing check), the same rollouts as SUMO's
+    assert (head.rollout.backend, original.rollout.backend) == ("twin", "libsumo")
+    assert dataclasses.replace(head.rollout, backend="libsumo") == original.rollout
 
 
 def test_papermill_parameters_are_the_file():

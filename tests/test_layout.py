@@ -126,7 +126,7 @@ PACKAGE_ARROWS = {
     "congestion": {"models", "sim"},
     "i24": {"sim"},
     "evaluation": {"controllers", "models", "perturbation", "sim"},
-    "reporting": {"controllers", "evaluation"},
+    "reporting": {"controllers", "evaluation", "sim"},  # sim: HBEFA3's fuel formula, for FLOW's speeds
     "authors": {"congestion", "sim"},
     "rl": {"authors", "congestion", "controllers", "evaluation", "sim"},
     "stages": {"evaluation", "perturbation", "reporting", "rl"},

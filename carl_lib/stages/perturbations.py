@@ -11,6 +11,7 @@ import json
 from carl_lib import products
 from carl_lib.config import Config
 from carl_lib.perturbation.hybrid import DATA_RANGES, data_ranges, ranges_apply
+from carl_lib.stages.stage import Stage
 
 
 def perturbation_model_file(profile: str):
@@ -48,3 +49,8 @@ def with_hybrid_perturbations(cfg: Config, profile: str, perturbation_model: dic
             "used": used,
         }
     return (cfg.replace(perturbation=updates) if updates else cfg), note
+
+
+STAGE = Stage(products.PERTURBATIONS, products=("perturbation_model",), optional=("samples", "bc_model"))
+"""Notebook 04: the perturbation model (from the samples when notebook 01 ran), and one perturbed ring run with
+notebook 03's BC model when it ran."""

@@ -16,6 +16,7 @@ from carl_lib.evaluation import grid
 from carl_lib.reporting import tables
 from carl_lib.rl.parity import AUTHORS_OF, parity_table, train_parity
 from carl_lib.rl.policies import all_policy_names, follower_name, leader_name, shipped
+from carl_lib.stages.stage import Stage
 
 
 def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
@@ -78,3 +79,12 @@ def run_parity(cfg: Config, profile: str, classifier_path: str, workers: int = 2
     for folder in products.figure_dirs(profile, products.TRAINING):
         tables.write_frame(table.round(4), folder, "parity")
     return records, table
+
+
+STAGE = Stage(
+    products.TRAINING,
+    products=("policies", "parity_policies", "parity_rollouts"),
+    requires=("classifier",),
+    optional=("bc_model", "perturbation_model"),  # the parity rollouts run the profile as it is evaluated
+)
+"""Notebook 06: the twelve policies on notebook 05's classifier, and the training parity beside the authors'."""

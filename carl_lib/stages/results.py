@@ -1,0 +1,28 @@
+"""Notebook 07, the results: a profile as its rollouts run (notebook 03's BC model and 04's perturbation model,
+notebook 06's policies with 05's classifier, else the shipped ones), Table II, Fig. 4, the claims, the parity and
+the attribution; :func:`evaluation_config` is that set-up for the command line too."""
+
+from __future__ import annotations
+
+from carl_lib import products
+from carl_lib.config import Config
+from carl_lib.stages.perturbations import with_hybrid_perturbations
+from carl_lib.stages.stage import Stage
+from carl_lib.stages.training import with_trained_policies
+
+EVALUATION_INPUTS = ("bc_model", "perturbation_model", "policies", "classifier")
+"""What a rollout of a profile reads of the earlier stages, when they ran (:func:`evaluation_config`)."""
+
+
+def evaluation_config(cfg: Config, profile: str, rl: bool = True) -> tuple[Config, dict]:
+    """``cfg`` as ``profile``'s rollouts run it: the BC model and perturbation model of notebooks 03 and 04 and,
+    when ``rl``, notebook 06's policies with notebook 05's classifier, else the shipped ones; and a note of what
+    was used (``perturbations``, ``policies``: None without ``rl``)."""
+    cfg, perturbations = with_hybrid_perturbations(cfg, profile)
+    policies = None
+    if rl:
+        cfg, policies = with_trained_policies(cfg, profile)
+    return cfg, {"perturbations": perturbations, "policies": policies}
+
+
+STAGE = Stage(products.RESULTS, products=("rollouts", "rollouts_fig4"), optional=EVALUATION_INPUTS)
