@@ -206,7 +206,8 @@ def _attribute(args: argparse.Namespace) -> int:
     from carl_lib import products
     from carl_lib.config import load_profile, profile_name
     from carl_lib.evaluation.grid import parse_seeds
-    from carl_lib.reporting.attribution import attribute, export, ranking
+    from carl_lib.reporting.attribution import export, ranking
+    from carl_lib.stages.attribution import attribute
 
     name, base, _ = _evaluation_profile(args.profile, args.method)
     other = load_profile(args.towards)

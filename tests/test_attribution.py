@@ -3,7 +3,8 @@
 import pytest
 
 from carl_lib.config import load_profile
-from carl_lib.reporting.attribution import SWITCHES, attribute, ranking, switched
+from carl_lib.reporting.attribution import ranking
+from carl_lib.stages.attribution import SWITCHES, attribute, switched
 
 pytestmark = pytest.mark.sumo
 

@@ -61,7 +61,7 @@ def test_a_new_controller_and_metric_reach_a_rollout_grid_and_table_ii(toy, tmp_
     md, tex = paths[1].read_text(), paths[2].read_text()
     assert "Top speed (m/s)" in md.splitlines()[0] and "| Hold 5 m/s |" in md  # its label, its row
     from carl_lib.controllers import classic_controllers
-    from carl_lib.reporting.attribution import SWITCHES
+    from carl_lib.stages.attribution import SWITCHES
 
     assert classic_controllers()[-1] == "toy_hold"  # ranked against CARL in the claims
     assert SWITCHES["RV acceleration bound"].moves("toy_hold")  # moved by the attribution's RV switches

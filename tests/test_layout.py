@@ -129,7 +129,7 @@ PACKAGE_ARROWS = {
     "reporting": {"controllers", "evaluation", "sim"},  # sim: HBEFA3's fuel formula, for FLOW's speeds
     "authors": {"congestion", "sim"},
     "rl": {"authors", "congestion", "controllers", "evaluation", "sim"},
-    "stages": {"evaluation", "perturbation", "reporting", "rl"},
+    "stages": {"controllers", "evaluation", "perturbation", "reporting", "rl"},
 }
 """The packages' order: each imports exactly these packages of the library (and its top-level modules). A new
 arrow is a decision: name it here."""
@@ -154,3 +154,23 @@ def test_only_the_stages_know_the_notebooks_products():
     below = [m for m in MODULES if package_of(m) not in (None, "stages")]
     assert below and {m for m in below if "carl_lib.products" in GRAPH[m]} == set()
     assert {m for m in below if notebook.search(MODULES[m].read_text())} == set()
+
+
+SIMULATING = {
+    "carl_lib.evaluation.grid",
+    "carl_lib.evaluation.rollout",
+    "carl_lib.evaluation.sweep",
+    "carl_lib.sim.ring",
+    "carl_lib.sim.control",
+    "carl_lib.sim.sumo_ring",
+    "carl_lib.sim.twin_ring",
+}
+"""What runs rings: the grid, the rollouts, the simulators."""
+
+
+def test_reporting_draws_and_tabulates_and_never_simulates():
+    """Rings run in the stages and below; reporting takes their records (a module may import a formula, e.g. the
+    fuel model, not a simulator)."""
+    reporting = [m for m in MODULES if package_of(m) == "reporting"]
+    assert reporting and {m: GRAPH[m] & SIMULATING for m in reporting if GRAPH[m] & SIMULATING} == {}
+    assert {m for m in reporting if "rl" in {package_of(d) for d in GRAPH[m]}} == set()

@@ -1,12 +1,9 @@
-"""Fig. 1 of the paper: accelerations of real car-following against IDM in the ring."""
+"""Fig. 1 of the paper: accelerations of real car-following against IDM in the ring (the ring's from
+:func:`carl_lib.stages.histogram.ring_idm_accelerations`)."""
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
-
-from carl_lib.config import Config
 
 BINS = np.linspace(-4.0, 4.0, 120)
 """The original's bins; the axes show [-3, 3] (facts §7)."""
@@ -18,25 +15,3 @@ def share_within(accel: np.ndarray, bound: float = 0.5) -> float:
     accel = np.asarray(accel, dtype=float)
     accel = accel[np.isfinite(accel)]
     return float((np.abs(accel) <= bound).mean()) if accel.size else float("nan")
-
-
-def ring_idm_accelerations(cfg: Config, progress: bool = True) -> dict[float, np.ndarray]:
-    """Realised accelerations of 22 IDM vehicles with noise, no perturbations, per density (veh/km)."""
-    from carl_lib.evaluation.rollout import simulate
-    from carl_lib.progress import progress_bar as tqdm
-
-    c = cfg.histogram
-    lo, hi = c.window_steps
-    out = {}
-    jobs = [(d, s) for d in c.densities_veh_per_km for s in range(c.seeds)]
-    for density, seed in tqdm(jobs, desc="IDM rings", disable=not progress):
-        length = cfg.ring.n_vehicles / density * 1000.0
-        run_cfg = cfg.replace(
-            ring={"length_m": length}, rollout={"total_steps": hi, "window_start_step": lo, "window_end_step": hi}
-        )
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            rec = simulate(run_cfg, "idm", 0.0, seed, perturb=False, record_from=lo)
-        accel = np.diff(rec.speed, axis=0) / cfg.ring.step_s
-        out.setdefault(density, []).append(accel.ravel())
-    return {d: np.concatenate(v) for d, v in out.items()}

@@ -1,126 +1,12 @@
-"""Which reading of the paper moves which number: every paper-vs-code switch, one at a time.
-
-Starting from one profile (say ``original``), each switch sets its keys to the other profile's values (the
-paper's), the rows it can affect run again with the same seeds, and every Table II metric's mean is set beside the
-unswitched one. Run both ways (from ``original`` towards ``paper`` and back) to see which choices carry a gap.
-Records are ``{switch, method, penetration, metric, base, switched, shift}`` with ``shift`` relative to ``base``.
-"""
+"""The attribution's records (:mod:`carl_lib.stages.attribution`) ranked, tabulated and drawn."""
 
 from __future__ import annotations
 
 import textwrap
-import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-
-from carl_lib.config import FREE_FLOW_HOLD_KEYS, SUMO_CAP_KEYS, Config
-from carl_lib.controllers import classic_controllers
-from carl_lib.evaluation.grid import grid_tasks, load_metrics, run_grid
-from carl_lib.evaluation.rollout import RolloutConfigError, check_rollout
-from carl_lib.reporting.tables import METRICS, aggregate
-
-
-@dataclass(frozen=True)
-class Switch:
-    """One paper-vs-code difference: the keys that switch together and the methods whose rows they can move."""
-
-    keys: dict[str, tuple[str, ...]]
-    methods: tuple[str, ...] | None = None
-    """None: every method."""
-    classic: bool = False
-    """Also every classical RV controller (the registry's, when the switch is applied)."""
-
-    def moves(self, method: str) -> bool:
-        return self.methods is None or method in self.methods or (self.classic and method in classic_controllers())
-
-
-CARL = ("ours_safety", "ours_efficiency", "ours_authors_safety", "ours_authors_efficiency")
-RL = ("wu", "wu_authors", *CARL)
-
-SWITCHES: dict[str, Switch] = {
-    "RV acceleration bound": Switch({"rv": ("accel_bound_mps2",)}, RL, classic=True),
-    "LACC gains and lag": Switch({"lacc": ("k1", "k2", "h_s", "command_delay_steps")}, ("lacc",)),
-    "FollowerStopper third region": Switch({"follower_stopper": ("third_branch_uses_ego_speed",)}, ("fs",)),
-    "perturbation count": Switch(
-        {"perturbation": ("frequency_scope", "frequency_range", "frequency_period_s", "frequency_multiplier")}
-    ),
-    "perturbation intensity": Switch({"perturbation": ("intensity_min_abs_mps2", "rl_intensity_range_mps2")}),
-    "duration mode trend": Switch({"perturbation": ("duration_mode_trend",)}),
-    "perturbation window": Switch({"perturbation": ("end_step",)}),
-    "bunched start": Switch({"ring": ("bunching_m", "bunching_scope")}, RL),
-    "SUMO's IDM as the speed cap": Switch({"failsafe": SUMO_CAP_KEYS}),
-    "SUMO's IDM driving RL RVs in warm-up": Switch({"rv": ("warmup_driver",)}, RL),
-    "Wu's RVs dispersed": Switch({"rv": ("wu_placement",)}, ("wu", "wu_authors")),
-    "free-flow hold": Switch({"rl": FREE_FLOW_HOLD_KEYS}, CARL),
-    "the authors' platoon leader, as coded": Switch(
-        {"authors": ("platoon_leader",)}, ("ours_authors_safety", "ours_authors_efficiency")
-    ),
-    "DRAC factor": Switch({"metrics": ("drac_gap_factor",)}),
-    "IDM* safety vehicles": Switch({"metrics": ("baseline_safety_scope",)}, ("idm",)),
-}
-"""The switches that change evaluation (reward and training choices act through the policies, which stay)."""
-
-
-def switched(base: Config, other: Config, switch: Switch) -> Config:
-    """``base`` with the switch's keys set to ``other``'s values."""
-    theirs = other.to_dict()
-    return base.replace(**{section: {k: theirs[section][k] for k in keys} for section, keys in switch.keys.items()})
-
-
-def _means(cfg: Config, methods, penetrations, seeds, out: Path, workers: int | None) -> pd.DataFrame:
-    tasks = grid_tasks(methods, penetrations, seeds)
-    run_grid(cfg, tasks, out, workers=workers, progress=False)
-    return aggregate(load_metrics(tasks, out)).set_index(["method", "penetration"])
-
-
-def attribute(
-    base: Config,
-    other: Config,
-    methods,
-    penetrations,
-    seeds,
-    out: Path,
-    workers: int | None = None,
-    switches: dict[str, Switch] = SWITCHES,
-    base_out: Path | None = None,
-) -> list[dict]:
-    """Switch by switch, the metrics of the rows it can move, unswitched and switched (rollouts under ``out``;
-    the unswitched ones under ``base_out`` if given, e.g. the Table II grid's folder, whose rollouts are reused)."""
-    out = Path(out)
-    reference = _means(base, methods, penetrations, seeds, Path(base_out) if base_out else out / "base", workers)
-    records = []
-    for name, switch in switches.items():
-        cfg = switched(base, other, switch)
-        if cfg == base:
-            continue  # the two profiles agree here
-        rows = [m for m in methods if switch.moves(m)]
-        if not rows:
-            continue
-        folder = out / name.lower().replace(" ", "_").replace("*", "")
-        try:
-            check_rollout(cfg)
-        except RolloutConfigError as err:  # e.g. the other profile's perturbation window outside a short run
-            warnings.warn(f"switch {name!r} skipped: {err}", stacklevel=2)
-            continue
-        moved = _means(cfg, rows, penetrations, seeds, folder, workers)
-        for key in moved.index:
-            for metric in METRICS:
-                a, b = float(reference.loc[key, f"{metric}_mean"]), float(moved.loc[key, f"{metric}_mean"])
-                records.append(
-                    {
-                        "switch": name,
-                        "method": key[0],
-                        "penetration": key[1],
-                        "metric": metric,
-                        "base": a,
-                        "switched": b,
-                        "shift": (b - a) / abs(a) if a else np.nan,
-                    }
-                )
-    return records
 
 
 def change(base, moved):
