@@ -5,6 +5,7 @@ again (a re-import) replaces its entry, a name another module registered is refu
 from __future__ import annotations
 
 import sys
+from collections.abc import Iterable
 from dataclasses import replace
 from typing import TypeVar
 
@@ -20,3 +21,9 @@ def add(registry: dict, name: str, entry: Entry, module: str | None, what: str, 
         raise error(f"{what} named {name!r} is registered already (by {known.module or 'the library'})")
     registry[name] = entry
     return entry
+
+
+def modules_of(entries: Iterable, *known: str) -> list[str]:
+    """The modules that registered ``entries``, less those every process imports anyway (``known``: the registry's
+    own module, where the library's entries live): what a worker process imports to know them too."""
+    return sorted({entry.module for entry in entries} - {"", *known})

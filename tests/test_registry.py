@@ -208,3 +208,24 @@ def test_a_rerun_that_stops_half_way_passes_nothing_on(tmp_path, monkeypatch):
         products.complete("smoke", "samples")
     products.path("smoke", "samples").unlink()
     assert products.complete("smoke", "samples") is None  # never made: simply absent
+
+
+def test_methods_follow_the_registries_one_rule():
+    """A method re-registered by its own module replaces itself; one of another module, or a controller's name,
+    is refused; the grid's workers import the registering module."""
+    from carl_lib.evaluation.methods import METHODS, register
+
+    def driver(cfg, penetration, rng):
+        return lambda state: np.zeros(1)
+
+    spec = MethodSpec("a test method", driver=driver, family="rl")
+    try:
+        register("test_method", spec, module="tests.a_plugin")
+        register("test_method", spec, module="tests.a_plugin")  # a re-import
+        assert registering_modules(["test_method", "fs"]) == ["tests.a_plugin"]
+        with pytest.raises(ValueError, match="'test_method' is registered already \\(by tests.a_plugin\\)"):
+            register("test_method", spec, module="tests.another_plugin")
+    finally:
+        METHODS.pop("test_method", None)
+    with pytest.raises(ValueError, match="the controller 'fs'"):
+        register("fs", spec)

@@ -11,13 +11,14 @@ they run (:func:`registering_modules`).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from carl_lib.config import Config
 from carl_lib.controllers import CONTROLLERS
+from carl_lib.registry import add, modules_of
 from carl_lib.sim.ring import RingState
 
 RVDriver = Callable[[RingState], np.ndarray]
@@ -64,12 +65,13 @@ METHODS: dict[str, MethodSpec] = {}
 """Methods driven by a factory (the controllers are methods without an entry here)."""
 
 
-def register(name: str, spec: MethodSpec, module: str | None = None) -> None:
-    """Add a method under ``name``; ``module`` (default: the driver's) is imported by the grid's workers."""
-    if name in METHODS or name in CONTROLLERS:
-        raise ValueError(f"a method named {name!r} is already registered")
+def register(name: str, spec: MethodSpec, module: str | None = None) -> MethodSpec:
+    """Add a method under ``name`` by the registries' one rule (:func:`carl_lib.registry.add`); ``module`` (default:
+    the driver's) is imported by the grid's workers. A controller's name is refused: it is a method already."""
+    if name in CONTROLLERS:
+        raise ValueError(f"a method named {name!r} is registered already (the controller {name!r})")
     owner = module or (spec.driver.__module__ if spec.driver else __name__)
-    METHODS[name] = replace(spec, module=owner)
+    return add(METHODS, name, spec, owner, "a method")
 
 
 def get_method(name: str) -> MethodSpec:
@@ -94,4 +96,4 @@ def available() -> list[str]:
 
 def registering_modules(names) -> list[str]:
     """The modules that registered ``names``, for worker processes to import before they run them."""
-    return sorted({get_method(n).module for n in names} - {__name__, "carl_lib.controllers"})
+    return modules_of((get_method(n) for n in names), __name__, "carl_lib.controllers")

@@ -15,7 +15,7 @@ import numpy as np
 
 from carl_lib.config import Config
 from carl_lib.evaluation import metrics as m
-from carl_lib.registry import add
+from carl_lib.registry import add, modules_of
 
 
 @dataclass(frozen=True)
@@ -129,7 +129,7 @@ def versions() -> dict[str, int]:
 
 def modules() -> list[str]:
     """The modules outside this one that registered metrics (worker processes import them)."""
-    return sorted({metric.module for metric in METRICS.values()} - {__name__})
+    return modules_of(METRICS.values(), __name__)
 
 
 class MetricField(Mapping):

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from carl_lib.i24.reader import I24FormatError, iter_documents, split_offset, validate
-from carl_lib.registry import add
+from carl_lib.registry import add, modules_of
 
 __all__ = ["SOURCES", "I24FormatError", "TrajectorySource", "get_source", "register_source", "validate"]
 
@@ -59,7 +59,7 @@ def get_source(name: str) -> TrajectorySource:
 
 def worker_modules(name: str) -> list[str]:
     """The module a worker process imports so that it knows the source ``name``."""
-    return sorted({get_source(name).module} - {__name__})
+    return modules_of([get_source(name)], __name__)
 
 
 register_source(

@@ -28,7 +28,7 @@ import numpy as np
 
 from carl_lib.config import Config, RLConfig
 from carl_lib.congestion.zones import CONGESTED, FORMING, LEAVING, UNDEFINED, zone_inputs
-from carl_lib.registry import add
+from carl_lib.registry import add, modules_of
 from carl_lib.sim.ring import rv_columns
 
 
@@ -245,7 +245,7 @@ def register_setting(setting: Setting, module: str | None = None) -> Setting:
 
 def registering_modules(names) -> list[str]:
     """The modules outside this one that registered the settings ``names`` (worker processes import them)."""
-    return sorted({get_setting(n).module for n in names} - {__name__})
+    return modules_of((get_setting(n) for n in names), __name__)
 
 
 register_setting(
