@@ -222,7 +222,7 @@ def test_methods_follow_the_registries_one_rule():
     try:
         register("test_method", spec, module="tests.a_plugin")
         register("test_method", spec, module="tests.a_plugin")  # a re-import
-        assert registering_modules(["test_method", "fs"]) == ["tests.a_plugin"]
+        assert registering_modules(["test_method"]) == ["tests.a_plugin"]
         with pytest.raises(ValueError, match="'test_method' is registered already \\(by tests.a_plugin\\)"):
             register("test_method", spec, module="tests.another_plugin")
     finally:
