@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from carl_lib.config import PerturbationConfig
+from carl_lib.config import PerturbationConfig, from_dict
 from carl_lib.perturbation.sampler import (
     PerturbationConfigError,
     duration_mode,
@@ -84,7 +84,7 @@ def test_shared_total_is_the_originals_single_count():
 
 
 def test_bad_perturbation_settings_are_refused():
-    with pytest.raises(PerturbationConfigError, match="frequency_scope"):
-        schedule(PerturbationConfig(frequency_scope="often"))
+    with pytest.raises(ValueError, match=r"frequency_scope must be one of \['per_hv', 'shared_total'\]"):
+        from_dict({"perturbation": {"frequency_scope": "often"}})  # a choice is checked once, at load
     with pytest.raises(PerturbationConfigError, match="tau_min_s < tau_max_s"):
         schedule(PerturbationConfig(tau_min_s=3.0))

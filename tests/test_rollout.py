@@ -161,8 +161,8 @@ def test_hybrid_perturbations_come_from_the_notebook_artifacts(tiny, tmp_path, m
     assert note["perturbation_model"]["ranges_used"] is False
     cfg, _ = with_hybrid_perturbations(tiny.replace(perturbation={"data_ranges": "always"}), "smoke")
     assert cfg.perturbation.tau_max_s == 1.5
-    with pytest.raises(ValueError, match="data_ranges must be one of"):
-        with_hybrid_perturbations(tiny.replace(perturbation={"data_ranges": "sometimes"}), "smoke")
+    with pytest.raises(ValueError, match=r"data_ranges must be one of \[.*\], got 'sometimes'"):  # at load, once
+        tiny.replace(perturbation={"data_ranges": "sometimes"})
     write_json(perturbation_model_file("smoke"), {**measured, "synthetic": False})
     with pytest.raises(products.IncompleteRunError, match="rerun notebook 04"):  # changed since 04 completed
         with_hybrid_perturbations(tiny, "smoke")

@@ -30,7 +30,6 @@ from carl_lib.sim.ring import Fleet, RingState, make_fleet, neighbourhood, rv_co
 from carl_lib.sim.sumo_ring import SumoRing
 from carl_lib.sim.twin_ring import stack_fleets
 
-TRAJECTORY_SCOPES = choices(RolloutConfig, "trajectory")
 ROLLOUT_BACKENDS = choices(RolloutConfig, "backend")
 REFERENCE_BACKEND = "libsumo"
 
@@ -75,8 +74,6 @@ def check_rollout(cfg: Config, perturb: bool = True) -> None:
         raise RolloutConfigError(
             f"perturbation window [{p.start_step}, {p.end_step}) must lie inside [0, {r.total_steps}]"
         )
-    if r.trajectory not in TRAJECTORY_SCOPES:
-        raise RolloutConfigError(f"rollout.trajectory must be one of {TRAJECTORY_SCOPES}, got {r.trajectory!r}")
 
 
 NOISE_BLOCK_STEPS = 500

@@ -20,9 +20,6 @@ from carl_lib.config import PerturbationConfig
 CloseHeadwayModel = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 """Acceleration of a perturbed HV at close headway from (gap, own speed, leader speed) arrays."""
 
-SCOPES = ("per_hv", "shared_total")
-TRENDS = ("negative", "positive")
-
 
 class PerturbationConfigError(ValueError):
     """A perturbation parameter outside its meaning."""
@@ -58,10 +55,6 @@ class PerturbationSchedule:
 
 
 def check_config(cfg: PerturbationConfig) -> None:
-    if cfg.frequency_scope not in SCOPES:
-        raise PerturbationConfigError(f"frequency_scope must be one of {SCOPES}, got {cfg.frequency_scope!r}")
-    if cfg.duration_mode_trend not in TRENDS:
-        raise PerturbationConfigError(f"duration_mode_trend must be one of {TRENDS}, got {cfg.duration_mode_trend!r}")
     lo, hi = cfg.intensity_range_mps2
     if not lo < hi or max(abs(lo), abs(hi)) <= cfg.intensity_min_abs_mps2:
         raise PerturbationConfigError(

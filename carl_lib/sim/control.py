@@ -15,15 +15,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from carl_lib.config import Config, FailsafeConfig, choices
+from carl_lib.config import Config
 from carl_lib.controllers import get_controller, idm, idm_noise
 from carl_lib.controllers.neighbourhood import Neighbourhood
 from carl_lib.perturbation.sampler import CloseHeadwayModel, PerturbationSchedule
 from carl_lib.sim.ring import Fleet
 from carl_lib.sim.sumo_idm import SumoIDMType, sumo_idm_speed
-
-FAILSAFE_SCOPES = choices(FailsafeConfig, "scope")
-FAILSAFE_MODELS = choices(FailsafeConfig, "model")
 
 
 def safe_speed(gap: np.ndarray, leader_speed: np.ndarray, decel: float, reaction_s: float) -> np.ndarray:
@@ -82,10 +79,6 @@ class FleetController:
         self._noise_rows: np.ndarray | None = None
         self._noise_next = 0
         fs = cfg.failsafe
-        if fs.scope not in FAILSAFE_SCOPES:
-            raise ValueError(f"failsafe.scope must be one of {FAILSAFE_SCOPES}, got {fs.scope!r}")
-        if fs.model not in FAILSAFE_MODELS:
-            raise ValueError(f"failsafe.model must be one of {FAILSAFE_MODELS}, got {fs.model!r}")
         self.vtype = SumoIDMType(fs.accel_mps2, fs.decel_mps2, fs.tau_s, fs.min_gap_m)
         self.min_gap = np.where(fleet.is_rv & fleet.wu_type, fs.wu_rv_min_gap_m or fs.min_gap_m, fs.min_gap_m)
         frozen = np.zeros_like(fleet.is_rv) if fleet.frozen_leader is None else fleet.frozen_leader

@@ -10,7 +10,7 @@ import json
 
 from carl_lib import products
 from carl_lib.config import Config
-from carl_lib.perturbation.hybrid import DATA_RANGES, data_ranges, ranges_apply
+from carl_lib.perturbation.hybrid import data_ranges, ranges_apply
 from carl_lib.stages.stage import Stage
 
 
@@ -22,9 +22,7 @@ def perturbation_model_file(profile: str):
 def with_hybrid_perturbations(cfg: Config, profile: str, perturbation_model: dict | None = None) -> tuple[Config, dict]:
     """``cfg`` with the BC model path and the perturbation model of ``profile``'s artifacts, where the last complete
     runs of notebooks 03 and 04 made them; ``perturbation_model`` instead of notebook 04's (its own run uses it)."""
-    rule = cfg.perturbation.data_ranges
-    if rule not in DATA_RANGES:
-        raise ValueError(f"perturbation.data_ranges must be one of {DATA_RANGES}, got {rule!r}")
+    rule = cfg.perturbation.data_ranges  # the loader checked it is one of hybrid.DATA_RANGES
     updates: dict = {}
     note = {"bc_model": None, "perturbation_model": None}
     bc = products.complete(profile, "bc_model")
