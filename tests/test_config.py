@@ -181,3 +181,28 @@ def test_every_config_field_says_what_it_is():
                 if not (documented and isinstance(after.value.value, str)):
                     undocumented.append(f"{cls.name}.{field_node.target.id}")
     assert not undocumented, f"{len(undocumented)} fields without a docstring: {', '.join(undocumented)}"
+
+
+def test_every_consumer_declares_every_section_read_or_not_and_names_only_real_keys():
+    from carl_lib.config import ROLLOUT_READS, TRAINING_READS, Reads
+    from carl_lib.config.reads import ALL, AllBut
+
+    assert ROLLOUT_READS.undeclared() == [] and TRAINING_READS.undeclared() == []
+    forgetful = Reads("a consumer", {**ROLLOUT_READS.sections, "ring": AllBut(("lenght_m",))}, ("engine",))
+    found = forgetful.undeclared()
+    assert "a consumer: no key ring.lenght_m" in found
+    assert "a consumer: section 'fig4' must be read or not read, once" in found
+    twice = Reads("twice", {**ROLLOUT_READS.sections, "engine": ALL}, ROLLOUT_READS.not_read)
+    assert twice.undeclared() == ["twice: section 'engine' must be read or not read, once"]
+
+
+def test_a_rollouts_identity_follows_its_declaration():
+    from carl_lib.evaluation.rollout import rollout_identity
+
+    cfg = load_profile("smoke")
+    base = rollout_identity(cfg, "fs", 0.2, 0)
+    assert rollout_identity(cfg.replace(rollout={"workers": 1, "sumo_check_seeds": 3}), "fs", 0.2, 0) == base
+    assert rollout_identity(cfg.replace(sweep={"n_seeds": 1}), "fs", 0.2, 0) == base  # a section not read
+    assert rollout_identity(cfg.replace(rl={"learning_rate": 0.1}), "fs", 0.2, 0) == base  # training's, not a rollout's
+    assert rollout_identity(cfg.replace(rl={"free_flow_hold_factor": 0.5}), "fs", 0.2, 0) != base
+    assert rollout_identity(cfg.replace(lacc={"k1": 0.9}), "fs", 0.2, 0) != base  # whole sections are read

@@ -19,6 +19,13 @@ from carl_lib.config.loader import (
     quoted,
     resolve,
 )
+from carl_lib.config.reads import (
+    ROLLOUT_READS,
+    TRAINING_READS,
+    TRAINING_STAGE_READS,
+    TRAINING_WU_PPO_READS,
+    Reads,
+)
 from carl_lib.config.sections import (
     FREE_FLOW_HOLD_KEYS,
     KEYS_ADDED_LATER,
@@ -50,6 +57,11 @@ from carl_lib.config.sections import (
 )
 
 __all__ = [
+    "ROLLOUT_READS",
+    "TRAINING_READS",
+    "TRAINING_STAGE_READS",
+    "TRAINING_WU_PPO_READS",
+    "Reads",
     "AttributionConfig",
     "AuthorsConfig",
     "BCMParams",

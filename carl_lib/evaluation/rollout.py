@@ -19,7 +19,7 @@ import numpy as np
 
 from carl_lib import numeric_platform
 from carl_lib.artifacts import file_digest, provenance, publish_dir, relative_paths, write_json
-from carl_lib.config import FREE_FLOW_HOLD_KEYS, REPO_ROOT, Config, RolloutConfig, choices
+from carl_lib.config import REPO_ROOT, ROLLOUT_READS, Config, RolloutConfig, choices
 from carl_lib.evaluation.methods import get_method
 from carl_lib.evaluation.metric_registry import MetricWindow, compute_all
 from carl_lib.evaluation.metric_registry import versions as metric_versions
@@ -353,52 +353,12 @@ TWIN_SCHEMA = 2
 """Version of the twin's rollouts (2: positions kept on arcs as SUMO keeps them, rollouts equal to SUMO's): twin
 rollouts of another version are redone, SUMO's are not touched."""
 
-NOT_READ_BY_ROLLOUTS = {
-    "engine",
-    "sweep",
-    "i24",
-    "histogram",
-    "imitation",
-    "events",
-    "wu_ppo",
-    "parity",
-    "fig4",
-    "attribution",
-}
-"""Profile keys no rollout reads (Fig. 4's values reach its rollouts through the ring and rollout sections; the
-engine only says where a rollout runs)."""
-IGNORED_KEYS = {
-    "rollout": {"workers", "n_seeds", "methods", "penetrations", "sumo_check_seeds"},
-    "perturbation": {"bc_model_path", "data_ranges"},  # the model is an input file; the ranges are applied already
-    "authors": {"condition_seeds", "models_dir"},  # a count for notebook 07's table; the files are inputs
-}
-READ_KEYS = {
-    "rl": {
-        "speed_norm_mps",
-        "position_norm_m",
-        "follower_speed_norm_mps",
-        "wu_gap_norm_m",
-        "evaluation_actions",
-        *FREE_FLOW_HOLD_KEYS,
-    },
-    "congestion": {"zone_m", "max_rows", "speed_scale_mps"},
-}
-"""Of these sections a rollout reads only these keys (the rest trains models, whose files are inputs)."""
-
 
 def rollout_identity(cfg: Config, method: str, penetration: float, seed: int) -> dict:
     """Everything that decides a rollout's result: the task, the parameters it reads and the digests of the files
     it reads. A rollout on disk with another identity is redone; workers, seed counts or method lists are not
     part of it."""
-    params = {}
-    for section, values in cfg.identity().items():
-        if section in NOT_READ_BY_ROLLOUTS:
-            continue
-        if isinstance(values, dict):
-            keep = READ_KEYS.get(section)
-            drop = IGNORED_KEYS.get(section, set())
-            values = {k: v for k, v in values.items() if (keep is None or k in keep) and k not in drop}
-        params[section] = values
+    params = ROLLOUT_READS.of(cfg.identity())
     backend = params["rollout"].get("backend")
     if backend == REFERENCE_BACKEND:
         del params["rollout"]["backend"]  # SUMO rollouts made before backends were a choice stay valid

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from carl_lib.config import FREE_FLOW_HOLD_KEYS, Config
+from carl_lib.config import TRAINING_READS, TRAINING_STAGE_READS, TRAINING_WU_PPO_READS, Config
 from carl_lib.rl.policies import follower_name, leader_name, load_policy, wu_name
 from carl_lib.rl.settings import SETTINGS, get_setting
 from carl_lib.rl.settings import registering_modules as setting_modules
@@ -101,23 +101,6 @@ def training_config(cfg: Config, spec: PolicySpec) -> Config:
     )
 
 
-NOT_TRAINING_KEYS = (
-    "workers",
-    "policy_dir",
-    "classifier_path",
-    "evaluation_actions",
-    *FREE_FLOW_HOLD_KEYS,  # a hold at test only
-    "checkpoint_every",
-    "timesteps_leader",
-    "timesteps_follower",
-    "timesteps_wu",
-    "training_seeds",
-    "validation_episodes",
-)
-"""Keys of the ``rl`` section that do not change what a policy learns (budgets: a longer-trained policy serves a
-shorter budget; the record's timesteps say how long it trained)."""
-
-
 def training_digest(cfg: Config, spec: PolicySpec, classifier=None) -> str:
     """SHA-256 of what a policy's training reads: the ring, IDM, RV bound, safe-speed cap, the ``rl`` values that
     shape learning, Wu's own PPO values when Wu trains with them, the classifier's zone layout and weights when
@@ -125,12 +108,11 @@ def training_digest(cfg: Config, spec: PolicySpec, classifier=None) -> str:
     import hashlib
 
     plain = cfg.identity()
-    values = {s: plain[s] for s in ("ring", "idm", "rv", "failsafe")}
-    values["rl"] = {k: v for k, v in plain["rl"].items() if k not in NOT_TRAINING_KEYS}
+    values = TRAINING_READS.of(plain)
     if spec.family == "wu" and cfg.wu_ppo.own_values:
-        values["wu_ppo"] = plain["wu_ppo"]
+        values |= TRAINING_WU_PPO_READS.of(plain)
     if get_setting(spec.setting).needs_classifier:
-        values["congestion"] = {k: plain["congestion"][k] for k in ("zone_m", "max_rows", "speed_scale_mps")}
+        values |= TRAINING_STAGE_READS.of(plain)
         if classifier is not None:
             arrays = [*classifier.weights, *classifier.biases, classifier.mean, classifier.std]
             values["classifier"] = hashlib.sha256(b"".join(np.asarray(a, float).tobytes() for a in arrays)).hexdigest()
