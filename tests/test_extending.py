@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from carl_lib.config import load_profile
+from carl_lib.config.loader import PLUGIN_SECTIONS
 from carl_lib.controllers import CONTROLLERS
 from carl_lib.evaluation.metric_registry import METRICS
 from carl_lib.i24.sources import SOURCES
@@ -28,7 +29,7 @@ CFG = load_profile("smoke").replace(
 @pytest.fixture
 def toy():
     """The plugins registered for one test; every registry as it was afterwards."""
-    registries = (CONTROLLERS, METRICS, SETTINGS, SOURCES)
+    registries = (CONTROLLERS, METRICS, SETTINGS, SOURCES, PLUGIN_SECTIONS)
     saved = [dict(r) for r in registries]
     sys.modules.pop("toy_plugins", None)
     yield importlib.import_module("toy_plugins")
@@ -67,6 +68,33 @@ def test_a_new_controller_and_metric_reach_a_rollout_grid_and_table_ii(toy, tmp_
     assert SWITCHES["RV acceleration bound"].moves("toy_hold")  # moved by the attribution's RV switches
     assert r"\begin{tabular}{llccccc}" in tex and r"\multicolumn{3}{c}{Efficiency}" in tex
     assert r"Top speed (m/s) $\downarrow$" in tex and r"\cmidrule(lr){5-7}" in tex
+
+
+def test_a_new_controllers_own_parameters_come_from_the_profile_checked_at_load(toy, tmp_path):
+    """``plugins.toy_hold`` in a profile is the controller's own section: validated like any section, part of
+    its rollouts' identity, and what the controller drives by, in the grid's worker processes too."""
+    from carl_lib.config import ConfigError, from_dict
+    from carl_lib.evaluation.grid import Task, load_metrics, run_grid
+    from carl_lib.evaluation.rollout import rollout_identity, rollout_metrics, simulate
+
+    faster = CFG.replace(plugins={"toy_hold": {"speed_mps": 3.0}})
+    assert faster.plugins["toy_hold"] == toy.HoldParams(3.0) and CFG.plugins == {}
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['speed'\] in config.plugins.toy_hold"):
+        CFG.replace(plugins={"toy_hold": {"speed": 7.0}})
+    with pytest.raises(ConfigError, match=r"config.plugins.toy_hold.speed_mps must be a number"):
+        CFG.replace(plugins={"toy_hold": {"speed_mps": "fast"}})
+    with pytest.raises(ConfigError, match="config.plugins.toy_hopd: no plugin of that name registered"):
+        from_dict({"base": "smoke", "plugins": {"toy_hopd": {}}})
+    assert rollout_identity(faster, "toy_hold", 0.05, 0) != rollout_identity(CFG, "toy_hold", 0.05, 0)
+    window = slice(CFG.rollout.window_start_step, CFG.rollout.window_end_step)
+    rec = simulate(faster, "toy_hold", 0.05, 0)
+    rv = rec.speed[window][:, rec.fleet.is_rv]
+    assert np.abs(rv - 3.0).min() < 0.05 and rv.max() < toy.HOLD_MPS - 0.5  # the profile's speed
+    tasks = [Task("toy_hold", 0.05, 0)]
+    run_grid(faster, tasks, tmp_path, workers=1, progress=False)  # its worker validates the section as it loads
+    worker = load_metrics(tasks, tmp_path)[0]
+    assert worker["mean_speed_mps"] == rollout_metrics(faster, rec)["mean_speed_mps"]  # the same 3 m/s rollout
+    assert worker["identity"]["parameters"]["plugins"] == {"toy_hold": {"speed_mps": 3.0}}
 
 
 def test_a_rollout_made_before_a_metric_existed_is_redone(toy, tmp_path):

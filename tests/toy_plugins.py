@@ -15,12 +15,20 @@ from carl_lib.rl.settings import get_setting, register_setting
 HOLD_MPS = 5.0
 
 
+@dataclasses.dataclass(frozen=True)
+class HoldParams:
+    """The toy controller's parameter section: profiles set it under ``plugins.toy_hold``."""
+
+    speed_mps: float = HOLD_MPS
+    """The speed it holds."""
+
+
 def hold_speed(nb, params, memory, dt):
-    """An RV controller that drives at 5 m/s: accelerate towards it within one step."""
-    return (HOLD_MPS - nb.speed) / dt, memory
+    """An RV controller that drives at its speed (5 m/s unless the profile says otherwise), within one step."""
+    return (params.speed_mps - nb.speed) / dt, memory
 
 
-register("toy_hold", ControllerSpec(hold_speed, description="holds 5 m/s", label="Hold 5 m/s"))
+register("toy_hold", ControllerSpec(hold_speed, description="holds 5 m/s", label="Hold 5 m/s", parameters=HoldParams))
 
 
 def top_speed(window) -> float:

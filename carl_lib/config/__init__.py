@@ -17,6 +17,7 @@ from carl_lib.config.loader import (
     profile_parameters,
     profile_path,
     quoted,
+    register_section,
     resolve,
 )
 from carl_lib.config.reads import (
@@ -57,6 +58,7 @@ from carl_lib.config.sections import (
 )
 
 __all__ = [
+    "register_section",
     "ROLLOUT_READS",
     "TRAINING_READS",
     "TRAINING_STAGE_READS",

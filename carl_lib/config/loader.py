@@ -105,6 +105,10 @@ class Config:
     """The original authors' trained models (:class:`AuthorsConfig`)."""
     fig4: Fig4Config = field(default_factory=Fig4Config)
     """Fig. 4's long run (:class:`Fig4Config`)."""
+    plugins: dict[str, Any] = field(default_factory=dict)
+    """The parameters of plugins that carry a section of their own (a controller registered with
+    ``parameters``), by plugin name: each a dataclass of the plugin's, checked at load like any section
+    (:func:`register_section`); a plugin the profile does not name runs with its defaults."""
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (tuples as lists), the inverse of :func:`from_dict`."""
@@ -119,6 +123,8 @@ class Config:
         trained policies and rollouts are taken over, so that a key added with a default that keeps the old
         behaviour leaves the files made before it valid."""
         plain = self.to_dict()
+        if not plain["plugins"]:  # a section added later: none is how every file before it was made
+            del plain["plugins"]
         for section, keys in KEYS_ADDED_LATER.items():
             default = _plain(dataclasses.asdict(type(getattr(self, section))()))
             for key in keys:
@@ -173,6 +179,37 @@ def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+PLUGIN_SECTIONS: dict[str, type] = {}
+"""Each plugin's parameter section (a dataclass with defaults) by plugin name."""
+
+
+def register_section(name: str, section: type) -> None:
+    """Let profiles give plugin ``name`` its parameters under ``plugins.<name>``, as ``section`` (a dataclass whose
+    every field has a default); a name taken by another class is refused (the same class again, a re-import,
+    replaces it)."""
+    if not dataclasses.is_dataclass(section) or not isinstance(section, type):
+        raise ConfigError(f"plugin {name!r}: its parameters must be a dataclass, got {quoted(section)}")
+    known = PLUGIN_SECTIONS.get(name)
+    if known is not None and (known.__module__, known.__qualname__) != (section.__module__, section.__qualname__):
+        raise ConfigError(f"plugin {name!r} has a parameter section already ({known.__module__}.{known.__qualname__})")
+    section()  # every field needs a default: a profile that leaves the plugin out runs it so
+    PLUGIN_SECTIONS[name] = section
+
+
+def _plugin_sections(values: Any, where: str) -> dict[str, Any]:
+    if not isinstance(values, dict):
+        raise ConfigError(f"{where} must be a mapping of plugin names to their keys, got {quoted(values)}")
+    out = {}
+    for name, keys in values.items():
+        if name not in PLUGIN_SECTIONS:
+            raise ConfigError(
+                f"{where}.{name}: no plugin of that name registered a parameter section (import the module that "
+                f"registers it before the profile is loaded); with sections: {sorted(PLUGIN_SECTIONS)}"
+            )
+        out[name] = _build(PLUGIN_SECTIONS[name], keys, f"{where}.{name}")
+    return out
+
+
 def _build(cls: type, values: dict[str, Any], where: str) -> Any:
     if not isinstance(values, dict):
         raise ConfigError(f"{where} must be a mapping of keys to values, got {quoted(values)}")
@@ -192,6 +229,8 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
             kwargs[name] = value
         elif dataclasses.is_dataclass(default):
             kwargs[name] = _build(type(default), value, f"{where}.{name}")
+        elif cls is Config and name == "plugins":
+            kwargs[name] = _plugin_sections(value, f"{where}.{name}")
         elif isinstance(default, tuple):
             if isinstance(value, (list, tuple)) and not value and default:
                 raise ConfigError(f"{where}.{name} must not be empty (default {list(default)})")

@@ -94,6 +94,7 @@ ROLLOUT_READS = Reads(
             *FREE_FLOW_HOLD_KEYS,
         ),  # the rest trains policies, whose files are inputs
         "authors": AllBut(("condition_seeds", "models_dir")),  # a count for notebook 07's table; files are inputs
+        "plugins": ALL,  # a plugin controller's parameters
     },
     # where a rollout runs, and the stages before and beside it (Fig. 4's values reach its rollouts through the
     # ring and rollout sections)
@@ -148,6 +149,7 @@ TRAINING_READS = Reads(
         "parity",
         "authors",
         "fig4",
+        "plugins",
     ),
 )
 """What every policy's training reads (:func:`carl_lib.rl.training.training_digest`)."""

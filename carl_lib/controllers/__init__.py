@@ -9,11 +9,13 @@ it carries from step to step (None for memoryless ones). To add an RV type, writ
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any
 
-from carl_lib.config import Config
+from carl_lib.config import Config, register_section
 from carl_lib.controllers.bcm import bcm
 from carl_lib.controllers.follower_stopper import follower_stopper
 from carl_lib.controllers.idm import idm, idm_equilibrium_speed, idm_noise
@@ -37,6 +39,10 @@ class ControllerSpec:
     family: str = "classic"
     """"classic": an RV controller, a row of Table II ranked against CARL in the claims and moved by the
     attribution's RV switches; "baseline": the 100 % HV ring (IDM*)."""
+    parameters: type | None = None
+    """Its own parameter section, for a controller outside the library: a dataclass with defaults, which a profile
+    fills under ``plugins.<name>`` and ``params`` then returns (the library's controllers have sections of
+    :class:`carl_lib.config.Config`)."""
     module: str = ""
     """The module that registered it, which the grid's workers import (set by :func:`register`)."""
 
@@ -82,8 +88,16 @@ def classic_controllers() -> tuple[str, ...]:
 def register(name: str, spec: ControllerSpec, module: str | None = None) -> None:
     """Add an RV controller under ``name``, as registered by ``module`` (default: the caller's module, which the
     grid's workers import); it must not shadow one another module registered (the same module again, a
-    re-import, replaces it)."""
-    add(CONTROLLERS, name, spec, module, "a controller")
+    re-import, replaces it). With ``spec.parameters``, profiles give it its parameters under ``plugins.<name>``."""
+    if spec.parameters is not None:
+        register_section(name, spec.parameters)
+        spec = replace(spec, params=partial(_plugin_parameters, name, spec.parameters))
+    add(CONTROLLERS, name, spec, module or sys._getframe(1).f_globals["__name__"], "a controller")
+
+
+def _plugin_parameters(name: str, section: type, cfg: Config):
+    """A plugin controller's parameters: the profile's ``plugins.<name>``, else its section's defaults."""
+    return cfg.plugins.get(name) or section()
 
 
 __all__ = [
