@@ -189,7 +189,9 @@ register_metric(
         "FE spread across vehicles",
         "mpg",
         False,
-        twin_tolerance=10 * FUEL_TWIN_TOLERANCE,  # a spread of near-equal values: the difference over a small std
+        # a spread of near-equal per-vehicle values, which one vehicle's fuel at the coasting cut-off's edge moves
+        # by more than the mean (measured: 1.0e-3, LACC at 40 % in original_head)
+        twin_tolerance=100 * FUEL_TWIN_TOLERANCE,
     )
 )
 register_metric(
@@ -203,4 +205,15 @@ register_metric(
         decimals=0,
     )
 )
-register_metric(Metric("mean_speed_mps", lambda w: m.mean_speed(w.speed), "mean speed", "m/s", True))
+register_metric(
+    Metric(
+        "mean_speed_mps",
+        lambda w: m.mean_speed(w.speed),
+        "mean speed",
+        "m/s",
+        True,
+        # equal speeds, but NumPy sums them in an order that follows the array's layout, which differs between
+        # the twin's rings side by side and SUMO's one ring: the last bit or two (measured: up to 4e-16)
+        twin_tolerance=1e-12,
+    )
+)
