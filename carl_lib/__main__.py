@@ -196,7 +196,7 @@ def _compare(args: argparse.Namespace) -> int:
         if path.is_file():
             tables[profile] = pd.read_csv(path)
         else:
-            print(f"note: no {path} (the {profile} profile's notebook 07 has not published): its columns stay empty")
+            print(f"note: no {path} (the {profile} profile's notebook 07 has not published): no columns of it")
     for path in export(tables, Path(args.out) if args.out else figures, flow_table2()):
         print(f"written: {path}")
     return 0

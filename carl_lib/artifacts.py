@@ -140,12 +140,11 @@ def provenance() -> dict[str, Any]:
     }
 
 
-def write_meta(
-    folder: Path, parameters: dict[str, Any], seed: int | None = None, inputs: dict[str, Any] | None = None
-) -> Path:
-    """``meta.json``: parameters, seed, the earlier products read (``inputs``), git commit, package versions."""
-    meta = {"parameters": parameters, "seed": seed, **({"inputs": relative_paths(inputs)} if inputs else {})}
-    return write_json(Path(folder) / "meta.json", {**meta, **provenance()})
+def write_meta(folder: Path, parameters: dict[str, Any], seed: int | None = None, **more: dict[str, Any]) -> Path:
+    """``meta.json``: parameters, seed, what else the run records (``more``: e.g. the earlier products it read),
+    git commit, package versions."""
+    extra = {key: relative_paths(value) for key, value in more.items() if value}
+    return write_json(Path(folder) / "meta.json", {"parameters": parameters, "seed": seed, **extra, **provenance()})
 
 
 def write_summary(folder: Path, summary: dict[str, Any]) -> Path:

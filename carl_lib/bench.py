@@ -143,7 +143,7 @@ def grid_comparison(cfg: Config, sumo_seeds: int) -> None:
     sumo_seeds = max(1, min(sumo_seeds, n_seeds))
     on_sumo = cfg.replace(rollout={"backend": "libsumo"})
     sumo = grid_timing(on_sumo, sumo_seeds)
-    twin = grid_timing(cfg.replace(rollout={"backend": "twin"}), n_seeds)
+    twin = grid_timing(cfg.replace(rollout={"backend": "twin", "sumo_check_seeds": 0}), n_seeds)  # compared below
     if sumo_seeds in (1, n_seeds):
         sumo_full_s, how = sumo["wall_s"] * n_seeds / sumo_seeds, "scaled"
     else:

@@ -17,6 +17,7 @@ from pathlib import Path
 from carl_lib import products
 from carl_lib.config import REPO_ROOT
 from carl_lib.notebooks import PARTIAL_DIR, RUNS_DIR
+from carl_lib.products import PUBLISHED
 
 BUILD_DIR = REPO_ROOT / "build" / "book"
 
@@ -122,8 +123,8 @@ def tables_page(profile: str) -> str | None:
         text = path.read_text() if path.suffix == ".md" else pd.read_csv(path).round(3).to_markdown(index=False)
         parts += [f"## {title}", "", text, ""]
     compare = REPO_ROOT / "figures" / "table2_compare.md"
-    if profile in ("paper", "original") and compare.is_file():
-        parts += ["## The paper, both profiles and the authors' policies", "", compare.read_text(), ""]
+    if profile in PUBLISHED and compare.is_file():
+        parts += ["## The paper, the profiles, FLOW and the authors' policies", "", compare.read_text(), ""]
     return "\n".join(parts) if len(parts) > 2 else None
 
 

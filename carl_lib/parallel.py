@@ -30,6 +30,14 @@ PARENT_POLL_S = 1.0
 """How often a worker checks that its parent is still alive."""
 
 
+def worker_modules(modules) -> tuple[str, ...]:
+    """``modules`` and those that define plugins' parameter sections: what a spawned process imports before it
+    loads the profile it is sent (a profile may name a plugin section whatever the process runs)."""
+    from carl_lib.config.loader import section_modules
+
+    return tuple(dict.fromkeys([*modules, *section_modules()]))
+
+
 def import_modules(modules) -> None:
     """Import ``modules`` in this (spawned) process: those that registered what it is to run (a method, a metric,
     an RL setting, a trajectory source), so that it knows them as its parent does."""
@@ -134,7 +142,10 @@ def process_pool(workers: int, modules: tuple[str, ...] | list[str] = ()) -> Ite
     """A pool of ``workers`` spawned processes that each import ``modules`` first; interrupted, it stops them."""
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(
-        max_workers=max(1, workers), mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(), tuple(modules))
+        max_workers=max(1, workers),
+        mp_context=ctx,
+        initializer=_init_worker,
+        initargs=(os.getpid(), worker_modules(modules)),
     )
     try:
         yield LocalPool(pool)
@@ -248,7 +259,7 @@ def ray_pool(workers: int, modules: tuple[str, ...] | list[str] = (), address: s
         log_to_driver=False,
         runtime_env={"env_vars": worker_environment(local)},
     )
-    pool = RayPool(tuple(modules))
+    pool = RayPool(worker_modules(modules))
     try:
         yield pool
     except BaseException:

@@ -4,8 +4,8 @@ Each notebook writes under ``artifacts/<profile>/<notebook>/``; :func:`path` nam
 complete once its last cell writes ``summary.json``, which records the digest of every product; a notebook that
 starts again removes its old summary first (:func:`output_dir`). Downstream, :func:`require` reads only products
 of a complete run that still match it, and says which notebook to run otherwise, so a rerun that stopped half-way
-never passes its half-written products on. The paper and original profiles also publish figures and tables to
-``figures/`` (:func:`published_dirs`).
+never passes its half-written products on. The paper, original and original_head profiles also publish figures and
+tables to ``figures/`` (:func:`published_dirs`).
 """
 
 from __future__ import annotations

@@ -69,7 +69,8 @@ def test_a_third_profile_is_a_column_of_its_own_and_of_the_authors(tmp_path):
     md = (tmp_path / "table2_compare.md").read_text()
     assert "TTC orig. head prof." in md and "TTC authors', orig. head prof." in md and "TTC FLOW" in md
     tex = (tmp_path / "table2_compare.tex").read_text()
-    assert "% P paper, pp paper prof., op original prof., oh orig. head prof., F FLOW" in tex
+    legend = "% P paper, pp paper prof., op original prof., oh orig. head prof., F FLOW, app authors', paper prof., "
+    assert legend + "aop authors', original prof., aoh authors', orig. head prof." in tex
     assert tex.count(r"\multicolumn{8}{c}") == 4  # 8 sources per metric
     claims = (tmp_path / "claims_compare.md").read_text()
     assert "original_head profile, the authors' policies" in claims

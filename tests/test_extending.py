@@ -86,6 +86,7 @@ def test_a_new_controllers_own_parameters_come_from_the_profile_checked_at_load(
     with pytest.raises(ConfigError, match="config.plugins.toy_hopd: no plugin of that name registered"):
         from_dict({"base": "smoke", "plugins": {"toy_hopd": {}}})
     assert rollout_identity(faster, "toy_hold", 0.05, 0) != rollout_identity(CFG, "toy_hold", 0.05, 0)
+    assert rollout_identity(faster, "fs", 0.05, 0) == rollout_identity(CFG, "fs", 0.05, 0)  # its own rollouts only
     window = slice(CFG.rollout.window_start_step, CFG.rollout.window_end_step)
     rec = simulate(faster, "toy_hold", 0.05, 0)
     rv = rec.speed[window][:, rec.fleet.is_rv]
@@ -97,11 +98,23 @@ def test_a_new_controllers_own_parameters_come_from_the_profile_checked_at_load(
     assert worker["identity"]["parameters"]["plugins"] == {"toy_hold": {"speed_mps": 3.0}}
 
 
+def test_a_controller_whose_name_is_refused_leaves_no_parameter_section(toy):
+    from carl_lib.config import ConfigError, from_dict
+    from carl_lib.controllers import ControllerSpec, register
+
+    with pytest.raises(ValueError, match="'fs' is registered already"):
+        register("fs", ControllerSpec(toy.hold_speed, parameters=toy.HoldParams), module="another_plugin")
+    assert "fs" not in PLUGIN_SECTIONS and CONTROLLERS["fs"].parameters is None
+    with pytest.raises(ConfigError, match="config.plugins.fs: no plugin of that name"):
+        from_dict({"base": "smoke", "plugins": {"fs": {}}})
+
+
 def test_a_rollout_made_before_a_metric_existed_is_redone(toy, tmp_path):
     from carl_lib.evaluation.grid import Task, load_metrics, run_grid
 
-    tasks = [Task("idm", 0.0, 0)]  # its workers import no plugin module
+    tasks = [Task("idm", 0.0, 0)]
     metric = METRICS.pop("top_speed_mps")
+    PLUGIN_SECTIONS.pop("toy_hold")  # so that its workers import no plugin module: the metric is unknown there too
     run_grid(CFG, tasks, tmp_path, workers=1, progress=False)
     assert "top_speed_mps" not in load_metrics(tasks, tmp_path)[0]
     assert run_grid(CFG, tasks, tmp_path, workers=1, progress=False)["rollouts_run"] == 0

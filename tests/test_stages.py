@@ -99,3 +99,23 @@ def test_the_evaluation_set_up_reads_only_the_declared_inputs(artifacts, monkeyp
     run = results.STAGE.start("smoke", prepare=results.evaluation_config)
     assert set(asked) <= set(results.STAGE.optional) and {"bc_model", "perturbation_model", "policies"} <= set(asked)
     assert run.note["policies"]["policies"]  # the shipped ones: notebook 06 never ran here
+
+
+def test_an_optional_input_is_read_when_asked_and_recorded_then(artifacts):
+    """An optional input a notebook never reads is never looked at: a half-written one of an earlier notebook
+    (here a classifier without its run's summary) does not stop a stage that goes without it."""
+    from carl_lib.artifacts import file_digest, write_summary
+
+    folder = products.output_dir("smoke", products.CLASSIFIER)
+    (folder / "classifier.npz").write_bytes(b"half written")  # no summary: not a complete run's
+    run = results.STAGE.start("smoke", prepare=results.evaluation_config)  # the shipped policies and classifier
+    assert "classifier" not in json.loads((run.out_dir / "meta.json").read_text()).get("inputs", {})
+    assert json.loads((run.out_dir / "meta.json").read_text())["set_up"]["policies"]["pretrained"] is True
+    with pytest.raises(Exception, match="notebook 05_congestion_classifier \\(profile smoke\\) has no complete run"):
+        run.input("classifier")
+    write_summary(folder, {})
+    assert run.input("classifier") == folder / "classifier.npz"
+    meta = json.loads((run.out_dir / "meta.json").read_text())
+    assert meta["inputs"]["classifier"]["sha256"] == file_digest(folder / "classifier.npz")
+    assert run.input("bc_model") is None  # notebook 03 never ran: recorded as not made
+    assert json.loads((run.out_dir / "meta.json").read_text())["inputs"]["bc_model"] is None

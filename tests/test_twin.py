@@ -244,3 +244,7 @@ def test_a_twin_that_drifts_from_sumo_stops_the_grid_and_names_the_rollout(cfg, 
     assert twin_differences({**same, "fuel_economy_mpg": 10.0005}, same) == []  # inside fuel's 1e-4
     assert twin_differences({**same, "ttc_s": 2.0 + 1e-12}, same) == ["ttc_s: twin 2.000000000001, SUMO 2.0"]
     assert twin_differences({**same, "collisions": 1}, same) == ["collisions: twin 1, SUMO 0"]
+    # metrics.json writes what is not finite (an RV that never closes up: TTC infinite) as null
+    assert twin_differences({**same, "ttc_s": None}, {**same, "ttc_s": None}) == []
+    assert twin_differences({**same, "ttc_s": None}, same) == ["ttc_s: twin None, SUMO 2.0"]
+    assert twin_differences(same, {**same, "fuel_economy_mpg": None}) == ["fuel_economy_mpg: twin 10.0, SUMO None"]

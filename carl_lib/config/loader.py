@@ -196,6 +196,12 @@ def register_section(name: str, section: type) -> None:
     PLUGIN_SECTIONS[name] = section
 
 
+def section_modules() -> list[str]:
+    """The modules that define the plugins' parameter sections: a spawned process imports them before it loads a
+    profile that names one (:func:`carl_lib.parallel.worker_modules`)."""
+    return sorted({section.__module__ for section in PLUGIN_SECTIONS.values()})
+
+
 def _plugin_sections(values: Any, where: str) -> dict[str, Any]:
     if not isinstance(values, dict):
         raise ConfigError(f"{where} must be a mapping of plugin names to their keys, got {quoted(values)}")

@@ -90,9 +90,17 @@ def register(name: str, spec: ControllerSpec, module: str | None = None) -> None
     grid's workers import); it must not shadow one another module registered (the same module again, a
     re-import, replaces it). With ``spec.parameters``, profiles give it its parameters under ``plugins.<name>``."""
     if spec.parameters is not None:
-        register_section(name, spec.parameters)
         spec = replace(spec, params=partial(_plugin_parameters, name, spec.parameters))
-    add(CONTROLLERS, name, spec, module or sys._getframe(1).f_globals["__name__"], "a controller")
+    before = CONTROLLERS.get(name)
+    add(CONTROLLERS, name, spec, module or sys._getframe(1).f_globals["__name__"], "a controller")  # refuses first
+    if spec.parameters is not None:
+        try:
+            register_section(name, spec.parameters)
+        except Exception:  # a section that cannot be a profile's: the controller is not registered either
+            CONTROLLERS.pop(name)
+            if before is not None:
+                CONTROLLERS[name] = before
+            raise
 
 
 def _plugin_parameters(name: str, section: type, cfg: Config):

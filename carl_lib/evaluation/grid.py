@@ -213,7 +213,8 @@ def run_grid(
     # the parameters and file digests once per method and penetration, the seed per task
     base = {key: rollout_identity(cfg, *key, 0) for key in {(t.method, t.penetration) for t in tasks}}
     todo = [t for t in tasks if not is_done(t, out, {**base[(t.method, t.penetration)], "seed": t.seed})]
-    workers = max(1, min(workers or cfg.rollout.workers, len(todo) or 1))
+    requested = workers or cfg.rollout.workers
+    workers = max(1, min(requested, len(todo) or 1))
     start = time.perf_counter()
     durations = []
     if todo:
@@ -242,7 +243,7 @@ def run_grid(
         "rollout_mean_s": sum(durations) / len(durations) if durations else float("nan"),
     }
     if cfg.rollout.backend == "twin" and cfg.rollout.sumo_check_seeds:
-        timing["sumo_check"] = check_twin(cfg, tasks, out, workers, progress, address)
+        timing["sumo_check"] = check_twin(cfg, tasks, out, requested, progress, address)
     return timing
 
 
@@ -269,10 +270,10 @@ def twin_differences(twin: dict, sumo: dict) -> list[str]:
 
     found = []
     for name, metric in METRICS.items():
-        a, b = float(twin[name]), float(sumo[name])
-        if a == b or (a != a and b != b):  # equal, or both NaN (a metric of no vehicle)
+        a, b = twin[name], sumo[name]  # None: not finite (metrics.json writes an infinite TTC so), or NaN
+        if a == b:
             continue
-        if not abs(a - b) <= metric.twin_tolerance * max(abs(a), abs(b)):
+        if a is None or b is None or not abs(a - b) <= metric.twin_tolerance * max(abs(a), abs(b)):
             found.append(f"{name}: twin {a!r}, SUMO {b!r}")
     if twin["collisions"] != sumo["collisions"]:
         found.append(f"collisions: twin {twin['collisions']}, SUMO {sumo['collisions']}")

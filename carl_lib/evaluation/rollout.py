@@ -359,6 +359,10 @@ def rollout_identity(cfg: Config, method: str, penetration: float, seed: int) ->
     it reads. A rollout on disk with another identity is redone; workers, seed counts or method lists are not
     part of it."""
     params = ROLLOUT_READS.of(cfg.identity())
+    if "plugins" in params:  # a plugin controller's section moves its own rollouts, no other method's
+        params["plugins"] = {k: v for k, v in params["plugins"].items() if k == method}
+        if not params["plugins"]:
+            del params["plugins"]
     backend = params["rollout"].get("backend")
     if backend == REFERENCE_BACKEND:
         del params["rollout"]["backend"]  # SUMO rollouts made before backends were a choice stay valid

@@ -133,7 +133,7 @@ SHORT = {"paper": "pp", "original": "op", "original_head": "oh"}
 def to_latex(frame: pd.DataFrame) -> str:
     """booktabs: per metric, the paper's value, each profile, FLOW, the authors' policies in each profile."""
     profiles = _profiles(frame)
-    keys = ["P"] + [SHORT.get(p, p) for p in profiles] + ["F"] + ["a" + SHORT.get(p, p)[0] for p in profiles]
+    keys = ["P"] + [SHORT.get(p, p) for p in profiles] + ["F"] + ["a" + SHORT.get(p, p) for p in profiles]
     heads = columns(profiles)
     n = len(heads)
     lines = [

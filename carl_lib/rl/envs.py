@@ -22,6 +22,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
 from carl_lib.config import Config
+from carl_lib.parallel import worker_modules
 from carl_lib.rl.policies import Policy, load_policy
 from carl_lib.rl.policy_file import spaces
 from carl_lib.rl.ring_task import RingTask
@@ -307,7 +308,7 @@ def sumo_vec_env(
 
     if get_setting(setting).needs_leader and not leader_path:
         raise ValueError("the follower setting needs the frozen leader's policy file (leader_path)")
-    modules = tuple(registering_modules([setting]))
+    modules = worker_modules(registering_modules([setting]))
     make = [
         functools.partial(
             _make_sumo_env, cfg.to_dict(), setting, penetration, classifier_path, leader_path, seed + k, modules

@@ -1,7 +1,7 @@
 """A stage: what one notebook reads of the earlier notebooks' products and what it writes. A notebook (or the
 command line) starts its stage once, and reads and writes through the run it gets back: an input or a product the
-stage does not declare is refused, so the declaration is the truth. Its ``meta.json`` records the digest of every
-input it read.
+stage does not declare is refused by the run. Its ``meta.json`` records the digest of every input the run read and
+what the stage's set-up used (the evaluation set-up reads the optional inputs itself and says so in its note).
 """
 
 from __future__ import annotations
@@ -51,18 +51,14 @@ class Stage:
         resolved (then ``prepare``d, e.g. pointed at earlier products), the folder made ready (the previous run's
         summary removed, :func:`carl_lib.products.output_dir`) and ``meta.json`` written."""
         cfg = resolve(profile, config)
-        note: dict = {}
+        required = {name: products.require(profile, name) for name in self.requires}  # before anything is written:
+        note: dict = {}  # a missing input names the notebook to run, and the last complete run stays as it was
         if prepare is not None:
             cfg, note = prepare(cfg, profile)
-        read = self.inputs(profile)  # before anything is written: a missing input names the notebook to run
         out_dir = products.output_dir(profile, self.notebook)
-        artifacts.write_meta(out_dir, cfg.to_dict(), seed=self.seed(cfg), inputs=_described(read))
-        return StageRun(self, profile, cfg, out_dir, note)
-
-    def inputs(self, profile: str) -> dict[str, Path | None]:
-        """Every declared input of ``profile`` as :meth:`StageRun.input` gives it."""
-        found = {name: products.require(profile, name) for name in self.requires}
-        return found | {name: products.complete(profile, name) for name in self.optional}
+        run = StageRun(self, profile, cfg, out_dir, note, dict(required))
+        run.write_meta()
+        return run
 
 
 @dataclass
@@ -74,16 +70,29 @@ class StageRun:
     cfg: Config
     out_dir: Path
     note: dict
-    """What ``prepare`` said it used."""
+    """What ``prepare`` said it used (its own reads of the optional inputs among them)."""
+    read: dict[str, Path | None]
+    """The inputs read through :meth:`input` so far (the required ones from the start)."""
 
     def input(self, name: str) -> Path | None:
         """A declared input: a required one as the earlier notebook's last complete run made it (or an error naming
-        the notebook to run), an optional one likewise, or None if no run made it."""
+        the notebook to run), an optional one likewise, or None if no run made it; ``meta.json`` records it."""
         if name in self.stage.requires:
-            return products.require(self.profile, name)
-        if name in self.stage.optional:
-            return products.complete(self.profile, name)
-        raise KeyError(f"stage {self.stage.notebook} does not declare the input {name!r}: add it to its stage")
+            found = products.require(self.profile, name)
+        elif name in self.stage.optional:
+            found = products.complete(self.profile, name)
+        else:
+            raise KeyError(f"stage {self.stage.notebook} does not declare the input {name!r}: add it to its stage")
+        if name not in self.read:
+            self.read[name] = found
+            self.write_meta()
+        return found
+
+    def write_meta(self) -> None:
+        """``meta.json``: the profile as resolved, the seed, each input read (path and digest) and the set-up's
+        note."""
+        seed = self.stage.seed(self.cfg)
+        artifacts.write_meta(self.out_dir, self.cfg.to_dict(), seed, inputs=_described(self.read), set_up=self.note)
 
     def product(self, name: str) -> Path:
         """Where a declared product of this run goes."""
