@@ -96,7 +96,7 @@ def test_lower_layers_never_import_rl(lower):
 
 def test_config_imports_nothing_of_the_library():
     inside = {m for m in MODULES if m.startswith("carl_lib.config")}
-    assert inside == {"carl_lib.config", "carl_lib.config.sections", "carl_lib.config.loader"}
+    assert inside == {"carl_lib.config", "carl_lib.config.sections", "carl_lib.config.loader", "carl_lib.config.reads"}
     assert set().union(*(GRAPH[m] for m in inside)) <= inside
     assert GRAPH["carl_lib.config.sections"] == set()  # the sections know nothing of files
 
