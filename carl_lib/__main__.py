@@ -315,7 +315,9 @@ def main(argv: list[str] | None = None) -> int:
     ve.add_argument("--root", help="artifacts root of the run (default: $CARL_ARTIFACTS or artifacts/)")
     ve.set_defaults(func=_verify)
 
-    co = sub.add_parser("compare", help="Table II: the paper, the profiles, FLOW and the authors' policies side by side")
+    co = sub.add_parser(
+        "compare", help="Table II: the paper, the profiles, FLOW and the authors' policies side by side"
+    )
     co.add_argument("--out", help="output folder; default: figures/")
     co.set_defaults(func=_compare)
 
