@@ -83,3 +83,48 @@ def test_a_metric_registered_late_joins_its_group_and_names_are_checked():
     finally:
         R.METRICS.clear()
         R.METRICS.update(before)
+
+
+def test_one_rounding_rule_half_away_from_zero_on_the_number_as_written():
+    from carl_lib.reporting.tables import rounded
+
+    assert rounded(495.935, 2) == "495.94"  # Python's f"{495.935:.2f}" gives 495.93 (the binary value lies below)
+    assert rounded(495.93498, 2) == "495.94"  # the CSV's 495.935, as the comparison reads it back
+    assert rounded(0.125, 2) == "0.13" and rounded(1229.5, 0) == "1230" and rounded(1229.49, 0) == "1229"
+    assert rounded(-2.675, 2) == "-2.68" and rounded(3, 2) == "3.00" and rounded(float("nan"), 2) == "nan"
+    assert rounded(1234567.8, 0) == "1234570"  # six significant digits, as the CSV
+
+
+def test_the_comparison_prints_each_profiles_mean_as_its_table_ii_does():
+    """The committed ``table2_compare.md`` against each profile's committed ``table2.md``: one rounding rule."""
+    import re
+
+    from carl_lib.config import REPO_ROOT
+    from carl_lib.reporting.compare import PROFILES
+
+    compare = (REPO_ROOT / "figures" / "table2_compare.md").read_text().splitlines()
+    heads = [h.strip() for h in compare[0].strip("|").split("|")]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in compare[2:]]
+    checked = 0
+    for profile, head in PROFILES.items():
+        path = REPO_ROOT / "figures" / ("" if profile == "paper" else profile) / "table2.md"
+        if not path.is_file():
+            continue
+        lines = path.read_text().splitlines()
+        table_heads = [h.strip() for h in lines[0].strip("|").split("|")]
+        means = {}
+        for line in lines[2:]:
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            if len(cells) != len(table_heads):
+                continue
+            for label, cell in zip(table_heads[2:], cells[2:]):
+                found = re.match(r"(-?[\d.]+) ±", cell)
+                if found:
+                    means[(cells[0], cells[1].rstrip(" †"), label.split(" (")[0])] = found.group(1)
+        for row in rows:
+            for column, cell in zip(heads, row):
+                metric, _, source = column.partition(" ")
+                if source == head and (row[0], row[1], metric) in means:
+                    assert cell == means[(row[0], row[1], metric)], (profile, row[:2], metric)
+                    checked += 1
+    assert checked > 100

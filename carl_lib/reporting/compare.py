@@ -15,8 +15,17 @@ import numpy as np
 import pandas as pd
 
 from carl_lib.artifacts import write_text_atomic
+from carl_lib.evaluation.metric_registry import get_metric
 from carl_lib.reporting.claims import check_claims
-from carl_lib.reporting.tables import LABELS, METHOD_NAMES, METRICS, paper_table, to_markdown
+from carl_lib.reporting.tables import (
+    CSV_FLOAT_FORMAT,
+    LABELS,
+    METHOD_NAMES,
+    METRICS,
+    paper_table,
+    rounded,
+    to_markdown,
+)
 
 AUTHORS_ROW = {"wu": "wu_authors", "ours": "ours_authors"}
 """The row of the same method with the authors' policies."""
@@ -96,7 +105,7 @@ def claims_by_column(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
 def _cell(value: float, metric: str) -> str:
     if not np.isfinite(value):
         return "–"
-    return f"{value:.0f}" if metric == "throughput_vph" else f"{value:.2f}"
+    return rounded(value, get_metric(metric).decimals)  # the rule of table2.md, whose means these are
 
 
 def _profiles(frame: pd.DataFrame) -> list[str]:
@@ -157,7 +166,7 @@ def export(tables: dict[str, pd.DataFrame], folder: Path, flow: pd.DataFrame | N
     claims = claims_by_column(tables)
     folder = Path(folder)
     return [
-        write_text_atomic(folder / "table2_compare.csv", frame.to_csv(index=False, float_format="%.6g")),
+        write_text_atomic(folder / "table2_compare.csv", frame.to_csv(index=False, float_format=CSV_FLOAT_FORMAT)),
         write_text_atomic(folder / "table2_compare.md", to_markdown(display(frame))),
         write_text_atomic(folder / "table2_compare.tex", to_latex(frame)),
         write_text_atomic(folder / "claims_compare.md", to_markdown(claims.reset_index()) + CLAIMS_NOTE),

@@ -6,6 +6,7 @@ Exports CSV, Markdown and LaTeX (booktabs) with byte-stable formatting.
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
+from decimal import ROUND_HALF_UP, Decimal
 from pathlib import Path
 
 import numpy as np
@@ -145,10 +146,26 @@ def with_paper(table: pd.DataFrame, paper: dict | None = None) -> pd.DataFrame:
     return out
 
 
+CSV_FLOAT_FORMAT = "%.6g"
+"""How the tables' CSV files write a number: six significant digits."""
+
+
+def rounded(value: float, decimals: int) -> str:
+    """``value`` to ``decimals`` places by the tables' one rule: from the number as the CSV writes it
+    (:data:`CSV_FLOAT_FORMAT`), half away from zero; so that every printed number (Markdown, LaTeX, the
+    comparison, which reads the CSV back) is the CSV's, rounded alike (a mean of 495.93498 is 495.935 in the CSV
+    and 495.94 everywhere)."""
+    value = float(value)
+    if not np.isfinite(value):
+        return str(value)  # nan, inf: as Python writes them
+    written = Decimal(CSV_FLOAT_FORMAT % value)
+    return str(written.quantize(Decimal(1).scaleb(-decimals), rounding=ROUND_HALF_UP))
+
+
 def _cell(mean: float, std: float, metric: str) -> str:
     if not np.isfinite(mean):
         return "n/a"
-    return f"{mean:.{get_metric(metric).decimals}f} ± {std:.2f}"
+    return f"{rounded(mean, get_metric(metric).decimals)} ± {rounded(std, 2)}"
 
 
 def display_table(table: pd.DataFrame, flags: dict | None = None) -> pd.DataFrame:
@@ -258,7 +275,7 @@ def write_frame(frame: pd.DataFrame, folder: Path, stem: str) -> list[Path]:
     folder = Path(folder)
     shown = frame.reset_index() if frame.index.name else frame
     return [
-        write_text_atomic(folder / f"{stem}.csv", shown.to_csv(index=False, float_format="%.6g")),
+        write_text_atomic(folder / f"{stem}.csv", shown.to_csv(index=False, float_format=CSV_FLOAT_FORMAT)),
         write_text_atomic(folder / f"{stem}.md", to_markdown(shown.astype(str))),
     ]
 
@@ -268,7 +285,7 @@ def export(table: pd.DataFrame, folder: Path, stem: str = "table2", flags: dict 
     marked) and ``<stem>.tex`` (a drop-in of the paper's table)."""
     folder = Path(folder)
     paths = [
-        write_text_atomic(folder / f"{stem}.csv", table.to_csv(index=False, float_format="%.6g")),
+        write_text_atomic(folder / f"{stem}.csv", table.to_csv(index=False, float_format=CSV_FLOAT_FORMAT)),
         write_text_atomic(folder / f"{stem}.md", to_markdown(display_table(table, flags)) + _md_footnote(flags, table)),
         write_text_atomic(folder / f"{stem}.tex", to_latex(table, flags)),
     ]
