@@ -168,9 +168,11 @@ def _drac(w: MetricWindow) -> float:
 # then what the rollout also records
 register_metric(Metric("ttc_s", _ttc, "TTC", "s", True, "Safety"))
 register_metric(Metric("drac_mps2", _drac, "DRAC", "m/s²", False, "Safety", latex_unit="m/s$^2$"))
-FUEL_TWIN_TOLERANCE = 1e-4
-"""Fuel rates of the twin and SUMO differ by up to 1e-6 a step (``tests/test_twin.py``); a 6-minute window's fuel
-economy by up to 5e-5 (``make bench``)."""
+FUEL_TWIN_TOLERANCE = 1e-3
+"""Fuel rates of the twin and SUMO differ by up to 1e-6 a step where both burn, but a step at the coasting cut-off's
+edge burns on one backend only (``tests/test_twin.py``): one such vehicle-step moves a window's fuel economy by
+about 1 / (steps x vehicles) of it, up to 5e-5 in the paper's 6-minute window (``make bench``) and 2e-4 in the smoke
+profile's short sweep window (an efficiency RV at 20 %)."""
 register_metric(
     Metric(
         "fuel_economy_mpg",
@@ -191,7 +193,7 @@ register_metric(
         False,
         # a spread of near-equal per-vehicle values, which one vehicle's fuel at the coasting cut-off's edge moves
         # by more than the mean (measured: 1.0e-3, LACC at 40 % in original_head)
-        twin_tolerance=100 * FUEL_TWIN_TOLERANCE,
+        twin_tolerance=10 * FUEL_TWIN_TOLERANCE,
     )
 )
 register_metric(
