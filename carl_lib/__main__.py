@@ -188,16 +188,18 @@ def _compare(args: argparse.Namespace) -> int:
     from carl_lib.config import REPO_ROOT
     from carl_lib.reporting.compare import PROFILES, export
     from carl_lib.reporting.flow_reference import flow_table2
+    from carl_lib.reporting.tables import read_flags
 
     figures = REPO_ROOT / "figures"
-    tables = {}
+    tables, flags = {}, {}
     for profile in PROFILES:
         path = figures / ("" if profile == "paper" else profile) / "table2.csv"
         if path.is_file():
             tables[profile] = pd.read_csv(path)
+            flags[profile] = read_flags(path.with_name("table2_flags.csv"))
         else:
             print(f"note: no {path} (the {profile} profile's notebook 07 has not published): no columns of it")
-    for path in export(tables, Path(args.out) if args.out else figures, flow_table2()):
+    for path in export(tables, Path(args.out) if args.out else figures, flow_table2(), flags):
         print(f"written: {path}")
     return 0
 

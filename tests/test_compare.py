@@ -56,7 +56,27 @@ def test_claims_are_judged_per_column(tmp_path):
         "table2_compare.tex",
         "claims_compare.md",
     }
-    assert "only mechanically" in (tmp_path / "claims_compare.md").read_text()
+    assert "reproduces only on implausible driving" in (tmp_path / "claims_compare.md").read_text()  # the legend
+
+
+def test_each_verdict_says_why_and_flagged_cells_carry_a_dagger(tmp_path):
+    """Reproduces, overshoots, falls short; a pass that rests on rows notebook 07 flagged reproduces only on
+    implausible driving, and those rows' cells carry a dagger in their profile's columns only."""
+    ours = claims_by_column({"paper": PAPER_PROFILE})["paper profile, our policies"]
+    assert ours["safety RV TTC above 4.0 s at every penetration"] == "reproduces"  # 5.0 s
+    assert ours["DRAC down by up to 80% vs IDM*"] == "reproduces"  # 0.3 against IDM*'s 2.0: 85 %, within 10 points
+    stalled = _table([("idm", 0.0, (1.0, 2.0, 7.0, 1000)), ("ours", 0.05, (500.0, 0.0, 7.5, 1050))])
+    verdicts = claims_by_column({"paper": stalled})["paper profile, our policies"]
+    assert verdicts["DRAC down by up to 80% vs IDM*"] == "overshoots"  # down by 100 %
+    assert verdicts["efficiency RV throughput up by up to 49% vs IDM*"] == "falls short"  # 5 %
+    flags = {"paper": {("ours_safety", 0.05): ["RVs hang back beyond the 55 m sensing zone (median gap 86 m)"]}}
+    judged = claims_by_column({"paper": PAPER_PROFILE}, flags)["paper profile, our policies"]
+    assert judged["safety RV TTC above 4.0 s at every penetration"] == "reproduces only on implausible driving"
+    export({"paper": PAPER_PROFILE, "original": ORIGINAL}, tmp_path, flags=flags)
+    md = (tmp_path / "table2_compare.md").read_text()
+    row = next(line for line in md.splitlines() if line.startswith("| 5 | Ours |"))
+    assert "| 5.00 † |" in row and "| 1.00 |" in row  # the paper profile's cell, not the original profile's
+    assert "† RVs that drove implausibly in that profile" in md
 
 
 def test_a_third_profile_is_a_column_of_its_own_and_of_the_authors(tmp_path):

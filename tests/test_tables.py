@@ -125,6 +125,22 @@ def test_the_comparison_prints_each_profiles_mean_as_its_table_ii_does():
             for column, cell in zip(heads, row):
                 metric, _, source = column.partition(" ")
                 if source == head and (row[0], row[1], metric) in means:
-                    assert cell == means[(row[0], row[1], metric)], (profile, row[:2], metric)
+                    assert cell.removesuffix(" †") == means[(row[0], row[1], metric)], (profile, row[:2], metric)
                     checked += 1
     assert checked > 100
+
+
+def test_the_flags_travel_beside_table_ii_and_read_back(tmp_path):
+    from carl_lib.reporting.tables import aggregate, export, read_flags
+
+    results = [
+        {"method": m, "penetration": p, "collisions": 0, "ttc_s": 2.0, "drac_mps2": 1.0, "fuel_economy_mpg": 9.0}
+        | {"throughput_vph": 1000.0, "fuel_economy_vehicle_std_mpg": 0.1, "mean_speed_mps": 3.0}
+        for m, p in (("idm", 0.0), ("ours_safety", 0.05))
+    ]
+    flags = {("ours_safety", 0.05): ["ring nearly stands still (0.45 m/s)", "RVs hang back"]}
+    paths = export(aggregate(results), tmp_path, flags=flags)
+    assert tmp_path / "table2_flags.csv" in paths
+    assert read_flags(tmp_path / "table2_flags.csv") == flags
+    assert read_flags(tmp_path / "none.csv") == {}
+    assert tmp_path / "table2_flags.csv" not in export(aggregate(results), tmp_path / "b")  # no flags given

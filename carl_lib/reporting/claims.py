@@ -25,7 +25,8 @@ def check_claims(table: pd.DataFrame, tolerance: float = 0.1, ours: str = "ours"
     "Up to X %" claims reproduce when the best value over penetrations comes within ``tolerance`` (absolute, as a
     fraction) of X, on either side (far more than X is another number, not a reproduction); the TTC claim needs
     every penetration above the threshold; the fuel-economy claim needs the efficiency RV second among the RV types
-    at every penetration.
+    at every penetration. Each claim's ``reason`` says which: "reproduces", "overshoots" (an "up to" beyond it),
+    "falls short".
     """
     c = paper_claims()
     t = table.set_index(["method", "penetration"])
@@ -42,30 +43,40 @@ def check_claims(table: pd.DataFrame, tolerance: float = 0.1, ours: str = "ours"
         fe = {m: t.loc[(m, p), "fuel_economy_mpg_mean"] for m in ranked if (m, p) in t.index}
         order = sorted(fe, key=lambda m: -fe[m] if np.isfinite(fe[m]) else np.inf)
         rank[p] = order.index(ours) + 1
+
+    def up_to(values: dict, claimed: float) -> dict:
+        best = max(values.values())
+        near = abs(best - claimed) <= tolerance
+        reason = "reproduces" if near else "overshoots" if best > claimed else "falls short"
+        return {"reproduced": near, "reason": reason}
+
+    def every(held: bool) -> dict:
+        return {"reproduced": held, "reason": "reproduces" if held else "falls short"}
+
     return [
         {
             "claim": f"safety RV TTC above {c['safety_ttc_threshold_s']} s at every penetration",
             "value": ttc,
             "method": f"{ours}_safety",
-            "reproduced": all(v > c["safety_ttc_threshold_s"] for v in ttc.values()),
+            **every(all(v > c["safety_ttc_threshold_s"] for v in ttc.values())),
         },
         {
             "claim": f"DRAC down by up to {c['drac_reduction_vs_idm']:.0%} vs IDM*",
             "value": drac_cut,
             "method": f"{ours}_safety",
-            "reproduced": abs(max(drac_cut.values()) - c["drac_reduction_vs_idm"]) <= tolerance,
+            **up_to(drac_cut, c["drac_reduction_vs_idm"]),
         },
         {
             "claim": f"efficiency RV throughput up by up to {c['throughput_gain_vs_idm']:.0%} vs IDM*",
             "value": gain,
             "method": f"{ours}_efficiency",
-            "reproduced": abs(max(gain.values()) - c["throughput_gain_vs_idm"]) <= tolerance,
+            **up_to(gain, c["throughput_gain_vs_idm"]),
         },
         {
             "claim": "efficiency RV fuel economy second highest at every penetration",
             "value": rank,
             "method": f"{ours}_efficiency",
-            "reproduced": all(r == c["fuel_economy_rank"] for r in rank.values()),
+            **every(all(r == c["fuel_economy_rank"] for r in rank.values())),
         },
     ]
 
@@ -82,6 +93,7 @@ def judge(claims: list[dict], flags: dict[tuple[str, float], list[str]]) -> list
         if c["reproduced"] and resting_on:
             verdict = "ONLY MECHANICALLY"
             c["flagged_penetrations"] = resting_on
+            c["reason"] = "reproduces only on implausible driving"
         c["verdict"] = verdict
         c["resting_on"] = resting_on
         judged.append(c)

@@ -16,12 +16,13 @@ import pandas as pd
 
 from carl_lib.artifacts import write_text_atomic
 from carl_lib.evaluation.metric_registry import get_metric
-from carl_lib.reporting.claims import check_claims
+from carl_lib.reporting.claims import check_claims, judge
 from carl_lib.reporting.tables import (
     CSV_FLOAT_FORMAT,
     LABELS,
     METHOD_NAMES,
     METRICS,
+    flagged,
     paper_table,
     rounded,
     to_markdown,
@@ -73,8 +74,10 @@ def _mean(table: pd.DataFrame, method: str, pen: float, metric: str) -> float:
 
 
 CLAIMS_NOTE = (
-    "\nVerdicts on the table's numbers alone. Notebook 07 also reads the trajectories and reports a claim that rests"
-    " on implausible RVs (hanging back, standing, bumper to bumper) as passing only mechanically.\n"
+    "\nEach verdict on the profile's Table II: *reproduces*; *reproduces only on implausible driving* (it rests on RVs"
+    " the profile's notebook 07 flagged: hanging back beyond the sensing zone, nearly standing, bumper to bumper);"
+    ' *overshoots* (an "up to" claim far beyond its number, e.g. DRAC down by 100 % on a stalled ring); *falls'
+    " short*.\n"
 )
 
 
@@ -87,17 +90,17 @@ def claim_columns(profiles) -> dict[str, tuple[str, str]]:
     return out
 
 
-def claims_by_column(tables: dict[str, pd.DataFrame]) -> pd.DataFrame:
-    """Whether each paper claim reproduces in each column (our policies or the authors', in each profile):
-    "reproduces", "does not", or "not evaluated" (the table lacks the column's rows)."""
-    words = {True: "reproduces", False: "does not"}
+def claims_by_column(tables: dict[str, pd.DataFrame], flags: dict[str, dict] | None = None) -> pd.DataFrame:
+    """Each paper claim's verdict in each column (our policies or the authors', in each profile), with its reason
+    (:func:`carl_lib.reporting.claims.check_claims`, :func:`~carl_lib.reporting.claims.judge` on the profile's
+    ``flags``), or "not evaluated" (the table lacks the column's rows)."""
     out: dict[str, dict[str, str]] = {}
     heads = claim_columns(tables)
     for column, (profile, row) in heads.items():
-        for c in check_claims(tables[profile], ours=row):
+        for c in judge(check_claims(tables[profile], ours=row), (flags or {}).get(profile, {})):
             if c["reproduced"] is None:  # no rows for this column: every claim unevaluated
                 continue
-            out.setdefault(c["claim"], {})[column] = words[bool(c["reproduced"])]
+            out.setdefault(c["claim"], {})[column] = c["reason"]
     frame = pd.DataFrame.from_dict(out, orient="index").reindex(columns=list(heads))
     return frame.astype(object).fillna("not evaluated").rename_axis("claim")
 
@@ -119,8 +122,25 @@ def _profiles(frame: pd.DataFrame) -> list[str]:
     ]
 
 
-def display(frame: pd.DataFrame) -> pd.DataFrame:
-    """Strings, one column per metric and source."""
+def _flag_of(column: str, method: str, penetration: float, flags: dict[str, dict]) -> str:
+    """A dagger when the column's rows drove implausibly in its profile (notebook 07's flags)."""
+    for name, profile_flags in flags.items():
+        if column == f"{name}_profile" and flagged(profile_flags, method, penetration):
+            return " †"
+        authors = AUTHORS_ROW.get(method)
+        if authors and column == f"authors_{name}_profile" and flagged(profile_flags, authors, penetration):
+            return " †"
+    return ""
+
+
+FLAGS_NOTE = (
+    "\n† RVs that drove implausibly in that profile (beyond the sensing zone, near standstill or bumper to bumper).\n"
+)
+
+
+def display(frame: pd.DataFrame, flags: dict[str, dict] | None = None) -> pd.DataFrame:
+    """Strings, one column per metric and source; a cell whose RVs drove implausibly in its profile (``flags``,
+    per profile) carries a dagger."""
     heads = columns(_profiles(frame))
     rows = []
     for _, r in frame.iterrows():
@@ -130,7 +150,9 @@ def display(frame: pd.DataFrame) -> pd.DataFrame:
         }
         for metric in METRICS:
             for column, head in heads:
-                row[f"{LABELS[metric]} {head}"] = _cell(r[f"{metric}_{column}"], metric)
+                cell = _cell(r[f"{metric}_{column}"], metric)
+                mark = _flag_of(column, r.method, r.penetration, flags or {}) if cell != "–" else ""
+                row[f"{LABELS[metric]} {head}"] = cell + mark
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -161,13 +183,23 @@ def to_latex(frame: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def export(tables: dict[str, pd.DataFrame], folder: Path, flow: pd.DataFrame | None = None) -> list[Path]:
+def export(
+    tables: dict[str, pd.DataFrame],
+    folder: Path,
+    flow: pd.DataFrame | None = None,
+    flags: dict[str, dict] | None = None,
+) -> list[Path]:
+    """``table2_compare.{csv,md,tex}`` and ``claims_compare.md`` into ``folder``; ``flags``: each profile's
+    implausible rows (its ``table2_flags.csv``), which mark the Markdown's cells and decide the claims' verdicts."""
     frame = compare(tables, flow)
-    claims = claims_by_column(tables)
+    claims = claims_by_column(tables, flags)
     folder = Path(folder)
+    marked = any(flags.values()) if flags else False
     return [
         write_text_atomic(folder / "table2_compare.csv", frame.to_csv(index=False, float_format=CSV_FLOAT_FORMAT)),
-        write_text_atomic(folder / "table2_compare.md", to_markdown(display(frame))),
+        write_text_atomic(
+            folder / "table2_compare.md", to_markdown(display(frame, flags)) + (FLAGS_NOTE if marked else "")
+        ),
         write_text_atomic(folder / "table2_compare.tex", to_latex(frame)),
         write_text_atomic(folder / "claims_compare.md", to_markdown(claims.reset_index()) + CLAIMS_NOTE),
     ]

@@ -289,4 +289,27 @@ def export(table: pd.DataFrame, folder: Path, stem: str = "table2", flags: dict 
         write_text_atomic(folder / f"{stem}.md", to_markdown(display_table(table, flags)) + _md_footnote(flags, table)),
         write_text_atomic(folder / f"{stem}.tex", to_latex(table, flags)),
     ]
+    if flags is not None:  # the rows the dagger marks, and why, for whatever reads the CSV (the comparison)
+        rows = [
+            {"method": m, "penetration": p, "reason": reason}
+            for (m, p), reasons in sorted(flags.items())
+            for reason in reasons
+        ]
+        frame = pd.DataFrame(rows, columns=["method", "penetration", "reason"])
+        paths.append(write_text_atomic(folder / f"{stem}_flags.csv", frame.to_csv(index=False)))
     return paths
+
+
+def read_flags(path: Path) -> dict[tuple[str, float], list[str]]:
+    """The flags :func:`export` wrote (``<stem>_flags.csv``), by (method, penetration); none if there is no file."""
+    if not Path(path).is_file():
+        return {}
+    flags: dict[tuple[str, float], list[str]] = {}
+    for row in pd.read_csv(path).itertuples(index=False):
+        flags.setdefault((row.method, float(row.penetration)), []).append(row.reason)
+    return flags
+
+
+def flagged(flags: dict, method: str, penetration: float) -> bool:
+    """Whether a row (a merged "Ours" row: either of its two) drove implausibly."""
+    return bool(_flagged(flags, method, penetration))
