@@ -56,3 +56,14 @@ def test_the_ranking_change_is_bounded_and_hand_computed():
     table = ranking(records)
     assert list(table.index) == ["real move", "tiny base"]
     assert table.loc["real move", "mean"] == pytest.approx((1.2 + 1.2) / 2)
+
+
+def test_the_ranking_says_its_direction_penetrations_and_seeds(tmp_path):
+    from carl_lib.reporting.attribution import caption, export
+
+    title = caption("original", "paper", [0.2], 2)
+    assert title == "From the original profile, each switch set to the paper profile's value alone; 20%, 2 seeds a cell"
+    records = [{"switch": "DRAC factor", "method": "fs", "penetration": 0.2, "metric": "drac_mps2", "base": 1.0}]
+    records[0] |= {"switched": 0.5, "shift": -0.5}
+    export(records, [tmp_path], "attribution", title)
+    assert (tmp_path / "attribution_ranking.md").read_text().startswith(title + ".\n\n| switch |")

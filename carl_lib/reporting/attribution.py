@@ -36,8 +36,18 @@ BAR_HEIGHT_IN = 0.24
 """Figure height per switch beyond the smallest figure (2.6 in), so that wrapped names do not overlap."""
 
 
-def export(records: list[dict], folders: list[Path], stem: str = "attribution") -> list[Path]:
-    """``<stem>.csv`` (every record), ``<stem>_ranking.md`` and a bar figure of the ranking, into each folder."""
+def caption(profile: str, towards: str, penetrations, n_seeds: int) -> str:
+    """What an attribution measured: its direction, penetrations and seeds."""
+    shares = ", ".join(f"{p:.0%}" for p in penetrations)
+    return (
+        f"From the {profile} profile, each switch set to the {towards} profile's value alone; "
+        f"{shares}, {n_seeds} seeds a cell"
+    )
+
+
+def export(records: list[dict], folders: list[Path], stem: str = "attribution", title: str = "") -> list[Path]:
+    """``<stem>.csv`` (every record), ``<stem>_ranking.md`` and a bar figure of the ranking, into each folder;
+    ``title`` (:func:`caption`) heads the Markdown and the figure."""
     from carl_lib.artifacts import write_text_atomic
     from carl_lib.reporting import figures
     from carl_lib.reporting.tables import LABELS, to_markdown, write_frame
@@ -51,10 +61,13 @@ def export(records: list[dict], folders: list[Path], stem: str = "attribution") 
     # right-aligned: the switch names take the left of the column, so a centred label would run off its right
     ax.set_xlabel("mean relative change of the metrics\n(|switched − base| / their mean)", loc="right")
     ax.set_ylabel("")  # the bars are named by their switch
+    if title:
+        ax.set_title(textwrap.fill(title, 60), fontsize=7, loc="right")
     paths = []
     for folder in folders:
         paths += write_frame(pd.DataFrame(records), folder, stem)
         shown = table.rename(columns=LABELS).round(3).reset_index().astype(str)
-        paths.append(write_text_atomic(Path(folder) / f"{stem}_ranking.md", to_markdown(shown)))
+        heading = f"{title}.\n\n" if title else ""
+        paths.append(write_text_atomic(Path(folder) / f"{stem}_ranking.md", heading + to_markdown(shown)))
         paths += figures.save(fig, folder, f"{stem}_ranking")
     return paths
