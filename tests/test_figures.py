@@ -24,3 +24,24 @@ def test_saved_files_keep_the_column_width(tmp_path, width, inches):
 def test_an_unknown_width_is_refused():
     with pytest.raises(ValueError, match="single"):
         figures.figure("wide")
+
+
+def test_the_notebooks_take_the_papers_numbers_from_paper_results_not_from_literals():
+    """A figure's or a printout's paper value comes from ``params/paper_results.yaml`` (each with its source
+    there), never from a number typed into a notebook's code beside the word "paper"."""
+    import json
+    import re
+
+    from carl_lib.config import REPO_ROOT
+
+    literal = re.compile(r"paper[^\"'\n]{0,30}?\b\d+\.\d+")
+    found = []
+    for path in sorted((REPO_ROOT / "notebooks").glob("*.ipynb")):
+        for cell in json.loads(path.read_text())["cells"]:
+            if cell["cell_type"] == "code":
+                code = [line for line in "".join(cell["source"]).splitlines() if not line.strip().startswith("#")]
+                found += [f"{path.name}: {line.strip()}" for line in code if literal.search(line)]
+    assert found == []
+    assert literal.search('ax.axhline(95.5, label="paper 95.5 %")')  # what it would catch
+    results = (REPO_ROOT / "params" / "paper_results.yaml").read_text()
+    assert "i24_motion.md" in results and "sanity" in results  # Fig. 1's shares name where they come from
