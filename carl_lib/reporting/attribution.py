@@ -41,7 +41,7 @@ def caption(profile: str, towards: str, penetrations, n_seeds: int) -> str:
     shares = ", ".join(f"{p:.0%}" for p in penetrations)
     return (
         f"From the {profile} profile, each switch set to the {towards} profile's value alone; "
-        f"{shares}, {n_seeds} seeds a cell"
+        f"{shares}, {n_seeds} seed{'s' if n_seeds != 1 else ''} a cell"
     )
 
 
