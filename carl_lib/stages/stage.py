@@ -77,15 +77,16 @@ class StageRun:
     def input(self, name: str) -> Path | None:
         """A declared input: a required one as the earlier notebook's last complete run made it (or an error naming
         the notebook to run), an optional one likewise, or None if no run made it; ``meta.json`` records it."""
+        if name in self.read:  # read (and its digest checked) once a run
+            return self.read[name]
         if name in self.stage.requires:
             found = products.require(self.profile, name)
         elif name in self.stage.optional:
             found = products.complete(self.profile, name)
         else:
             raise KeyError(f"stage {self.stage.notebook} does not declare the input {name!r}: add it to its stage")
-        if name not in self.read:
-            self.read[name] = found
-            self.write_meta()
+        self.read[name] = found
+        self.write_meta()
         return found
 
     def write_meta(self) -> None:
