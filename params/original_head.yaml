@@ -16,6 +16,3 @@ config:
                                # it trains (the differences below act at test only; tests/test_parity.py)
     free_flow_hold_factor: 0.6   # facts §2.7: 0.60 at the last commit
     hold_safety_leaders: true  # facts §2.7, §2.8: the last commit's code held both kinds (FLOW's runs)
-  rollout:
-    backend: twin              # the twin runs every method as SUMO does; a seed of every cell also runs in SUMO
-                               # and the run stops if the two differ (rollout.sumo_check_seeds, README)

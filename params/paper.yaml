@@ -77,6 +77,9 @@ config:
     workers: 2
     trajectory: rv_window      # full | window | rv_window | none: the RVs' rows of the metric window (what the
                                # driving checks read; `full` for every vehicle and step, about 10 GB more)
+    backend: twin              # Table II and Fig. 4 on the NumPy twin (many rings per process, SUMO's rollouts bit
+    sumo_check_seeds: 1        # for bit); seed 0 of every method and penetration also runs in SUMO, the standing
+                               # check: the run stops, naming the cell, unless both give the same metrics
   metrics:                     # paper §Experiments; facts §4
     drac_gap_factor: 1.0       # the original: v_rel^2 / gap; the textbook DRAC divides by 2 * gap
     baseline_safety_scope: all # paper: worst case over all vehicles for IDM*; the original used one vehicle ("first")

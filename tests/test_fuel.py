@@ -18,7 +18,9 @@ def test_hand_computed_rates():
 
 
 def test_coasting_turns_the_engine_off_only_when_rolling():
-    assert coasting_threshold(np.array(10.0)) == pytest.approx(-0.10797 - 0.12978)
+    # SUMO's fit for 1500 kg and a front of 1.8 x 1.5 m * pi / 4 = 2.1206 m^2: slope 2.1206 / 1500 * -9.05337 -
+    # 0.00017774 = -0.012977, offset 1500 * 1.066e-5 - 0.383471 + 20 * 0.012977 = -0.107948
+    assert coasting_threshold(np.array(10.0)) == pytest.approx(-0.107948 - 0.12977, abs=1e-5)
     assert hbefa3_fuel_mg_per_s(10.0, -0.3) == 0.0  # below the threshold of about -0.238
     assert hbefa3_fuel_mg_per_s(10.0, -0.2) > 0.0
     assert hbefa3_fuel_mg_per_s(0.4, -3.0) > 0.0  # below 0.5 m/s the engine idles whatever the deceleration
@@ -47,3 +49,26 @@ def test_equal_to_sumo_on_the_same_trajectory():
     assert np.array_equal(ours == 0, sumo == 0)
     burning = sumo > 0
     assert np.max(np.abs(ours[burning] - sumo[burning]) / sumo[burning]) <= 1e-6
+
+
+@pytest.mark.sumo
+def test_coasting_cut_off_equal_to_sumo_at_its_edge():
+    """Accelerations within a few mm/s^2 of the threshold, most steps: SUMO and the model switch the engine off
+    on exactly the same vehicle-steps (a fitted threshold missed 246 of 88,000 such steps)."""
+    ring = load_profile("smoke").ring
+    fleet = make_fleet(ring.n_vehicles, 0.0, "idm")
+    rng = np.random.default_rng(5)
+    ours, sumo = [], []
+    with SumoRing(ring, fleet) as sim:
+        state = sim.reset()
+        for k in range(2000):
+            target = 15 + 14 * np.sin(k / 150 + np.arange(ring.n_vehicles))
+            steer = np.clip(0.5 * (target - state.speed), -4.5, 3)
+            edge = coasting_threshold(state.speed) + rng.normal(0, 0.003, ring.n_vehicles)
+            after = sim.step(np.where(rng.random(ring.n_vehicles) < 0.6, edge, steer))
+            ours.append(hbefa3_fuel_mg_per_s(after.speed, (after.speed - state.speed) / ring.step_s))
+            sumo.append(after.fuel_mg_per_s)
+            state = after
+    ours, sumo = np.array(ours), np.array(sumo)
+    assert (sumo == 0).sum() > 10_000 and (sumo > 0).sum() > 10_000
+    assert np.array_equal(ours == 0, sumo == 0)

@@ -26,17 +26,14 @@ def first_divergence(a, b, tol):
 
 
 def assert_equivalent(cfg, method, penetration, perturb):
-    """Every step's positions, speeds, gaps and perturbations equal SUMO's bit for bit; fuel within 1e-6 where
-    both burn (the coasting cut-off is measured, so a step at its edge may burn on one backend only)."""
+    """Every step's positions, speeds, gaps, perturbations and fuel rates equal SUMO's bit for bit."""
     sumo = simulate(cfg, method, penetration, 7, perturb=perturb, backend="libsumo")
     twin = simulate(cfg, method, penetration, 7, perturb=perturb, backend="twin")
-    for key in ("travelled", "speed", "gap", "leader_speed", "perturbed"):
+    for key in ("travelled", "speed", "gap", "leader_speed", "perturbed", "fuel_mg_per_s"):
         ours, theirs = getattr(twin, key), getattr(sumo, key)
         where = first_divergence(theirs.astype(float), ours.astype(float), 0.0)
         assert np.array_equal(ours, theirs), f"{method}: {key} differs first at {where}"
-    burning = (sumo.fuel_mg_per_s > 0) & (twin.fuel_mg_per_s > 0)
-    assert np.mean((sumo.fuel_mg_per_s > 0) == (twin.fuel_mg_per_s > 0)) > 0.999  # either way round
-    assert np.max(np.abs(twin.fuel_mg_per_s - sumo.fuel_mg_per_s)[burning] / sumo.fuel_mg_per_s[burning]) <= 1e-6
+    assert (sumo.fuel_mg_per_s == 0).any()  # coasting covered
     assert sumo.speed.std() > 0.1  # the runs are not trivially still
 
 
@@ -72,7 +69,7 @@ def test_divergence_is_named():
 
 
 def test_twin_backend_rollout_matches_sumo_metrics(cfg):
-    """One cell on both backends, perturbed: TTC, DRAC and throughput equal, fuel economy within 1e-4."""
+    """One cell on both backends, perturbed: TTC, DRAC and throughput equal, fuel economy to round-off."""
     from carl_lib.evaluation.rollout import rollout_metrics
 
     for method, penetration in [("idm", 0.0), ("piws", 0.2)]:
@@ -80,7 +77,7 @@ def test_twin_backend_rollout_matches_sumo_metrics(cfg):
         twin = rollout_metrics(cfg, simulate(cfg, method, penetration, 3, backend="twin"))
         for key in ("ttc_s", "drac_mps2", "throughput_vph"):
             assert twin[key] == sumo[key], (method, key)
-        assert twin["fuel_economy_mpg"] == pytest.approx(sumo["fuel_economy_mpg"], rel=1e-4)
+        assert twin["fuel_economy_mpg"] == pytest.approx(sumo["fuel_economy_mpg"], rel=1e-12)
         assert np.isfinite(twin["fuel_economy_mpg"])
 
 
@@ -241,7 +238,8 @@ def test_a_twin_that_drifts_from_sumo_stops_the_grid_and_names_the_rollout(cfg, 
 
     same = {**{name: 1.0 for name in METRICS}, "ttc_s": 2.0, "fuel_economy_mpg": 10.0, "collisions": 0}
     assert twin_differences(same, dict(same)) == []
-    assert twin_differences({**same, "fuel_economy_mpg": 10.0005}, same) == []  # inside fuel's 1e-4
+    assert twin_differences({**same, "fuel_economy_mpg": 10.0 + 1e-13}, same) == []  # round-off
+    assert twin_differences({**same, "fuel_economy_mpg": 10.0 + 1e-9}, same) != []
     assert twin_differences({**same, "ttc_s": 2.0 + 1e-12}, same) == ["ttc_s: twin 2.000000000001, SUMO 2.0"]
     assert twin_differences({**same, "collisions": 1}, same) == ["collisions: twin 1, SUMO 0"]
     # metrics.json writes what is not finite (an RV that never closes up: TTC infinite) as null

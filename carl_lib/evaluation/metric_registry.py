@@ -59,7 +59,8 @@ class Metric:
     twin_tolerance: float = 0.0
     """Relative difference allowed between a twin rollout's value and SUMO's in the grid's standing check
     (:func:`carl_lib.evaluation.grid.check_twin`): 0, equal, for what positions and speeds alone decide (the twin
-    equals SUMO there bit for bit); fuel rates come from HBEFA3 in NumPy, which rounds otherwise than SUMO's C++."""
+    equals SUMO there bit for bit, and its fuel model is SUMO's to the coasting cut-off); :data:`ROUND_OFF_TOLERANCE`
+for what sums many values."""
     module: str = ""
     """The module that registered it, which the grid's worker processes import (set by :func:`register_metric`)."""
 
@@ -168,11 +169,10 @@ def _drac(w: MetricWindow) -> float:
 # then what the rollout also records
 register_metric(Metric("ttc_s", _ttc, "TTC", "s", True, "Safety"))
 register_metric(Metric("drac_mps2", _drac, "DRAC", "m/s²", False, "Safety", latex_unit="m/s$^2$"))
-FUEL_TWIN_TOLERANCE = 1e-3
-"""Fuel rates of the twin and SUMO differ by up to 1e-6 a step where both burn, but a step at the coasting cut-off's
-edge burns on one backend only (``tests/test_twin.py``): one such vehicle-step moves a window's fuel economy by
-about 1 / (steps x vehicles) of it, up to 5e-5 in the paper's 6-minute window (``make bench``) and 2e-4 in the smoke
-profile's short sweep window (an efficiency RV at 20 %)."""
+ROUND_OFF_TOLERANCE = 1e-12
+"""For what the twin and SUMO compute from equal values in another order: NumPy sums an array in an order that
+follows its layout, which differs between the twin's rings side by side and SUMO's one ring (measured: the last
+bit or two, up to 4e-16)."""
 register_metric(
     Metric(
         "fuel_economy_mpg",
@@ -181,7 +181,7 @@ register_metric(
         "mpg",
         True,
         "Efficiency",
-        twin_tolerance=FUEL_TWIN_TOLERANCE,
+        twin_tolerance=ROUND_OFF_TOLERANCE,
     )
 )
 register_metric(
@@ -191,9 +191,7 @@ register_metric(
         "FE spread across vehicles",
         "mpg",
         False,
-        # a spread of near-equal per-vehicle values, which one vehicle's fuel at the coasting cut-off's edge moves
-        # by more than the mean (measured: 1.0e-3, LACC at 40 % in original_head)
-        twin_tolerance=10 * FUEL_TWIN_TOLERANCE,
+        twin_tolerance=ROUND_OFF_TOLERANCE,
     )
 )
 register_metric(
@@ -214,8 +212,6 @@ register_metric(
         "mean speed",
         "m/s",
         True,
-        # equal speeds, but NumPy sums them in an order that follows the array's layout, which differs between
-        # the twin's rings side by side and SUMO's one ring: the last bit or two (measured: up to 4e-16)
-        twin_tolerance=1e-12,
+        twin_tolerance=ROUND_OFF_TOLERANCE,
     )
 )

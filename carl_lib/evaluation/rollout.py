@@ -349,9 +349,9 @@ def input_digests(cfg: Config, method: str, penetration: float) -> dict[str, str
 ROLLOUT_SCHEMA = 2
 """Version of ``metrics.json``: raise it when a rollout's metrics change, so that older rollouts are redone."""
 
-TWIN_SCHEMA = 2
-"""Version of the twin's rollouts (2: positions kept on arcs as SUMO keeps them, rollouts equal to SUMO's): twin
-rollouts of another version are redone, SUMO's are not touched."""
+TWIN_SCHEMA = 3
+"""Version of the twin's rollouts (2: positions kept on arcs as SUMO keeps them, rollouts equal to SUMO's; 3: fuel
+cut off at SUMO's own coasting threshold): twin rollouts of another version are redone, SUMO's are not touched."""
 
 
 def rollout_identity(cfg: Config, method: str, penetration: float, seed: int) -> dict:

@@ -5,12 +5,15 @@ the step and a the step's acceleration (v_after - v_before) / dt, as SUMO evalua
 HBEFA3's PC_G_EU4 fuel row as SUMO tabulates it (src/utils/emissions/HelpersHBEFA3.cpp).
 
 SUMO also switches the engine off while a rolling vehicle (v > 0.5 m/s) decelerates harder than it would by
-coasting. That threshold is not part of HBEFA3's table and SUMO derives it from default vehicle parameters; its
-linear form below was measured from SUMO 1.28's own fuel output (132,000 steps over 0-30 m/s, every zero and
-non-zero reproduced), and ``tests/test_fuel.py`` checks it against SUMO on a ring rollout.
+coasting. That threshold is not part of HBEFA3's table: SUMO takes it from a linear fit in the vehicle's mass and
+front surface (PollutantsInterface::Helper::getCoastingDecel), with the default passenger car's 1500 kg and its
+1.8 m x 1.5 m front seen as an ellipse, and scales it down linearly below 10 km/h. ``tests/test_fuel.py`` checks it
+against SUMO 1.28's own fuel output on accelerations within millimetres per second squared of the threshold.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -21,16 +24,23 @@ COASTING_MIN_SPEED_MPS = 0.5
 """Below this speed the engine never counts as coasting (SUMO's zero-speed accuracy)."""
 COASTING_FULL_SPEED_MPS = 10.0 / 3.6
 """Below this speed the coasting threshold scales linearly down to 0 (as PHEMlight's coasting deceleration)."""
-COASTING_DECEL = (-0.10797, -0.012978)
-"""Coasting threshold a_coast(v) = d0 + d1 v in m/s^2 above COASTING_FULL_SPEED_MPS, measured (see module)."""
+PASSENGER_MASS_KG = 1500.0
+"""SUMO's default mass of a passenger car (our vehicle type sets none)."""
+PASSENGER_FRONT_M2 = 1.8 * 1.5 * math.pi / 4.0
+"""SUMO's default front surface: the passenger car's width x height as an ellipse."""
+_SLOPE = PASSENGER_FRONT_M2 / PASSENGER_MASS_KG * -9.05337017 + -0.00017774
+
+
+def _coasting_decel(v: np.ndarray) -> np.ndarray:
+    # the fit's terms in SUMO's order, so that a threshold is SUMO's to the last bit
+    return np.minimum(0.0, _SLOPE * v + 0.00001066 * PASSENGER_MASS_KG + -0.38347107 - 20.0 * _SLOPE)
 
 
 def coasting_threshold(speed: np.ndarray) -> np.ndarray:
     """Acceleration below which a rolling vehicle burns no fuel, m/s^2."""
-    d0, d1 = COASTING_DECEL
+    v = np.asarray(speed, dtype=float)
     v_full = COASTING_FULL_SPEED_MPS
-    at_full = d0 + d1 * v_full
-    return np.where(speed < v_full, speed / v_full * at_full, d0 + d1 * speed)
+    return np.where(v < v_full, v / v_full * _coasting_decel(np.float64(v_full)), _coasting_decel(v))
 
 
 def hbefa3_fuel_mg_per_s(speed: np.ndarray, accel: np.ndarray) -> np.ndarray:
