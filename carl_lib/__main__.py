@@ -247,7 +247,7 @@ def _book(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from carl_lib.bench import main as bench_main
 
-    return bench_main(args.steps, args.profile, args.sumo_seeds, args.i24_mb)
+    return bench_main(args.steps, args.profile, args.sumo_seeds, tuple(args.i24_minutes))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -349,11 +349,11 @@ def main(argv: list[str] | None = None) -> int:
         help="seeds of the classical grid timed on SUMO; the twin runs the profile's (0: skip the grid)",
     )
     be.add_argument(
-        "--i24-mb",
-        type=float,
+        "--i24-minutes",
+        type=int,
         nargs="*",
-        default=[50.0, 200.0, 1000.0],
-        help="sizes of the I-24 benchmark days in MB (none: skip them)",
+        default=[1, 3, 4, 45],
+        help="lengths of the I-24 benchmark days in minutes, about 22 MB each (none: skip them)",
     )
     be.set_defaults(func=_bench)
 

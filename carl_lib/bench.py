@@ -170,27 +170,41 @@ def grid_comparison(cfg: Config, sumo_seeds: int) -> None:
     )
 
 
-def i24_timing(sizes_mb: tuple[float, ...]) -> None:
-    """Reader + filter on generated stand-in days of each size: MB/s against ijson's parse alone, peak memory."""
+I24_DAY_MINUTES = (1, 3, 4, 45)
+"""The I-24 benchmark's days, in minutes of one simulated minute repeated (about 22 MB each): the 1- and 4-minute
+days for memory's flatness, the 3-minute (about 67 MB) and 45-minute (about 1 GB) days for throughput."""
+I24_GOALS = {"throughput_small": 0.7, "throughput_1gb": 1.0, "peak_mb": 1024.0, "peak_growth": 1.1}
+"""The filter's throughput against ijson's parse alone (at least, below 1 GB and from 1 GB), its peak memory (at
+most) and the 4-minute day's peak over the 1-minute day's (at most)."""
+
+
+def i24_timing(minutes: tuple[int, ...] = I24_DAY_MINUTES) -> None:
+    """Reader + filter on generated stand-in days of each length: its throughput against ijson's parse alone of the
+    same file, peak memory, and how memory grows with the day's length."""
     from carl_lib.i24.bench import measure, parse_seconds, tiled_day
 
-    peaks = []
-    for target_mb in sizes_mb:
+    peaks = {}
+    for n in minutes:
         with tempfile.TemporaryDirectory(prefix="carl_i24_bench_") as tmp:
             day = Path(tmp) / "day.json"
-            info = tiled_day(day, target_mb, base_minutes=2.0)  # one 2-minute stretch repeated: same density
+            info = tiled_day(day, 0.0, base_minutes=1.0, min_copies=n)  # one simulated minute, repeated: same density
             parse = parse_seconds(day)
             r = measure(day, Path(tmp) / "samples.parquet")
         mb = info["bytes"] / 1e6
-        peaks.append(r["peak_rss_mb"])
+        peaks[n] = r["peak_rss_mb"]
+        goal = I24_GOALS["throughput_1gb" if mb >= 1000 else "throughput_small"]
         print(
-            f"I-24 reader + filter, {mb:.0f} MB stand-in day ({info['documents']} documents, {r['points']} points): "
-            f"{r['seconds']:.1f} s, {mb / r['seconds']:.1f} MB/s; ijson alone parses it in {parse:.1f} s, the "
-            f"filter takes {r['seconds'] / parse:.2f}x that (goal: <= 2x); peak memory {r['peak_rss_mb']:.0f} MB, "
-            f"its processes together (goal: <= 1024 whatever the size; each one's own peak: {r['own_mb']:.0f} and "
-            f"{r['worker_mb']:.0f} MB)"
+            f"I-24 reader + filter, {n}-minute stand-in day, {mb:.0f} MB ({info['documents']} documents, "
+            f"{r['points']} points): {r['seconds']:.1f} s; ijson alone parses it in {parse:.1f} s: the filter's "
+            f"throughput is {parse / r['seconds']:.2f}x ijson's (goal: >= {goal}x); peak memory "
+            f"{r['peak_rss_mb']:.0f} MB, its processes together (goal: <= {I24_GOALS['peak_mb']:.0f}; each one's own "
+            f"peak: {r['own_mb']:.0f} and {r['worker_mb']:.0f} MB)"
         )
-    print(f"  peak memory of the largest day / the smallest: {peaks[-1] / peaks[0]:.2f} (constant memory: about 1)")
+    if 1 in peaks and 4 in peaks:
+        print(
+            f"  peak memory of the 4-minute day / the 1-minute day: {peaks[4] / peaks[1]:.2f} "
+            f"(goal: <= {I24_GOALS['peak_growth']})"
+        )
 
 
 def rl_throughput(cfg: Config, steps: int = 2000, ppo_steps: int = 8192) -> None:
@@ -376,7 +390,7 @@ def platform_cost(repeats: int = 2) -> None:
 
 
 def main(
-    steps: int = 3000, profile: str = "paper", sumo_seeds: int = 2, i24_mb: tuple[float, ...] = (50.0, 200.0, 1000.0)
+    steps: int = 3000, profile: str = "paper", sumo_seeds: int = 2, i24_minutes: tuple[int, ...] = I24_DAY_MINUTES
 ) -> int:
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
     cfg = load_profile(profile)
@@ -413,8 +427,8 @@ def main(
     print(f"congestion classifier: {classifier_call_us(cfg):.1f} us per call (one RV, one step)")
     rl_throughput(cfg)
     training_throughput(profile="original" if profile == "paper" else profile)  # the original's budgets
-    if i24_mb:
-        i24_timing(tuple(i24_mb))
+    if i24_minutes:
+        i24_timing(tuple(i24_minutes))
     platform_cost()
     from carl_lib.notebooks import RUNS_DIR
     from carl_lib.timings import comparison, timings_path

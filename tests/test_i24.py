@@ -1,6 +1,7 @@
 """I-24 MOTION: reader on the real fixtures, bad files, the filter on a hand-made scene, the stand-in day."""
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -445,3 +446,52 @@ def test_the_filter_is_the_plain_reference_in_content_and_order(tmp_path, monkey
         got.sort_values(order, kind="stable").reset_index(drop=True),
         check_exact=True,
     )
+
+
+def few_documents(k: int = 12) -> list[dict]:
+    return [make_doc(f"{i:024x}", (-1, 1)[i % 2], 1000.0 + 150 * i, 20.0, 30.0, seconds=2) for i in range(k)]
+
+
+def same_documents(a: list[dict], b: list[dict]) -> bool:
+    return len(a) == len(b) and all(
+        all(np.array_equal(x[key], y[key]) for key in ("timestamp", "x_position", "y_position"))
+        and all(x[key] == y[key] for key in ("_id", "direction", "coarse_vehicle_class", "length"))
+        for x, y in zip(a, b)
+    )
+
+
+@pytest.mark.parametrize("block_bytes", [200, 3000, 1 << 22])
+def test_blocks_cut_anywhere_give_the_documents_ijson_gives(tmp_path, monkeypatch, block_bytes):
+    """Typed blocks of any size (a block shorter than a document waits for the next), no slower path taken."""
+    import carl_lib.i24.reader as reader
+
+    path = docs_file(tmp_path, few_documents())
+    one_by_one = list(reader._documents_one_by_one(open(path, "rb"), 1, path.stat().st_size, 0))
+    monkeypatch.setattr(reader, "BLOCK_BYTES", block_bytes)
+    monkeypatch.setattr(reader, "_documents_one_by_one", None)  # a valid file never needs it
+    typed = list(iter_documents(path))
+    assert same_documents(typed, one_by_one) and len(typed) == 12
+    size = path.stat().st_size
+    comma = reader.split_offset(path)
+    halves = list(iter_documents(path, (0, comma))) + list(iter_documents(path, (comma + 1, size)))
+    assert same_documents(halves, typed)
+
+
+@pytest.mark.parametrize(
+    "field, bad, reason",
+    [
+        ("x_position", "12.5", "field 'x_position' holds str where numbers belong"),
+        ("timestamp", True, "field 'timestamp' holds bool where numbers belong"),
+        ("direction", 1.0, "field 'direction' has type float"),
+        ("length", True, "field 'length' has type bool"),
+        ("direction", 2, "direction must be -1 or 1, got 2"),
+    ],
+)
+def test_the_typed_decoder_refuses_what_validate_refuses(tmp_path, field, bad, reason):
+    docs = few_documents()
+    if isinstance(docs[7][field], list):
+        docs[7][field][3] = bad
+    else:
+        docs[7][field] = bad
+    with pytest.raises(I24FormatError, match=rf"document 7 .*{re.escape(reason)}"):
+        list(iter_documents(docs_file(tmp_path, docs)))

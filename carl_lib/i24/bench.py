@@ -9,27 +9,25 @@ import sys
 import time
 from pathlib import Path
 
-from carl_lib.i24.reader import iter_documents
 from carl_lib.i24.synthetic import SyntheticDay, write_day
 
 
-def tiled_day(path: Path, target_mb: float, base_minutes: float = 10.0, seed: int = 0) -> dict:
-    """A stand-in day of at least ``target_mb``: one simulated stretch repeated later in time with new ids."""
+def tiled_day(path: Path, target_mb: float, base_minutes: float = 10.0, seed: int = 0, min_copies: int = 1) -> dict:
+    """A stand-in day of at least ``target_mb`` and ``min_copies`` copies: one simulated stretch repeated later in
+    time with new ids, every field of its documents kept."""
     base = path.with_name(path.stem + "_base.json")
     write_day(base, SyntheticDay(minutes=base_minutes), seed)
-    docs = list(iter_documents(base))
+    docs = json.loads(base.read_text())
     period = base_minutes * 60.0 + 60.0
     written, copies, n_docs = 0, 0, 0
     with open(path, "w") as f:
         f.write("[")
-        while written < target_mb * 1e6:
+        while written < target_mb * 1e6 or copies < min_copies:
             for doc in docs:
                 out = dict(doc)
                 shift = copies * period
                 out["_id"] = {"$oid": f"{copies:04x}" + doc["_id"]["$oid"][4:]}
-                out["timestamp"] = [round(t + shift, 7) for t in doc["timestamp"].tolist()]
-                out["x_position"] = doc["x_position"].tolist()
-                out["y_position"] = doc["y_position"].tolist()
+                out["timestamp"] = [round(t + shift, 7) for t in doc["timestamp"]]
                 out["first_timestamp"] = doc["first_timestamp"] + shift
                 out["last_timestamp"] = doc["last_timestamp"] + shift
                 text = ("" if n_docs == 0 else ",\n") + json.dumps(out)

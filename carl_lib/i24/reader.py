@@ -1,10 +1,15 @@
 """Streaming reader of I-24 MOTION day files (a JSON array of trajectory documents).
 
-Documents are parsed one at a time with ijson's C backend and validated against the schema, from the whole file
-or from a byte span of it that starts and ends at a document boundary (:func:`split_offset`, for the filter's two
-processes); :func:`flatten` and :func:`iter_chunks` give ``carl_compat`` its point chunks. A malformed document or
-a truncated file raises :class:`I24FormatError` with the document index and byte offset (the filter keeps the
-chunks it staged before it).
+The file is read in blocks of whole documents (cut at a document's opening, :data:`SPLIT_PATTERN`), each decoded
+by msgspec into typed structs (:class:`Trajectory`: the schema's types checked as it decodes, in compiled code) and
+then checked as arrays (lengths, direction, increasing and finite time stamps): from the whole file or from a byte
+span of it that starts and ends at a document boundary (:func:`split_offset`, for the filter's two processes).
+:func:`flatten` and :func:`iter_chunks` give ``carl_compat`` its point chunks.
+
+A block that fails to decode or to pass the checks is read again, from its first document to the end, with ijson
+and :func:`validate` one document at a time: a malformed document or a truncated file raises
+:class:`I24FormatError` with the document index, byte offset and reason (the filter keeps the chunks it staged
+before it), and a cut that fell inside a document (a nested object opening with ``"_id"``) costs speed, not data.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 
 REQUIRED = {
@@ -148,26 +154,142 @@ def split_offset(path: Path, at: float = 0.5, window: int = 1 << 20) -> int | No
     return None
 
 
+class ObjectId(msgspec.Struct):
+    oid: str = msgspec.field(name="$oid")
+
+
+class Trajectory(msgspec.Struct):
+    """A trajectory document as msgspec decodes it: :data:`REQUIRED`'s fields and types (a number where a float
+    belongs, never a boolean or a string), other fields skipped."""
+
+    id: ObjectId = msgspec.field(name="_id")
+    timestamp: list[float]
+    x_position: list[float]
+    y_position: list[float]
+    direction: int
+    coarse_vehicle_class: int
+    length: float
+    width: float
+    height: float
+    first_timestamp: float
+    last_timestamp: float
+    synthetic: bool = False
+
+
+BLOCK_BYTES = 4 << 20
+"""Bytes read and decoded at a time (then cut back to the last whole document)."""
+
+_DECODER = msgspec.json.Decoder(list[Trajectory])
+
+
+def _as_document(t: Trajectory) -> dict | None:
+    """The document as :func:`validate` leaves a valid one (arrays of floats), or None if a check fails."""
+    n = len(t.timestamp)
+    if not n or len(t.x_position) != n or len(t.y_position) != n or t.direction not in (-1, 1):
+        return None
+    ts, x, y = (np.array(v, dtype=float) for v in (t.timestamp, t.x_position, t.y_position))
+    if not (np.all(np.diff(ts) > 0) and np.isfinite(ts).all() and np.isfinite(x).all() and np.isfinite(y).all()):
+        return None
+    return {
+        "_id": {"$oid": t.id.oid},
+        "timestamp": ts,
+        "x_position": x,
+        "y_position": y,
+        "direction": t.direction,
+        "coarse_vehicle_class": t.coarse_vehicle_class,
+        "length": t.length,
+        "width": t.width,
+        "height": t.height,
+        "first_timestamp": t.first_timestamp,
+        "last_timestamp": t.last_timestamp,
+        "synthetic": t.synthetic,
+    }
+
+
+def _last_opening(data: bytes) -> int | None:
+    """Offset in ``data`` of the last separating comma before a document's opening, or None."""
+    hi = len(data)
+    while True:
+        k = data.rfind(b'"_id"', 0, hi)
+        if k < 0:
+            return None
+        hit = SPLIT_PATTERN.search(data, max(0, k - 256), k + 6)  # the comma, brace and spaces just before
+        if hit and hit.end(1) == k + 6:
+            return hit.start()
+        hi = k
+
+
+def _blocks(f, start: int, end: int) -> Iterator[tuple[int, bytes, bool]]:
+    """(file offset, bytes, last) of consecutive runs of whole documents of bytes [start, end), each without the
+    comma after it; the last holds the rest (with the array's closing bracket, when the span ends the file)."""
+    f.seek(start)
+    pending, at = b"", start
+    while True:
+        data = pending + f.read(min(BLOCK_BYTES, end - f.tell()))
+        if f.tell() >= end:
+            yield at, data, True
+            return
+        cut = _last_opening(data)
+        if cut is None:
+            pending = data
+            continue
+        yield at, data[:cut], False
+        pending, at = data[cut + 1 :], at + cut + 1
+
+
 def iter_documents(path: Path, span: tuple[int, int] | None = None) -> Iterator[dict]:
     """Validated trajectory documents of ``path``, one at a time; of bytes ``span`` = (start, end) only, when
     given: a document's opening brace to a separating comma (see :func:`split_offset`)."""
+    with open(path, "rb") as f:
+        _check_start(f, Path(path))
+        size = os.fstat(f.fileno()).st_size
+        start, end = span or (0, size)
+        if not start:  # past the array's opening bracket
+            start = f.read(4096).index(b"[") + 1
+        index = 0
+        for at, data, last in _blocks(f, start, end):
+            if last and end == size:
+                data = data.rstrip()
+                if not data.endswith(b"]"):  # truncated: ijson below says where
+                    break
+                data = data[:-1]
+            docs = _decoded(data)
+            if docs is None:
+                break
+            yield from docs
+            index += len(docs)
+        else:
+            return
+        yield from _documents_one_by_one(f, at, end, index)
+
+
+def _decoded(data: bytes) -> list[dict] | None:
+    """The block's documents, or None if one fails to decode or to pass the checks."""
+    try:
+        structs = _DECODER.decode(b"[" + data + b"]")
+    except msgspec.DecodeError:
+        return None
+    docs = [_as_document(t) for t in structs]
+    return None if any(d is None for d in docs) else docs
+
+
+def _documents_one_by_one(raw, start: int, end: int, index: int) -> Iterator[dict]:
+    """Documents of bytes [start, end) (from a document's opening) by ijson and :func:`validate`, numbered from
+    ``index``: the exact reason and place of a bad one."""
     import ijson
 
-    with open(path, "rb") as raw:
-        _check_start(raw, Path(path))
-        f = ArraySpan(raw, *span) if span else raw
-        index = 0
-        try:
-            for doc in ijson.items(f, "item", use_float=True):
-                reason = validate(doc)
-                if reason:
-                    raise I24FormatError(reason, index, f.tell())
-                yield doc
-                index += 1
-        except ijson.common.IncompleteJSONError as err:
-            raise I24FormatError(f"truncated or malformed JSON ({_one_line(err)})", index, f.tell()) from None
-        except ijson.common.JSONError as err:
-            raise I24FormatError(f"malformed JSON ({_one_line(err)})", index, f.tell()) from None
+    f = ArraySpan(raw, start, end)
+    try:
+        for doc in ijson.items(f, "item", use_float=True):
+            reason = validate(doc)
+            if reason:
+                raise I24FormatError(reason, index, f.tell())
+            yield doc
+            index += 1
+    except ijson.common.IncompleteJSONError as err:
+        raise I24FormatError(f"truncated or malformed JSON ({_one_line(err)})", index, f.tell()) from None
+    except ijson.common.JSONError as err:
+        raise I24FormatError(f"malformed JSON ({_one_line(err)})", index, f.tell()) from None
 
 
 def _one_line(err: Exception) -> str:
