@@ -1,17 +1,14 @@
 """The ``original_head`` ring against FLOW's own runs of it: an oracle written by nobody here.
 
 FLOW's runs (the authors' environment code over SUMO 1.28; ``tests/data/flow_reference/README.md``) are compared
-with the suite's rollouts of the same set-up, ``params/original_head.yaml``. Seeds cannot match across two
-simulators, so every comparison is between distributions over seeds: a quantity of ours (its mean over our seeds)
-must lie within FLOW's seed range, widened on each side by half that range's width (windows with perturbations
-vary by seed) and a floor that absorbs what the two rings cannot share (FLOW's 0.4 m of junction lanes, its 0.1 m
-internal lanes on which SUMO drives every vehicle): 0.1 m/s for speeds, 2 m for gaps, 0.05 for a share of steps
-(the classifier's stages, the steps the free-flow hold decided).
+with the suite's rollouts of the same set-up, ``params/original_head.yaml``, as distributions over seeds
+(:mod:`carl_lib.reporting.flow_reference`: our mean within FLOW's seed range, widened by half its width and a floor
+of 0.1 m/s for speeds, 2 m for gaps, 0.05 for a share of steps). Notebook 07 of that profile writes the same
+comparison as ``figures/original_head/flow_windows.*``.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -19,59 +16,14 @@ import numpy as np
 import pytest
 
 from carl_lib.config import REPO_ROOT, load_profile
+from carl_lib.reporting import flow_reference as ref
 
 HERE = REPO_ROOT / "tests" / "data" / "flow_reference"
 RAW = Path(os.environ.get("CARL_FLOW_REFERENCE", REPO_ROOT.parent / "shared" / "data" / "flow_reference"))
-FLOW = json.loads((HERE / "flow_windows.json").read_text())
-WINDOWS = {"warmup": (0, 2500), "2500-8000": (2500, 8000), "8000-11000": (8000, 11000), "11000-15000": (11000, 15000)}
-WINDOWS["15000-17500"] = (15000, 17500)
-FLOOR = {"ring_speed": 0.1, "rv_speed": 0.1, "rv_gap": 2.0, "stage_frac": 0.05, "hold_frac": 0.05}
-METHODS = {"ours_authors_safety": "ours_safety_leader", "ours_authors_efficiency": "ours_efficiency_leader"}
-METHODS["wu_authors"] = "wu_p05"
-SEEDS = (0, 1, 2)
-
-
-def flow_seeds(policy: str, window: str) -> tuple[str, ...]:
-    """FLOW's seeds that measure a window: in Wu's seed 0 the original's shock loop left three vehicles braking for
-    good from step 9000 (the README's shock bug, which the suite does not reproduce), so its later windows say
-    nothing about the ring."""
-    if policy == "wu_p05" and WINDOWS[window][0] >= 8000:
-        return ("1", "2")
-    return tuple(str(s) for s in SEEDS)
-
-
-def window_summary(rec, stages: np.ndarray | None) -> dict:
-    """Our rollout's numbers per window, as FLOW's runs summarise theirs."""
-    out = {}
-    for name, (a, b) in WINDOWS.items():
-        out[name] = {
-            "ring_speed": float(rec.speed[a:b].mean()),
-            "rv_speed": float(rec.speed[a:b, -1].mean()),
-            "rv_gap": float(rec.gap[a:b, -1].mean()),
-        }
-        if stages is not None and name != "warmup":  # the leader's classifier and hold act from warm-up's end
-            out[name]["stage_frac"] = np.bincount(stages[a:b], minlength=6) / (b - a)
-            held = rec.info.get("held_steps", np.zeros(0, int))  # no hold: none held
-            out[name]["hold_frac"] = float(np.count_nonzero((held >= a) & (held < b)) / (b - a))
-    return out
-
-
-def disagreements(ours: dict[int, dict], policy: str) -> list[str]:
-    """Every (window, quantity) whose mean over our seeds lies outside FLOW's widened seed range."""
-    found = []
-    for window in WINDOWS:
-        seeds = flow_seeds(policy, window)
-        for key, floor in FLOOR.items():
-            if key not in ours[0][window] or key not in FLOW["policies"][policy]["0"][window]:
-                continue
-            theirs = np.array([FLOW["policies"][policy][s][window][key] for s in seeds], dtype=float)
-            mine = np.mean([ours[s][window][key] for s in ours], axis=0)
-            lo, hi = theirs.min(axis=0), theirs.max(axis=0)
-            slack = floor + 0.5 * (hi - lo)
-            outside = (mine < lo - slack) | (mine > hi + slack)
-            if np.any(outside):
-                found.append(f"{window} {key}: ours {np.round(mine, 3)}, FLOW {np.round(lo, 3)}-{np.round(hi, 3)}")
-    return found
+FLOW = ref.flow_windows(HERE)
+METHODS = ref.POLICIES
+SEEDS = ref.SEEDS
+disagreements = ref.disagreements
 
 
 @pytest.fixture(scope="module")
@@ -84,12 +36,9 @@ def head():
 
 
 def run_windows(cfg, bc, method: str) -> dict[int, dict]:
-    from carl_lib.authors.drivers import AuthorsCarlDriver
-    from carl_lib.evaluation.rollout import simulate_batch
+    from carl_lib.stages.results import flow_window_summaries
 
-    recs = simulate_batch(cfg, method, 0.05, list(SEEDS), bc_model=bc, backend="twin")
-    stager = AuthorsCarlDriver(cfg, "safety", 0.05, np.random.default_rng(0)) if method != "wu_authors" else None
-    return {s: window_summary(r, stager.stage(r.travelled, r.speed) if stager else None) for s, r in zip(SEEDS, recs)}
+    return flow_window_summaries(cfg, method, bc)
 
 
 @pytest.mark.parametrize("method", list(METHODS))
@@ -99,7 +48,10 @@ def test_the_authors_policies_drive_our_ring_as_they_drove_flows(head, method):
     hold decides 93 % of its steps before the perturbations in both and keeps it at 19-21 m; Wu's RV keeps its
     2.5 m minGap."""
     cfg, bc = head
-    assert disagreements(run_windows(cfg, bc, method), METHODS[method]) == []
+    ours = run_windows(cfg, bc, method)
+    assert disagreements(ours, METHODS[method]) == []
+    table = ref.window_table({method: ours})  # notebook 07's table of it
+    assert table.inside.all() and set(table.window) == set(ref.WINDOWS) and len(table) >= 15
 
 
 def test_the_ring_before_flows_facts_fails_this_oracle(head):

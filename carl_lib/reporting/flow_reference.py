@@ -6,6 +6,13 @@ Only the IDM* ring has per-vehicle trajectories of every seed (three); its TTC a
 SUMO's HBEFA3 (:mod:`carl_lib.sim.fuel`) on FLOW's speeds, with each step's acceleration from two of them, as
 SUMO evaluates it. The RL runs have per-vehicle data for one seed each, and Wu's seed 0 is the one the original's
 shock loop broke (three vehicles left braking), so they give no row.
+
+The authors' three 5 % policies are compared window by window instead (:func:`window_table`): the mean ring
+speed, the RV's speed and gap, the classifier's stages and the free-flow hold's share of steps, of our rollouts
+against FLOW's seed range (``flow_windows.json``). Seeds cannot match across two simulators, so a quantity of ours
+(its mean over our seeds) must lie within FLOW's seed range, widened on each side by half that range's width
+(windows with perturbations vary by seed) and a floor that absorbs what the two rings cannot share (FLOW's 0.4 m of
+junction lanes, its 0.1 m internal lanes on which SUMO drives every vehicle).
 """
 
 from __future__ import annotations
@@ -25,6 +32,111 @@ FLOW_REFERENCE = REPO_ROOT / "tests" / "data" / "flow_reference"
 SEEDS = (0, 1, 2)
 PROFILE = "original_head"
 """The profile whose set-up FLOW's runs are: its clock, DRAC factor and petrol density score them."""
+
+
+WINDOWS = {
+    "warmup": (0, 2500),
+    "2500-8000": (2500, 8000),
+    "8000-11000": (8000, 11000),
+    "11000-15000": (11000, 15000),
+    "15000-17500": (15000, 17500),
+}
+"""FLOW's summary windows, steps [start, end)."""
+FLOOR = {"ring_speed": 0.1, "rv_speed": 0.1, "rv_gap": 2.0, "stage_frac": 0.05, "hold_frac": 0.05}
+"""The least widening of FLOW's seed range: m/s for speeds, m for gaps, a share of steps for the stages and hold."""
+POLICIES = {
+    "ours_authors_safety": "ours_safety_leader",
+    "ours_authors_efficiency": "ours_efficiency_leader",
+    "wu_authors": "wu_p05",
+}
+"""Our methods running the authors' 5 % policies, and FLOW's names of their runs."""
+
+
+def flow_windows(folder: Path = FLOW_REFERENCE) -> dict:
+    """FLOW's per-window summaries (``flow_windows.json``: by policy, seed, window, quantity)."""
+    return json.loads((folder / "flow_windows.json").read_text())
+
+
+def flow_seeds(policy: str, window: str) -> tuple[str, ...]:
+    """FLOW's seeds that measure a window: in Wu's seed 0 the original's shock loop left three vehicles braking for
+    good from step 9000 (the reference README's shock bug, which the suite does not reproduce), so its later
+    windows say nothing about the ring."""
+    if policy == "wu_p05" and WINDOWS[window][0] >= 8000:
+        return ("1", "2")
+    return tuple(str(s) for s in SEEDS)
+
+
+def window_summary(
+    speed: np.ndarray, gap: np.ndarray, held_steps: np.ndarray | None, stages: np.ndarray | None
+) -> dict:
+    """One rollout's numbers per window, as FLOW's runs summarise theirs: ``speed`` and ``gap`` (steps x vehicles,
+    the RV last), the steps the free-flow hold decided and each step's classifier stage (None: the method has no
+    classifier; its hold, if any, acts from warm-up's end)."""
+    out = {}
+    for name, (a, b) in WINDOWS.items():
+        out[name] = {
+            "ring_speed": float(speed[a:b].mean()),
+            "rv_speed": float(speed[a:b, -1].mean()),
+            "rv_gap": float(gap[a:b, -1].mean()),
+        }
+        if stages is not None and name != "warmup":
+            out[name]["stage_frac"] = np.bincount(stages[a:b], minlength=6) / (b - a)
+            held = np.zeros(0, int) if held_steps is None else np.asarray(held_steps)
+            out[name]["hold_frac"] = float(np.count_nonzero((held >= a) & (held < b)) / (b - a))
+    return out
+
+
+def window_rows(ours: dict[int, dict], policy: str, flow: dict | None = None) -> list[dict]:
+    """Every (window, quantity) of our seeds' summaries ``ours`` beside FLOW's runs of ``policy``: FLOW's seed range
+    and mean, our mean and range, the widened range and whether ours lies inside it (a stage share: one row per
+    stage)."""
+    flow = flow or flow_windows()
+    rows = []
+    for window in WINDOWS:
+        seeds = flow_seeds(policy, window)
+        for key, floor in FLOOR.items():
+            if key not in ours[next(iter(ours))][window] or key not in flow["policies"][policy]["0"][window]:
+                continue
+            theirs = np.array([flow["policies"][policy][s][window][key] for s in seeds], dtype=float)
+            mine = np.array([ours[s][window][key] for s in ours], dtype=float)
+            for k, (t, o) in enumerate(zip(np.atleast_2d(theirs.T), np.atleast_2d(mine.T))):
+                lo, hi = t.min(), t.max()
+                slack = floor + 0.5 * (hi - lo)
+                mean = o.mean()
+                rows.append(
+                    {
+                        "window": window,
+                        "quantity": key if theirs.ndim == 1 else f"{key}[{k}]",
+                        "flow_mean": t.mean(),
+                        "flow_min": lo,
+                        "flow_max": hi,
+                        "ours_mean": mean,
+                        "ours_min": o.min(),
+                        "ours_max": o.max(),
+                        "inside": bool(lo - slack <= mean <= hi + slack),
+                    }
+                )
+    return rows
+
+
+def disagreements(ours: dict[int, dict], policy: str) -> list[str]:
+    """Every (window, quantity) whose mean over our seeds lies outside FLOW's widened seed range."""
+    return [
+        f"{r['window']} {r['quantity']}: ours {r['ours_mean']:.3f}, FLOW {r['flow_min']:.3f}-{r['flow_max']:.3f}"
+        for r in window_rows(ours, policy)
+        if not r["inside"]
+    ]
+
+
+def window_table(ours_by_method: dict[str, dict[int, dict]]) -> pd.DataFrame:
+    """:func:`window_rows` of each of our methods (keys of :data:`POLICIES`), one table."""
+    flow = flow_windows()
+    rows = [
+        {"method": method, "flow_run": POLICIES[method], **row}
+        for method, ours in ours_by_method.items()
+        for row in window_rows(ours, POLICIES[method], flow)
+    ]
+    return pd.DataFrame(rows)
 
 
 def unwrapped(x: np.ndarray, length_m: float) -> np.ndarray:

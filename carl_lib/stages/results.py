@@ -26,3 +26,24 @@ def evaluation_config(cfg: Config, profile: str, rl: bool = True) -> tuple[Confi
 
 
 STAGE = Stage(products.RESULTS, products=("rollouts", "rollouts_fig4"), optional=EVALUATION_INPUTS)
+
+
+def flow_window_summaries(cfg: Config, method: str, bc_model=None, backend: str = "twin") -> dict[int, dict]:
+    """Our rollouts of one of the authors' 5 % policies (:data:`~carl_lib.reporting.flow_reference.POLICIES`) on
+    FLOW's seeds' numbers, summarised per FLOW window (:func:`~carl_lib.reporting.flow_reference.window_summary`):
+    by seed. CARL's leaders carry the classifier's stage of every step, as the authors' driver sees it."""
+    import numpy as np
+
+    from carl_lib.authors.drivers import AuthorsCarlDriver
+    from carl_lib.evaluation.rollout import simulate_batch
+    from carl_lib.reporting import flow_reference as ref
+
+    seeds = list(ref.SEEDS)
+    recs = simulate_batch(cfg, method, 0.05, seeds, bc_model=bc_model, backend=backend)
+    stager = AuthorsCarlDriver(cfg, "safety", 0.05, np.random.default_rng(0)) if method != "wu_authors" else None
+    return {
+        s: ref.window_summary(
+            r.speed, r.gap, r.info.get("held_steps"), stager.stage(r.travelled, r.speed) if stager else None
+        )
+        for s, r in zip(seeds, recs)
+    }
