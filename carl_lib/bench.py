@@ -31,6 +31,71 @@ from carl_lib.sim.control import FleetController
 from carl_lib.sim.ring import make_fleet, neighbourhood
 from carl_lib.sim.sumo_ring import SumoRing
 
+GOALS = {"paper_min": 45.0, "smoke_min": 3.0, "twin_grid": 30.0, "twin_cell": 30.0, "paper_artifacts_gb": 2.0}
+"""The whole paper's goals on 2 cores: the paper and smoke profiles end to end (minutes, at most; install aside),
+the twin against SUMO on the classical Table II grid and on one 10-seed cell (at least), the paper profile's
+artifacts (GB, at most); the I-24 filter's are :data:`I24_GOALS`."""
+
+
+def run_minutes(profile: str) -> tuple[float | None, str]:
+    """Minutes of the latest recorded run of ``profile`` that ran every notebook (their times added up), and
+    when it started."""
+    from carl_lib.notebooks import NOTEBOOKS_DIR, RUNS_DIR
+    from carl_lib.timings import read_runs, timings_path
+
+    every = {p.stem for p in NOTEBOOKS_DIR.glob("[0-9][0-9]_*.ipynb")}
+    whole = [r for r in read_runs(timings_path(RUNS_DIR / profile)) if every <= set(r["notebooks"])]
+    if not whole:
+        return None, "no run of every notebook recorded"
+    return sum(whole[-1]["notebooks"].values()) / 60, f"the run of every notebook at {whole[-1]['started']}"
+
+
+def folder_gb(folder: Path) -> float | None:
+    """Bytes under ``folder`` in GB (None: no folder)."""
+    if not folder.is_dir():
+        return None
+    return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file()) / 1e9
+
+
+def goals_table(measured: dict) -> list[str]:
+    """Each goal of the whole paper beside its measure from this run (or the latest recorded run)."""
+    from carl_lib.artifacts import artifacts_root
+
+    def line(what, value, goal, unit, at_most):
+        if value is None:
+            return f"  {what}: not measured (goal: {'<=' if at_most else '>='} {goal:g}{unit})"
+        met = value <= goal if at_most else value >= goal
+        verdict = "met" if met else "NOT MET"
+        return f"  {what}: {value:.2f}{unit} (goal: {'<=' if at_most else '>='} {goal:g}{unit}) {verdict}"
+
+    lines = ["goals of the whole paper on 2 cores:"]
+    for profile, key in (("paper", "paper_min"), ("smoke", "smoke_min")):
+        minutes, which = run_minutes(profile)
+        lines.append(line(f"{profile} profile end to end ({which})", minutes, GOALS[key], " min", True))
+    lines.append(
+        line(
+            "paper profile's artifacts", folder_gb(artifacts_root() / "paper"), GOALS["paper_artifacts_gb"], " GB", True
+        )
+    )
+    lines.append(
+        line("twin / SUMO, classical Table II grid", measured.get("twin_grid"), GOALS["twin_grid"], "x", False)
+    )
+    lines.append(line("twin / SUMO, one 10-seed cell", measured.get("twin_cell"), GOALS["twin_cell"], "x", False))
+    i24 = measured.get("i24") or {"ratios": {}, "peaks": {}}
+    for (n, mb), ratio in i24["ratios"].items():
+        goal = I24_GOALS["throughput_1gb" if mb >= 1000 else "throughput_small"]
+        lines.append(line(f"I-24 filter / ijson's parse, {n}-minute day ({mb:.0f} MB)", ratio, goal, "x", False))
+    if i24["peaks"]:
+        lines.append(
+            line(
+                "I-24 filter's peak memory, largest day", max(i24["peaks"].values()), I24_GOALS["peak_mb"], " MB", True
+            )
+        )
+    if 1 in i24["peaks"] and 4 in i24["peaks"]:
+        growth = i24["peaks"][4] / i24["peaks"][1]
+        lines.append(line("I-24 peak memory, 4-minute / 1-minute day", growth, I24_GOALS["peak_growth"], "x", True))
+    return lines
+
 
 def controlled_loop_seconds(cfg: Config, steps: int, backend: str) -> float:
     """Seconds per step of the full loop: read state, IDM fleet control in numpy, set speeds, step SUMO."""
@@ -133,7 +198,7 @@ def relative_difference(value, reference) -> float:
     return abs(value - reference) / abs(reference)
 
 
-def grid_comparison(cfg: Config, sumo_seeds: int) -> None:
+def grid_comparison(cfg: Config, sumo_seeds: int) -> float:
     """The classical grid as Table II runs it: the twin with the profile's seeds (a method's penetrations and seeds
     step side by side, which is where its speed comes from), SUMO with ``sumo_seeds`` of them and with one. SUMO's
     time for the profile's seeds is extrapolated from the difference, the cost of one more seed, so that the pool's
@@ -161,13 +226,33 @@ def grid_comparison(cfg: Config, sumo_seeds: int) -> None:
         f"classical grid, {twin['n_rollouts']} rollouts of {cfg.rollout.total_steps} steps ({n_seeds} seeds, "
         f"{twin['workers']} workers): twin {twin['wall_s']:.0f} s wall; SUMO {sumo['wall_s']:.0f} s for "
         f"{sumo_seeds} seeds, {sumo_full_s:.0f} s for {n_seeds} {measured}; the twin is "
-        f"{sumo_full_s / twin['wall_s']:.1f}x faster (goal: >= 10x)"
+        f"{sumo_full_s / twin['wall_s']:.1f}x faster (goal: >= {GOALS['twin_grid']:.0f}x)"
     )
     print(
         f"  rollouts with all four metrics within 0.5 % of SUMO's: {within} of {len(pairs)} (goal: all); with "
         f"{', '.join(dynamics)} equal to SUMO's: {equal} of {len(pairs)}; largest difference: "
         + ", ".join(f"{k} {v:.2g}" for k, v in worst.items())
     )
+    return sumo_full_s / twin["wall_s"]
+
+
+def cell_comparison(cfg: Config, method: str = "fs", penetration: float = 0.05) -> float:
+    """One Table II cell, the profile's seeds, on the twin (the seeds as rings of one process per worker) and in
+    SUMO (a rollout per process): SUMO's wall time over the twin's."""
+    from carl_lib.evaluation.grid import grid_tasks, run_grid
+
+    tasks = grid_tasks([method], [penetration], range(cfg.rollout.n_seeds))
+    walls = {}
+    for backend in ("twin", "libsumo"):
+        with tempfile.TemporaryDirectory(prefix="carl_bench_") as out:
+            on = cfg.replace(rollout={"backend": backend, "sumo_check_seeds": 0})
+            walls[backend] = run_grid(on, tasks, Path(out), progress=False)["wall_s"]
+    ratio = walls["libsumo"] / walls["twin"]
+    print(
+        f"one Table II cell ({method} {penetration:g}, {len(tasks)} seeds): twin {walls['twin']:.1f} s, SUMO "
+        f"{walls['libsumo']:.1f} s: {ratio:.1f}x (goal: >= {GOALS['twin_cell']:.0f}x)"
+    )
+    return ratio
 
 
 I24_DAY_MINUTES = (1, 3, 4, 45)
@@ -178,12 +263,12 @@ I24_GOALS = {"throughput_small": 0.7, "throughput_1gb": 1.0, "peak_mb": 1024.0, 
 most) and the 4-minute day's peak over the 1-minute day's (at most)."""
 
 
-def i24_timing(minutes: tuple[int, ...] = I24_DAY_MINUTES) -> None:
+def i24_timing(minutes: tuple[int, ...] = I24_DAY_MINUTES) -> dict:
     """Reader + filter on generated stand-in days of each length: its throughput against ijson's parse alone of the
     same file, peak memory, and how memory grows with the day's length."""
     from carl_lib.i24.bench import measure, parse_seconds, tiled_day
 
-    peaks = {}
+    peaks, ratios = {}, {}
     for n in minutes:
         with tempfile.TemporaryDirectory(prefix="carl_i24_bench_") as tmp:
             day = Path(tmp) / "day.json"
@@ -192,6 +277,7 @@ def i24_timing(minutes: tuple[int, ...] = I24_DAY_MINUTES) -> None:
             r = measure(day, Path(tmp) / "samples.parquet")
         mb = info["bytes"] / 1e6
         peaks[n] = r["peak_rss_mb"]
+        ratios[(n, mb)] = parse / r["seconds"]
         goal = I24_GOALS["throughput_1gb" if mb >= 1000 else "throughput_small"]
         print(
             f"I-24 reader + filter, {n}-minute stand-in day, {mb:.0f} MB ({info['documents']} documents, "
@@ -205,6 +291,7 @@ def i24_timing(minutes: tuple[int, ...] = I24_DAY_MINUTES) -> None:
             f"  peak memory of the 4-minute day / the 1-minute day: {peaks[4] / peaks[1]:.2f} "
             f"(goal: <= {I24_GOALS['peak_growth']})"
         )
+    return {"ratios": ratios, "peaks": peaks}
 
 
 def rl_throughput(cfg: Config, steps: int = 2000, ppo_steps: int = 8192) -> None:
@@ -422,17 +509,20 @@ def main(
         f"{floor * 1e6:.0f} us/step, {floor / own:.2f}x SUMO's own step: no Python-controlled loop through libsumo's "
         "per-vehicle calls gets below that"
     )
+    measured = {}
     if sumo_seeds:
-        grid_comparison(cfg, sumo_seeds)
+        measured["twin_grid"] = grid_comparison(cfg, sumo_seeds)
+        measured["twin_cell"] = cell_comparison(cfg)
     print(f"congestion classifier: {classifier_call_us(cfg):.1f} us per call (one RV, one step)")
     rl_throughput(cfg)
     training_throughput(profile="original" if profile == "paper" else profile)  # the original's budgets
     if i24_minutes:
-        i24_timing(tuple(i24_minutes))
+        measured["i24"] = i24_timing(tuple(i24_minutes))
     platform_cost()
     from carl_lib.notebooks import RUNS_DIR
     from carl_lib.timings import comparison, timings_path
 
     for name in dict.fromkeys((profile, "smoke")):
         print(f"{name}: " + "\n".join(comparison(timings_path(RUNS_DIR / name))))
+    print("\n".join(goals_table(measured)))
     return 0

@@ -41,3 +41,23 @@ def test_the_filter_benchmark_reports_time_counts_and_memory(tmp_path):
     assert 0 < r["seconds"] < r["wall_s"] <= time.perf_counter() - start
     assert r["samples"] > 0 and (tmp_path / "samples.parquet").exists()
     assert r["peak_rss_mb"] >= r["own_mb"] > 50  # an interpreter with numpy and pyarrow
+
+
+def test_the_goals_table_says_which_goal_is_met(tmp_path, monkeypatch):
+    import carl_lib.notebooks as notebooks
+    from carl_lib import timings
+    from carl_lib.bench import goals_table
+
+    monkeypatch.setattr(notebooks, "RUNS_DIR", tmp_path)
+    every = sorted(p.stem for p in notebooks.NOTEBOOKS_DIR.glob("[0-9][0-9]_*.ipynb"))
+    run = timings.start_run(tmp_path / "paper")
+    for name in every:
+        timings.record(tmp_path / "paper", run, name, 60.0)  # 1 min each
+    partial = timings.start_run(tmp_path / "smoke")
+    timings.record(tmp_path / "smoke", partial, every[0], 1.0)  # a run of one notebook is no end-to-end time
+    lines = goals_table({"twin_grid": 31.0, "twin_cell": 12.0})
+    text = "\n".join(lines)
+    assert f"paper profile end to end (the run of every notebook at {run['started']}): {len(every):.2f} min" in text
+    assert "smoke profile end to end (no run of every notebook recorded): not measured" in text
+    assert "classical Table II grid: 31.00x (goal: >= 30x) met" in text
+    assert "one 10-seed cell: 12.00x (goal: >= 30x) NOT MET" in text
