@@ -213,9 +213,9 @@ def _last_opening(data: bytes) -> int | None:
         k = data.rfind(b'"_id"', 0, hi)
         if k < 0:
             return None
-        hit = SPLIT_PATTERN.search(data, max(0, k - 256), k + 6)  # the comma, brace and spaces just before
-        if hit and hit.end(1) == k + 6:
-            return hit.start()
+        for hit in SPLIT_PATTERN.finditer(data, max(0, k - 256), k + 64):  # the comma, brace and spaces around it
+            if hit.start(1) + hit.group(1).index(b'"_id"') == k:
+                return hit.start()
         hi = k
 
 
