@@ -28,47 +28,42 @@ def test_coasting_turns_the_engine_off_only_when_rolling():
     assert coasting_threshold(np.array(10 / 7.2)) == pytest.approx(coasting_threshold(np.array(10 / 3.6)) / 2)
 
 
-@pytest.mark.sumo
-def test_equal_to_sumo_on_the_same_trajectory():
-    """A ring driven through 0-30 m/s with random accelerations: every step's rate as SUMO reports it."""
+def driven_ring(steps: int, seed: int, at_the_edge: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Fuel rates by the model and by SUMO of a ring steered through 0-30 m/s: random accelerations, or for a share
+    ``at_the_edge`` of the vehicle-steps one within a few mm/s^2 of the coasting threshold."""
     ring = load_profile("smoke").ring
     fleet = make_fleet(ring.n_vehicles, 0.0, "idm")
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(seed)
     ours, sumo = [], []
     with SumoRing(ring, fleet) as sim:
         state = sim.reset()
-        for k in range(1500):
+        for k in range(steps):
             target = 15 + 14 * np.sin(k / 150 + np.arange(ring.n_vehicles))
-            accel = np.clip(0.5 * (target - state.speed), -4.5, 3) + rng.normal(0, 0.7, ring.n_vehicles)
+            steer = np.clip(0.5 * (target - state.speed), -4.5, 3)
+            if at_the_edge:
+                edge = coasting_threshold(state.speed) + rng.normal(0, 0.003, ring.n_vehicles)
+                accel = np.where(rng.random(ring.n_vehicles) < at_the_edge, edge, steer)
+            else:
+                accel = steer + rng.normal(0, 0.7, ring.n_vehicles)
             after = sim.step(accel)
             ours.append(hbefa3_fuel_mg_per_s(after.speed, (after.speed - state.speed) / ring.step_s))
             sumo.append(after.fuel_mg_per_s)
             state = after
-    ours, sumo = np.array(ours), np.array(sumo)
+    return np.array(ours), np.array(sumo)
+
+
+@pytest.mark.sumo
+def test_equal_to_sumo_on_the_same_trajectory():
+    """A ring driven through 0-30 m/s with random accelerations: every step's rate as SUMO reports it."""
+    ours, sumo = driven_ring(1500, 3)
     assert (sumo == 0).mean() > 0.1 and (sumo > 0).mean() > 0.5  # coasting and burning both covered
-    assert np.array_equal(ours == 0, sumo == 0)
-    burning = sumo > 0
-    assert np.max(np.abs(ours[burning] - sumo[burning]) / sumo[burning]) <= 1e-6
+    assert np.array_equal(ours, sumo)
 
 
 @pytest.mark.sumo
 def test_coasting_cut_off_equal_to_sumo_at_its_edge():
     """Accelerations within a few mm/s^2 of the threshold, most steps: SUMO and the model switch the engine off
     on exactly the same vehicle-steps (a fitted threshold missed 246 of 88,000 such steps)."""
-    ring = load_profile("smoke").ring
-    fleet = make_fleet(ring.n_vehicles, 0.0, "idm")
-    rng = np.random.default_rng(5)
-    ours, sumo = [], []
-    with SumoRing(ring, fleet) as sim:
-        state = sim.reset()
-        for k in range(2000):
-            target = 15 + 14 * np.sin(k / 150 + np.arange(ring.n_vehicles))
-            steer = np.clip(0.5 * (target - state.speed), -4.5, 3)
-            edge = coasting_threshold(state.speed) + rng.normal(0, 0.003, ring.n_vehicles)
-            after = sim.step(np.where(rng.random(ring.n_vehicles) < 0.6, edge, steer))
-            ours.append(hbefa3_fuel_mg_per_s(after.speed, (after.speed - state.speed) / ring.step_s))
-            sumo.append(after.fuel_mg_per_s)
-            state = after
-    ours, sumo = np.array(ours), np.array(sumo)
+    ours, sumo = driven_ring(2000, 5, at_the_edge=0.6)
     assert (sumo == 0).sum() > 10_000 and (sumo > 0).sum() > 10_000
-    assert np.array_equal(ours == 0, sumo == 0)
+    assert np.array_equal(ours == 0, sumo == 0) and np.array_equal(ours, sumo)
