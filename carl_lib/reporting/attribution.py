@@ -59,7 +59,10 @@ def export(records: list[dict], folders: list[Path], stem: str = "attribution", 
         bars.index = [textwrap.fill(name, WRAP_WIDTH) if len(name) > LABEL_WIDTH else name for name in bars.index]
         bars.plot.barh(ax=ax, color="tab:blue")
     # right-aligned: the switch names take the left of the column, so a centred label would run off its right
-    ax.set_xlabel("mean relative change of the metrics\n(|switched − base| / their mean)", loc="right")
+    ax.set_xlabel(
+        "relative change |switched − base| / their mean,\naveraged over the methods, cells and Table II's metrics",
+        loc="right",
+    )
     ax.set_ylabel("")  # the bars are named by their switch
     if title:
         ax.set_title(textwrap.fill(title, 60), fontsize=7, loc="right")
