@@ -1,5 +1,3 @@
-import dataclasses
-
 import pytest
 
 from carl_lib.config import ConfigError, from_dict, load_profile, profile_parameters
@@ -60,9 +58,10 @@ def test_original_head_is_the_original_at_its_last_commit():
     assert head.perturbation.bc_model_path == "carl_lib/pretrained/authors/bc_model.npz"
     same = {"ring", "idm", "rv", "failsafe", "lacc", "follower_stopper", "congestion", "metrics"}
     assert all(getattr(head, s) == getattr(original, s) for s in same)
-    # its rollouts run on the twin (with SUMO's standing check), the same rollouts as SUMO's
-    assert (head.rollout.backend, original.rollout.backend) == ("twin", "libsumo")
-    assert dataclasses.replace(head.rollout, backend="libsumo") == original.rollout
+    # every profile's rollouts run on the twin, with SUMO's standing check (the same rollouts as SUMO's)
+    assert {head.rollout.backend, original.rollout.backend, load_profile("paper").rollout.backend} == {"twin"}
+    assert head.rollout.sumo_check_seeds == original.rollout.sumo_check_seeds == 1
+    assert head.rollout == original.rollout
 
 
 def test_papermill_parameters_are_the_file():

@@ -129,7 +129,7 @@ PACKAGE_ARROWS = {
     "reporting": {"controllers", "evaluation", "sim"},  # sim: HBEFA3's fuel formula, for FLOW's speeds
     "authors": {"congestion", "sim"},
     "rl": {"authors", "congestion", "controllers", "evaluation", "sim"},
-    "stages": {"controllers", "evaluation", "perturbation", "reporting", "rl"},
+    "stages": {"authors", "controllers", "evaluation", "perturbation", "reporting", "rl"},  # authors: FLOW windows
 }
 """The packages' order: each imports exactly these packages of the library (and its top-level modules). A new
 arrow is a decision: name it here."""

@@ -34,11 +34,13 @@ COLUMNS = [
 
 @pytest.fixture(scope="module")
 def tiny():
-    """A short run: 300 steps warm-up, perturbations and metrics over steps [400, 600)."""
+    """A short run in SUMO (the reference backend): 300 steps warm-up, perturbations and metrics over steps
+    [400, 600)."""
+    short = {"total_steps": 700, "window_start_step": 400, "window_end_step": 600, "trajectory": "full"}
     return load_profile("smoke").replace(
         ring={"warmup_steps": 300},
         perturbation={"start_step": 400, "end_step": 600},
-        rollout={"total_steps": 700, "window_start_step": 400, "window_end_step": 600, "trajectory": "full"},
+        rollout={**short, "backend": "libsumo"},
     )
 
 
