@@ -49,7 +49,8 @@ def test_the_smoke_products_are_those_of_the_manifest(artifact_root, monkeypatch
 
 def test_one_changed_controller_parameter_names_exactly_the_products_it_feeds(artifact_root, monkeypatch, tmp_path):
     """make verify after FollowerStopper's desired speed changed: Table II, the attribution (FS rows) and notebook
-    08's sweep differ; every other product (Fig. 4, the parity table, models, policies, 01-06) stays identical."""
+    08's sweep differ, and Fig. 4's image, whose title names the profile; every other product (Fig. 4's numbers,
+    the parity table, models, policies, 01-06) stays identical."""
     import shutil
 
     import yaml
@@ -85,7 +86,8 @@ def test_one_changed_controller_parameter_names_exactly_the_products_it_feeds(ar
     attribution |= {f"07_results/attribution_ranking.{x}" for x in ("md", "pdf", "png")}
     sweep = {"08_beyond_the_paper/sweep.csv"}
     sweep |= {f"08_beyond_the_paper/sweep_{f}.{x}" for f in ("costs", "wave_amplitude") for x in ("pdf", "png")}
-    assert changed == table | attribution | sweep
+    titled = {f"07_results/fig4_speeds.{x}" for x in ("pdf", "png")}  # "profile smoke_fs" in its title
+    assert changed == table | attribution | sweep | titled
 
 
 def test_every_exported_figure_is_one_or_two_columns_wide(artifact_root, monkeypatch):
