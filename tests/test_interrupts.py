@@ -28,6 +28,8 @@ GRID = [
     "smoke",
     "--workers",
     "2",
+    "--backend",
+    "libsumo",  # a rollout per task: the twin would run all 60 as two batches before the signal
 ]
 
 
