@@ -352,8 +352,8 @@ def main(argv: list[str] | None = None) -> int:
         "--i24-minutes",
         type=int,
         nargs="*",
-        default=[1, 3, 4, 45],
-        help="lengths of the I-24 benchmark days in minutes, about 22 MB each (none: skip them)",
+        default=[1, 4, 70],
+        help="lengths of the I-24 benchmark days in minutes, about 14.5 MB each (none: skip them)",
     )
     be.set_defaults(func=_bench)
 

@@ -255,9 +255,9 @@ def cell_comparison(cfg: Config, method: str = "fs", penetration: float = 0.05) 
     return ratio
 
 
-I24_DAY_MINUTES = (1, 3, 4, 45)
-"""The I-24 benchmark's days, in minutes of one simulated minute repeated (about 22 MB each): the 1- and 4-minute
-days for memory's flatness, the 3-minute (about 67 MB) and 45-minute (about 1 GB) days for throughput."""
+I24_DAY_MINUTES = (1, 4, 70)
+"""The I-24 benchmark's days, in minutes of one simulated minute repeated (about 14.5 MB each): the 1- and 4-minute
+days for memory's flatness, the 4-minute (about 60 MB) and 70-minute (about 1 GB) days for throughput."""
 I24_GOALS = {"throughput_small": 0.7, "throughput_1gb": 1.0, "peak_mb": 1024.0, "peak_growth": 1.1}
 """The filter's throughput against ijson's parse alone (at least, below 1 GB and from 1 GB), its peak memory (at
 most) and the 4-minute day's peak over the 1-minute day's (at most)."""
