@@ -77,13 +77,14 @@ def validate(doc: Any) -> str | None:
             other = sorted(k.__name__ for k in kinds - {float, int})
             return f"field {key!r} holds {', '.join(other)} where numbers belong"
         doc[key] = np.asarray(doc[key], dtype=float)
-    if not np.all(np.diff(doc["timestamp"]) > 0):
+    return _samples_reason(doc["timestamp"], doc["x_position"], doc["y_position"])
+
+
+def _samples_reason(t: np.ndarray, x: np.ndarray, y: np.ndarray) -> str | None:
+    """Why a document's sample arrays are not valid (time not strictly increasing, a sample not finite), or None."""
+    if not np.all(np.diff(t) > 0):
         return "timestamps are not strictly increasing"
-    if not (
-        np.isfinite(doc["timestamp"]).all()
-        and np.isfinite(doc["x_position"]).all()
-        and np.isfinite(doc["y_position"]).all()
-    ):
+    if not (np.isfinite(t).all() and np.isfinite(x).all() and np.isfinite(y).all()):
         return "non-finite sample"
     return None
 
@@ -188,7 +189,7 @@ def _as_document(t: Trajectory) -> dict | None:
     if not n or len(t.x_position) != n or len(t.y_position) != n or t.direction not in (-1, 1):
         return None
     ts, x, y = (np.array(v, dtype=float) for v in (t.timestamp, t.x_position, t.y_position))
-    if not (np.all(np.diff(ts) > 0) and np.isfinite(ts).all() and np.isfinite(x).all() and np.isfinite(y).all()):
+    if _samples_reason(ts, x, y):
         return None
     return {
         "_id": {"$oid": t.id.oid},

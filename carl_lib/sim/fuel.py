@@ -36,11 +36,15 @@ def _coasting_decel(v: np.ndarray) -> np.ndarray:
     return np.minimum(0.0, _SLOPE * v + 0.00001066 * PASSENGER_MASS_KG + -0.38347107 - 20.0 * _SLOPE)
 
 
+_AT_FULL_SPEED = _coasting_decel(np.float64(COASTING_FULL_SPEED_MPS))
+"""The threshold at 10 km/h, which scales it down below (once, not every step)."""
+
+
 def coasting_threshold(speed: np.ndarray) -> np.ndarray:
     """Acceleration below which a rolling vehicle burns no fuel, m/s^2."""
     v = np.asarray(speed, dtype=float)
     v_full = COASTING_FULL_SPEED_MPS
-    return np.where(v < v_full, v / v_full * _coasting_decel(np.float64(v_full)), _coasting_decel(v))
+    return np.where(v < v_full, v / v_full * _AT_FULL_SPEED, _coasting_decel(v))
 
 
 def hbefa3_fuel_mg_per_s(speed: np.ndarray, accel: np.ndarray) -> np.ndarray:
