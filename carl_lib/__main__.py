@@ -208,8 +208,8 @@ def _attribute(args: argparse.Namespace) -> int:
     from carl_lib import products
     from carl_lib.config import load_profile, profile_name
     from carl_lib.evaluation.grid import parse_seeds
-    from carl_lib.reporting.attribution import caption, export, ranking
-    from carl_lib.stages.attribution import attribute
+    from carl_lib.reporting.attribution import caption, export, ranking, switch_key
+    from carl_lib.stages.attribution import SWITCHES, attribute
 
     name, base, _ = _evaluation_profile(args.profile, args.method)
     other = load_profile(args.towards)
@@ -231,7 +231,8 @@ def _attribute(args: argparse.Namespace) -> int:
     print(ranking(records).round(3).to_string())
     # beside notebook 07's products, never over them: the CLI's choice of rows and seeds is its own
     title = caption(name, towards, penetrations, len(seeds))
-    for path in export(records, [folder], f"attribution_to_{towards}_cli", title):
+    key = switch_key(base, other, SWITCHES)
+    for path in export(records, [folder], f"attribution_to_{towards}_cli", title, key):
         print(f"written: {path}")
     return 0
 

@@ -62,8 +62,30 @@ def test_the_ranking_says_its_direction_penetrations_and_seeds(tmp_path):
     from carl_lib.reporting.attribution import caption, export
 
     title = caption("original", "paper", [0.2], 2)
-    assert title == "From the original profile, each switch set to the paper profile's value alone; 20%, 2 seeds a cell"
+    assert title == (
+        "From the original profile, each switch set to the paper profile's value alone; 20 % penetration, "
+        "2 seeds a cell"
+    )
     records = [{"switch": "DRAC factor", "method": "fs", "penetration": 0.2, "metric": "drac_mps2", "base": 1.0}]
     records[0] |= {"switched": 0.5, "shift": -0.5}
     export(records, [tmp_path], "attribution", title)
     assert (tmp_path / "attribution_ranking.md").read_text().startswith(title + ".\n\n| switch |")
+
+
+def test_the_key_names_each_switched_setting_with_both_values(tmp_path):
+    from carl_lib.reporting.attribution import export, switch_key
+    from carl_lib.stages.attribution import SWITCHES
+
+    paper, original = load_profile("paper"), load_profile("original")
+    key = switch_key(original, paper, SWITCHES)
+    window = key[key.switch == "perturbation window"].iloc[0]
+    assert window.setting == "perturbation.end_step"
+    assert (window["from"], window["to"]) == (original.perturbation.end_step, paper.perturbation.end_step)
+    assert window["from"] != window["to"]
+    assert "DRAC factor" not in set(key.switch)  # the two profiles agree on it: not in the key
+    assert switch_key(paper, paper, SWITCHES).empty  # a profile against itself: nothing to switch
+    records = [{"switch": "perturbation window", "method": "fs", "penetration": 0.2, "metric": "drac_mps2"}]
+    records[0] |= {"base": 1.0, "switched": 0.5, "shift": -0.5}
+    export(records, [tmp_path], "attribution", "a title", key)
+    text = (tmp_path / "attribution_ranking.md").read_text()
+    assert f"| perturbation window | perturbation.end_step | {window['from']} | {window['to']} |" in text

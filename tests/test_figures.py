@@ -21,6 +21,20 @@ def test_saved_files_keep_the_column_width(tmp_path, width, inches):
     assert float(media_box.group(1)) == pytest.approx(inches * 72)
 
 
+def test_text_below_seven_points_is_refused_before_any_file_is_written(tmp_path):
+    fig, ax = figures.figure("single", 2.0)
+    ax.set_title("fine at the style's size")
+    ax.text(0.5, 0.5, "too small to print", fontsize=6.5)
+    ax.text(0.5, 0.2, "", fontsize=4)  # no text: nothing to read, nothing refused
+    with pytest.raises(ValueError, match="'too small to print' at 6.5 pt"):
+        figures.save(fig, tmp_path, "small")
+    assert not list(tmp_path.iterdir())
+    ax.texts[0].set_fontsize(7)
+    assert figures.small_text(fig) == []
+    figures.save(fig, tmp_path, "small")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["small.pdf", "small.png"]
+
+
 def test_an_unknown_width_is_refused():
     with pytest.raises(ValueError, match="single"):
         figures.figure("wide")

@@ -55,3 +55,16 @@ def test_stabilising_penetration_is_where_it_stays_stable():
     assert stabilising_penetration(table, "bcm", 85.0) == 0.4
     table.loc[4, "stabilised"] = False
     assert stabilising_penetration(table, "bcm", 85.0) is None
+
+
+def test_a_ring_slower_than_half_the_idm_rings_speed_at_its_density_is_stalled():
+    from carl_lib.evaluation.sweep import stalled
+
+    table = pd.DataFrame(
+        {
+            "method": ["idm", "idm", "fs", "fs", "fs"],
+            "density_veh_per_km": [70.0, 100.0, 70.0, 100.0, 100.0],
+            "mean_speed_mps": [4.0, 2.0, 1.9, 0.99, 1.0],  # 1.9 is under half of 70's 4.0; 1.0 is half of 2.0
+        }
+    )
+    assert stalled(table, 0.5).tolist() == [False, False, True, True, False]

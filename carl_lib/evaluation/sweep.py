@@ -101,11 +101,18 @@ def sweep_table(cfg: Config, out: Path) -> pd.DataFrame:
     table = finite.groupby(keys, as_index=False)[metrics].mean()  # TTC: the mean of the finite ones
     table["ttc_infinite_seeds"] = per_seed.groupby(keys).ttc_infinite.sum().to_numpy()
     idm = table[table.method == "idm"].set_index("density_veh_per_km")
-    reference = table.density_veh_per_km
-    calm = table.wave_amplitude_mps <= cfg.sweep.stable_fraction * reference.map(idm["wave_amplitude_mps"])
-    moving = table.mean_speed_mps >= cfg.sweep.moving_fraction * reference.map(idm["mean_speed_mps"])
-    table["stabilised"] = calm & moving
+    calm = table.wave_amplitude_mps <= cfg.sweep.stable_fraction * table.density_veh_per_km.map(
+        idm["wave_amplitude_mps"]
+    )
+    table["stabilised"] = calm & ~stalled(table, cfg.sweep.moving_fraction)
     return table
+
+
+def stalled(table: pd.DataFrame, moving_fraction: float) -> pd.Series:
+    """Rows whose ring moves slower than ``moving_fraction`` of the IDM ring's mean speed at the same density: calm
+    because it barely moves, so never counted as stabilised."""
+    idm_speed = table[table.method == "idm"].set_index("density_veh_per_km").mean_speed_mps
+    return table.mean_speed_mps < moving_fraction * table.density_veh_per_km.map(idm_speed)
 
 
 def stabilising_penetration(table: pd.DataFrame, method: str, density: float) -> float | None:

@@ -38,39 +38,71 @@ BAR_HEIGHT_IN = 0.24
 
 def caption(profile: str, towards: str, penetrations, n_seeds: int) -> str:
     """What an attribution measured: its direction, penetrations and seeds."""
-    shares = ", ".join(f"{p:.0%}" for p in penetrations)
+    shares = ", ".join(f"{100 * p:g} %" for p in penetrations)
     return (
         f"From the {profile} profile, each switch set to the {towards} profile's value alone; "
-        f"{shares}, {n_seeds} seed{'s' if n_seeds != 1 else ''} a cell"
+        f"{shares} penetration, {n_seeds} seed{'s' if n_seeds != 1 else ''} a cell"
     )
 
 
-def export(records: list[dict], folders: list[Path], stem: str = "attribution", title: str = "") -> list[Path]:
+def switch_key(base, other, switches) -> pd.DataFrame:
+    """What each switch sets: one row per setting, its value in ``base`` (the profile the attribution starts from)
+    and in ``other`` (the one it switches towards); only the settings where the two differ."""
+    mine, theirs = base.to_dict(), other.to_dict()
+    rows = [
+        {"switch": name, "setting": f"{section}.{key}", "from": mine[section][key], "to": theirs[section][key]}
+        for name, switch in switches.items()
+        for section, keys in switch.keys.items()
+        for key in keys
+        if mine[section][key] != theirs[section][key]
+    ]
+    return pd.DataFrame(rows, columns=["switch", "setting", "from", "to"])
+
+
+def export(
+    records: list[dict],
+    folders: list[Path],
+    stem: str = "attribution",
+    title: str = "",
+    key: pd.DataFrame | None = None,
+) -> list[Path]:
     """``<stem>.csv`` (every record), ``<stem>_ranking.md`` and a bar figure of the ranking, into each folder;
-    ``title`` (:func:`caption`) heads the Markdown and the figure."""
+    ``title`` (:func:`caption`) heads the Markdown and the figure; ``key`` (:func:`switch_key`), what each switch
+    sets, follows the ranking in the Markdown."""
     from carl_lib.artifacts import write_text_atomic
     from carl_lib.reporting import figures
     from carl_lib.reporting.tables import LABELS, to_markdown, write_frame
 
     table = ranking(records)
-    fig, ax = figures.figure("single", max(2.6, 0.6 + BAR_HEIGHT_IN * len(table)))
+    fig, ax = figures.figure("single", max(2.6, 0.8 + BAR_HEIGHT_IN * len(table)))
     if not table.empty:
-        bars = table["mean"].iloc[::-1]
-        bars.index = [textwrap.fill(name, WRAP_WIDTH) if len(name) > LABEL_WIDTH else name for name in bars.index]
-        bars.plot.barh(ax=ax, color="tab:blue")
+        order = list(table.index[::-1])  # the largest on top
+        ax.barh(range(len(order)), table["mean"].loc[order], color="tab:blue", height=0.6, label="mean")
+        # each method and metric the switch moved, as a dot over its bar: how far the mean hides a spread
+        cells = pd.DataFrame(records).assign(change=lambda f: change(f["base"], f["switched"]))
+        for row, name in enumerate(order):
+            values = np.sort(cells.loc[cells.switch == name, "change"].to_numpy())
+            ax.scatter(values, np.full(len(values), row), s=3, color="k", lw=0, zorder=3)
+        ax.scatter([], [], s=3, color="k", lw=0, label="one method and metric")
+        names = [textwrap.fill(name, WRAP_WIDTH) if len(name) > LABEL_WIDTH else name for name in order]
+        ax.set_yticks(range(len(order)), names)
+        ax.legend(loc="lower right", fontsize=7)
     # right-aligned: the switch names take the left of the column, so a centred label would run off its right
     ax.set_xlabel(
-        "relative change |switched − base| / their mean,\naveraged over the methods, cells and Table II's metrics",
+        "relative change |switched − base| / their mean\n(0 to 2), over the methods and Table II's metrics",
         loc="right",
     )
-    ax.set_ylabel("")  # the bars are named by their switch
     if title:
-        ax.set_title(textwrap.fill(title, 60), fontsize=7, loc="right")
+        heading = title + (f"; what each switch sets: {stem}_ranking.md" if key is not None else "")
+        ax.set_title(textwrap.fill(heading, 60), fontsize=7, loc="right")
     paths = []
     for folder in folders:
         paths += write_frame(pd.DataFrame(records), folder, stem)
         shown = table.rename(columns=LABELS).round(3).reset_index().astype(str)
-        heading = f"{title}.\n\n" if title else ""
-        paths.append(write_text_atomic(Path(folder) / f"{stem}_ranking.md", heading + to_markdown(shown)))
+        text = (f"{title}.\n\n" if title else "") + to_markdown(shown)
+        if key is not None:
+            text += "\nWhat each switch sets (from: this profile; to: the one switched towards):\n\n"
+            text += to_markdown(key.astype(str))
+        paths.append(write_text_atomic(Path(folder) / f"{stem}_ranking.md", text))
         paths += figures.save(fig, folder, f"{stem}_ranking")
     return paths

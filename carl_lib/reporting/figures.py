@@ -67,8 +67,26 @@ class SavedFiles(list):
         return f"saved {', '.join(names)} in {'; '.join(folders)}"
 
 
+MIN_TEXT_PT = 7.0
+"""The smallest text a figure may hold at its printed size: IEEE's figure guidelines."""
+
+
+def small_text(fig) -> list[str]:
+    """Every visible, non-empty text of ``fig`` set below :data:`MIN_TEXT_PT`, with its size."""
+    from matplotlib.text import Text
+
+    return [
+        f"{t.get_text()!r} at {t.get_fontsize():g} pt"
+        for t in fig.findobj(Text)
+        if t.get_visible() and t.get_text().strip() and t.get_fontsize() < MIN_TEXT_PT
+    ]
+
+
 def save(fig, folder: Path, stem: str) -> list[Path]:
-    """``<stem>.pdf`` and ``<stem>.png`` without time stamps, so equal inputs give equal bytes."""
+    """``<stem>.pdf`` and ``<stem>.png`` without time stamps, so equal inputs give equal bytes. Refuses a figure
+    with text below :data:`MIN_TEXT_PT`, before any file is written."""
+    if small := small_text(fig):
+        raise ValueError(f"{stem}: text below {MIN_TEXT_PT:g} pt: {'; '.join(small[:5])}")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     pdf, png = folder / f"{stem}.pdf", folder / f"{stem}.png"
