@@ -86,7 +86,7 @@ def export(
         ax.scatter([], [], s=3, color="k", lw=0, label="one method and metric")
         names = [textwrap.fill(name, WRAP_WIDTH) if len(name) > LABEL_WIDTH else name for name in order]
         ax.set_yticks(range(len(order)), names)
-        ax.legend(loc="lower right", fontsize=7)
+        fig.legend(loc="outside lower center", ncols=2, fontsize=7, frameon=False)
     # right-aligned: the switch names take the left of the column, so a centred label would run off its right
     ax.set_xlabel(
         "relative change |switched − base| / their mean\n(0 to 2), over the methods and Table II's metrics",
@@ -100,7 +100,8 @@ def export(
         paths += write_frame(pd.DataFrame(records), folder, stem)
         shown = table.rename(columns=LABELS).round(3).reset_index().astype(str)
         text = (f"{title}.\n\n" if title else "") + to_markdown(shown)
-        if key is not None:
+        if key is not None:  # the switches this attribution ran (a short profile skips some)
+            key = key[key.switch.isin(table.index)]
             text += "\nWhat each switch sets (from: this profile; to: the one switched towards):\n\n"
             text += to_markdown(key.astype(str))
         paths.append(write_text_atomic(Path(folder) / f"{stem}_ranking.md", text))
