@@ -59,7 +59,7 @@ def test_the_ranking_change_is_bounded_and_hand_computed():
 
 
 def test_the_ranking_says_its_direction_penetrations_and_seeds(tmp_path):
-    from carl_lib.reporting.attribution import caption, export
+    from carl_lib.reporting.attribution import RANKING_NOTE, caption, export
 
     title = caption("original", "paper", [0.2], 2)
     assert title == (
@@ -69,7 +69,7 @@ def test_the_ranking_says_its_direction_penetrations_and_seeds(tmp_path):
     records = [{"switch": "DRAC factor", "method": "fs", "penetration": 0.2, "metric": "drac_mps2", "base": 1.0}]
     records[0] |= {"switched": 0.5, "shift": -0.5}
     export(records, [tmp_path], "attribution", title)
-    assert (tmp_path / "attribution_ranking.md").read_text().startswith(title + ".\n\n| switch |")
+    assert (tmp_path / "attribution_ranking.md").read_text().startswith(title + ".\n\n" + RANKING_NOTE + "| switch |")
 
 
 def test_the_key_names_each_switched_setting_with_both_values(tmp_path):

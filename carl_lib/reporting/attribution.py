@@ -36,6 +36,13 @@ BAR_HEIGHT_IN = 0.24
 """Figure height per switch beyond the smallest figure (2.6 in), so that wrapped names do not overlap."""
 
 
+RANKING_NOTE = (
+    "Each metric's column: the mean over the methods the switch moves of |switched − base| / the mean of their "
+    "magnitudes (0: unmoved, 2: one of them 0); `mean`: over the metrics. The figure shows each method's change "
+    "signed.\n\n"
+)
+
+
 def caption(profile: str, towards: str, penetrations, n_seeds: int) -> str:
     """What an attribution measured: its direction, penetrations and seeds."""
     shares = ", ".join(f"{100 * p:g} %" for p in penetrations)
@@ -74,22 +81,25 @@ def export(
     from carl_lib.reporting.tables import LABELS, to_markdown, write_frame
 
     table = ranking(records)
-    fig, ax = figures.figure("single", max(2.6, 0.8 + BAR_HEIGHT_IN * len(table)))
+    fig, ax = figures.figure("single", max(2.8, 1.0 + BAR_HEIGHT_IN * len(table)))
     if not table.empty:
         order = list(table.index[::-1])  # the largest on top
-        ax.barh(range(len(order)), table["mean"].loc[order], color="tab:blue", height=0.6, label="mean")
-        # each method and metric the switch moved, as a dot over its bar: how far the mean hides a spread
-        cells = pd.DataFrame(records).assign(change=lambda f: change(f["base"], f["switched"]))
-        for row, name in enumerate(order):
-            values = np.sort(cells.loc[cells.switch == name, "change"].to_numpy())
-            ax.scatter(values, np.full(len(values), row), s=3, color="k", lw=0, zorder=3)
-        ax.scatter([], [], s=3, color="k", lw=0, label="one method and metric")
+        ax.barh(range(len(order)), table["mean"].loc[order], color="0.8", height=0.7, label="mean |change|")
+        # each method's change in each metric, signed (left: fell, right: rose), one marker and hue per metric
+        cells = pd.DataFrame(records)
+        cells["signed"] = np.sign(cells["switched"] - cells["base"]) * change(cells["base"], cells["switched"])
+        for k, (metric, marker) in enumerate(zip(dict.fromkeys(cells.metric), "o^sD")):
+            of = cells[cells.metric == metric]
+            rows = np.array([order.index(name) for name in of.switch]) + (k - 1.5) * 0.14  # apart by metric
+            ax.scatter(of.signed, rows, s=5, marker=marker, color=f"C{k}", lw=0, zorder=3, label=LABELS.get(metric, metric))
+        ax.axvline(0, color="k", lw=0.6)
         names = [textwrap.fill(name, WRAP_WIDTH) if len(name) > LABEL_WIDTH else name for name in order]
         ax.set_yticks(range(len(order)), names)
-        fig.legend(loc="outside lower center", ncols=2, fontsize=7, frameon=False)
+        ax.set_xlim(-2.05, 2.05)
+        fig.legend(loc="outside lower center", ncols=3, fontsize=7, frameon=False, markerscale=1.6)
     # right-aligned: the switch names take the left of the column, so a centred label would run off its right
     ax.set_xlabel(
-        "relative change |switched − base| / their mean\n(0 to 2), over the methods and Table II's metrics",
+        "change (switched − base) / mean of their magnitudes\n(−2 to 2); a marker: one method's metric",
         loc="right",
     )
     if title:
@@ -99,7 +109,7 @@ def export(
     for folder in folders:
         paths += write_frame(pd.DataFrame(records), folder, stem)
         shown = table.rename(columns=LABELS).round(3).reset_index().astype(str)
-        text = (f"{title}.\n\n" if title else "") + to_markdown(shown)
+        text = (f"{title}.\n\n" if title else "") + RANKING_NOTE + to_markdown(shown)
         if key is not None:  # the switches this attribution ran (a short profile skips some)
             key = key[key.switch.isin(table.index)]
             text += "\nWhat each switch sets (from: this profile; to: the one switched towards):\n\n"
