@@ -91,7 +91,9 @@ def export(
         for k, (metric, marker) in enumerate(zip(dict.fromkeys(cells.metric), "o^sD")):
             of = cells[cells.metric == metric]
             rows = np.array([order.index(name) for name in of.switch]) + (k - 1.5) * 0.14  # apart by metric
-            ax.scatter(of.signed, rows, s=5, marker=marker, color=f"C{k}", lw=0, zorder=3, label=LABELS.get(metric, metric))
+            ax.scatter(
+                of.signed, rows, s=5, marker=marker, color=f"C{k}", lw=0, zorder=3, label=LABELS.get(metric, metric)
+            )
         ax.axvline(0, color="k", lw=0.6)
         names = [textwrap.fill(name, WRAP_WIDTH) if len(name) > LABEL_WIDTH else name for name in order]
         ax.set_yticks(range(len(order)), names)
