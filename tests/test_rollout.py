@@ -417,3 +417,17 @@ def test_rv_window_trajectories_keep_what_the_driving_checks_read(tiny, tmp_path
     in_window = full[(full.kind == "rv") & full.step.between(window[0], window[1] - 1)]
     assert len(rv) == len(in_window) == 4 * (window[1] - window[0]) and len(rv) < len(full) / 10
     assert (rv.reset_index(drop=True).astype(str) == in_window.reset_index(drop=True).astype(str)).all().all()
+
+
+def test_a_recording_limited_to_its_window_keeps_the_whole_runs_speed_series(tiny):
+    from carl_lib.evaluation.rollout import simulate_batch, speed_series
+
+    on_twin = tiny.replace(rollout={"backend": "twin"})
+    whole = simulate_batch(on_twin, "fs", 0.2, [0])[0]
+    window = simulate_batch(on_twin, "fs", 0.2, [0], detail=(399, 600))[0]
+    assert window.steps[0] == 399 and window.steps[-1] == 600 and window.speed.shape == (202, 22)
+    np.testing.assert_array_equal(window.gap, whole.gap[399:601])
+    assert speed_series(window) == speed_series(whole)  # every 10th step of the whole run in both
+    assert speed_series(window)["step"][-1] == 700
+    with pytest.raises(ValueError, match="detail"):
+        simulate_batch(on_twin, "fs", 0.2, [0], detail=(600, 800))

@@ -56,6 +56,13 @@ class Recording:
     """Steps x vehicles with a negative gap (overlaps)."""
     bc_calls: int = 0
     info: dict[str, Any] = field(default_factory=dict)
+    summary_steps: np.ndarray | None = None
+    """The steps of ``summary_speed``: every ``SUMMARY_EVERY``-th from the first recorded one, over the whole run
+    even where the arrays above cover only part of it (None: the arrays' own rows)."""
+    summary_speed: np.ndarray | None = None
+    start_travelled: np.ndarray | None = None
+    """Each vehicle's distance travelled at the first recorded step, from which ``odometer_m`` counts (None: the
+    arrays' first row)."""
 
     def rows(self, start_step: int, end_step: int) -> slice:
         lo, hi = np.searchsorted(self.steps, [start_step, end_step])
@@ -119,8 +126,13 @@ def simulate_batch(
     perturb: bool = True,
     record_from: int = 0,
     backend: str | None = None,
+    detail: tuple[int, int] | None = None,
 ) -> list[Recording]:
     """Rollouts of one method for several seeds, one per seed, at one penetration or at one per seed.
+
+    Every vehicle's state is recorded from step ``record_from`` on, or only over the steps ``detail`` (first and
+    last, both included) when given; the speeds for :func:`speed_series` always from ``record_from`` on, every
+    ``SUMMARY_EVERY`` steps, so that a rollout that needs only its metric window keeps a fifth of the rows.
 
     SUMO runs one ring per process, so ``libsumo`` and ``traci`` take one seed; the twin steps all of them as
     rings side by side, whatever their penetrations. Each ring draws its noise, perturbations and RV driver's
@@ -158,9 +170,14 @@ def simulate_batch(
     )
     drivers = [spec.driver(cfg, p, r[2]) for p, r in zip(shares, rngs)] if spec.driver else None
     total = cfg.rollout.total_steps
-    shape = (total + 1 - record_from, n_rings * n)
+    first, last = detail or (record_from, total)
+    if not record_from <= first <= last <= total:
+        raise ValueError(f"detail {detail} must lie within the recorded steps [{record_from}, {total}]")
+    shape = (last + 1 - first, n_rings * n)
     rec = {k: np.zeros(shape) for k in ("travelled", "speed", "gap", "leader_speed", "fuel_mg_per_s")}
     perturbed = np.zeros(shape, dtype=bool)
+    summary_steps = np.arange(record_from, total + 1, SUMMARY_EVERY)
+    summary_speed = np.zeros((len(summary_steps), n_rings * n))
     collisions = np.zeros(n_rings, dtype=int)
     with make_backend(ring, fleets[0], backend, total + 1, n_rings) as sim:
         state = sim.reset()
@@ -170,8 +187,12 @@ def simulate_batch(
             if step < total:
                 rv_accel = _driver_accel(drivers, state, n_rings) if drivers and step >= ring.warmup_steps else None
                 accel, active = controller.accelerations(step, nb, rv_accel=rv_accel)
-            r = step - record_from
-            if r >= 0:
+            if step == record_from:
+                start_travelled = state.travelled.copy()
+            if step >= record_from and (step - record_from) % SUMMARY_EVERY == 0:
+                summary_speed[(step - record_from) // SUMMARY_EVERY] = state.speed
+            r = step - first
+            if 0 <= r < shape[0]:
                 rec["travelled"][r] = state.travelled
                 rec["speed"][r] = state.speed
                 rec["gap"][r] = nb.gap
@@ -184,7 +205,7 @@ def simulate_batch(
     ring_slice = [slice(b * n, (b + 1) * n) for b in range(n_rings)]
     return [
         Recording(
-            steps=np.arange(record_from, total + 1),
+            steps=np.arange(first, last + 1),
             perturbed=perturbed[:, cols],
             fleet=fleets[b],
             schedule=schedules[b],
@@ -192,6 +213,9 @@ def simulate_batch(
             bc_calls=int(controller.bc_calls_per_ring[b]),
             info={"bc_model": bc_model is not None, "backend": backend, **_hold_info(drivers, b, ring.warmup_steps)},
             **{k: v[:, cols] for k, v in rec.items()},
+            summary_steps=summary_steps,
+            summary_speed=summary_speed[:, cols],
+            start_travelled=start_travelled[cols],
         )
         for b, cols in enumerate(ring_slice)
     ]
@@ -262,13 +286,20 @@ def rollout_metrics(cfg: Config, rec: Recording) -> dict[str, Any]:
     }
 
 
-def speed_series(rec: Recording, every: int = 10) -> dict:
-    """Mean and std across vehicles of the speed, every ``every`` recorded steps (1 s at 0.1 s steps)."""
-    rows = slice(None, None, every)
+SUMMARY_EVERY = 10
+"""Steps between two rows of a rollout's speed series (1 s at 0.1 s steps)."""
+
+
+def speed_series(rec: Recording) -> dict:
+    """Mean and std across vehicles of the speed, every ``SUMMARY_EVERY`` steps from the first recorded one."""
+    if rec.summary_speed is not None:
+        steps, speed = rec.summary_steps, rec.summary_speed
+    else:
+        steps, speed = rec.steps[::SUMMARY_EVERY], rec.speed[::SUMMARY_EVERY]
     return {
-        "step": rec.steps[rows].tolist(),
-        "mean_mps": rec.speed[rows].mean(axis=1).round(4).tolist(),
-        "std_mps": rec.speed[rows].std(axis=1, ddof=1).round(4).tolist(),
+        "step": steps.tolist(),
+        "mean_mps": speed.mean(axis=1).round(4).tolist(),
+        "std_mps": speed.std(axis=1, ddof=1).round(4).tolist(),
     }
 
 
@@ -295,6 +326,7 @@ def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
     import pyarrow as pa
 
     rows = rows or slice(None)
+    start = rec.travelled[0] if rec.start_travelled is None else rec.start_travelled
     steps = rec.steps[rows]
     n_t, n_v = len(steps), len(rec.fleet.ids)
     ring = cfg.ring
@@ -320,7 +352,7 @@ def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
             "kind": dictionary_column(is_rv.astype(np.int8), ["hv", "rv"]),
             "controller": dictionary_column(rv_on.astype(np.int8), ["idm", rec.fleet.method]),
             "ring_pos_m": pa.array(np.mod(rec.travelled[rows], ring.length_m).ravel()),
-            "odometer_m": pa.array((rec.travelled[rows] - rec.travelled[0]).ravel()),
+            "odometer_m": pa.array((rec.travelled[rows] - start).ravel()),
             "speed_mps": pa.array(speed.ravel()),
             "accel_mps2": pa.array(accel.ravel()),
             "gap_m": pa.array(rec.gap[rows].ravel()),
@@ -470,15 +502,13 @@ def run_rollouts(
     """:func:`run_rollout` for several seeds of one method, at one penetration or at one per seed, on
     ``cfg.rollout.backend`` (the twin runs them at once)."""
     shares = per_seed(penetration, seeds)
-    record_from = cfg.rollout.window_start_step if cfg.rollout.trajectory == "window" else 0
+    r = cfg.rollout
+    record_from = r.window_start_step - 1 if r.trajectory == "window" else 0
+    # every vehicle's state over the metric window only (and the step before it, for the first accelerations),
+    # unless the whole trajectory is asked for; the speed series covers the whole run in any case
+    detail = None if r.trajectory == "full" else (r.window_start_step - 1, r.window_end_step)
     recs = simulate_batch(
-        cfg,
-        method,
-        shares,
-        seeds,
-        bc_model,
-        record_from=record_from - 1 if record_from else 0,
-        backend=cfg.rollout.backend,
+        cfg, method, shares, seeds, bc_model, record_from=record_from, backend=r.backend, detail=detail
     )
     made_with = provenance()
     return [
