@@ -65,6 +65,8 @@ def _json_safe(value: Any) -> Any:
     if isinstance(value, dict):
         return {k: _json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
+        if all(type(v) is int or (type(v) is float and math.isfinite(v)) for v in value):
+            return list(value)  # a series of plain numbers (a rollout's speed series): nothing to convert
         return [_json_safe(v) for v in value]
     if hasattr(value, "item"):  # numpy scalars
         return _json_safe(value.item())

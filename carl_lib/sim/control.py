@@ -92,6 +92,7 @@ class FleetController:
         self.rv_active = False
         self.bc_calls_per_ring = np.zeros(self.n_rings, dtype=int)
         self._warned_no_bc = False
+        self._window_start, self._table = _side_by_side(self.schedules, cfg.ring.n_vehicles)
 
     @property
     def bc_calls(self) -> int:
@@ -120,13 +121,10 @@ class FleetController:
 
     def _perturbations(self, step: int) -> np.ndarray | None:
         """Active intensities of every vehicle at ``step`` (NaN: not perturbed), or None when none can be."""
-        rows = [s.at(step) if s is not None else None for s in self.schedules]
-        if all(r is None for r in rows):
+        if self._table is None:
             return None
-        if len(rows) == 1:
-            return rows[0]
-        n = self.cfg.ring.n_vehicles
-        return np.concatenate([r if r is not None else np.full(n, np.nan) for r in rows])
+        k = step - self._window_start
+        return self._table[k] if 0 <= k < len(self._table) else None
 
     def accelerations(
         self, step: int, nb: Neighbourhood, rv_accel: np.ndarray | None = None
@@ -202,3 +200,22 @@ class FleetController:
             mask = np.zeros_like(close)
             mask[b * n : (b + 1) * n] = per_ring[b]
             accel[mask] = np.asarray(self.bc_model(nb.gap[mask], nb.speed[mask], nb.leader_speed[mask])) + noise[mask]
+
+
+def _side_by_side(schedules: list, n: int) -> tuple[int, np.ndarray | None]:
+    """The rings' perturbation tables as one (steps, rings x vehicles) table over the union of their windows, NaN
+    where a ring has none, and its first step: one row lookup a step instead of one per ring."""
+    present = [s for s in schedules if s is not None]
+    if not present:
+        return 0, None
+    if len(schedules) == 1:
+        return present[0].window_start, present[0].table
+    start = min(s.window_start for s in present)
+    end = max(s.window_start + len(s.table) for s in present)
+    table = np.full((end - start, len(schedules) * n), np.nan)
+    for b, s in enumerate(schedules):
+        if s is not None:
+            table[s.window_start - start : s.window_start - start + len(s.table), b * n : (b + 1) * n] = s.table
+    table.flags.writeable = False  # rows are handed out as views
+    return start, table
+
