@@ -218,4 +218,3 @@ def _side_by_side(schedules: list, n: int) -> tuple[int, np.ndarray | None]:
             table[s.window_start - start : s.window_start - start + len(s.table), b * n : (b + 1) * n] = s.table
     table.flags.writeable = False  # rows are handed out as views
     return start, table
-
