@@ -107,15 +107,14 @@ def export(
     if title:
         heading = title + (f"; what each switch sets: {stem}_ranking.md" if key is not None else "")
         ax.set_title(textwrap.fill(heading, 60), fontsize=7, loc="right")
+    shown = table.rename(columns=LABELS).round(3).reset_index().astype(str)
+    text = (f"{title}.\n\n" if title else "") + RANKING_NOTE + to_markdown(shown)
+    if key is not None:  # the switches this attribution ran (a short profile skips some)
+        text += "\nWhat each switch sets (from: this profile; to: the one switched towards):\n\n"
+        text += to_markdown(key[key.switch.isin(table.index)].astype(str))
     paths = []
     for folder in folders:
         paths += write_frame(pd.DataFrame(records), folder, stem)
-        shown = table.rename(columns=LABELS).round(3).reset_index().astype(str)
-        text = (f"{title}.\n\n" if title else "") + RANKING_NOTE + to_markdown(shown)
-        if key is not None:  # the switches this attribution ran (a short profile skips some)
-            key = key[key.switch.isin(table.index)]
-            text += "\nWhat each switch sets (from: this profile; to: the one switched towards):\n\n"
-            text += to_markdown(key.astype(str))
         paths.append(write_text_atomic(Path(folder) / f"{stem}_ranking.md", text))
         paths += figures.save(fig, folder, f"{stem}_ranking")
     return paths
