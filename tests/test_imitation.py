@@ -4,7 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from carl_lib.models.imitation import BCModel, network, train_bc
+from carl_lib.config.sections import ImitationConfig
+from carl_lib.models.imitation import BCModel, fit_models, network, train_bc
 from carl_lib.perturbation.events import EventRule, event_table, frequency_per_6min, perturbation_model, segment_events
 
 
@@ -28,6 +29,20 @@ def test_training_is_deterministic_learns_and_round_trips(tmp_path):
     assert a.info["val_mse"] < 0.2 * a.info["target_variance"]  # it learns the relation, not just the mean
     loaded = BCModel.load(a.save(tmp_path / "bc.npz"))
     np.testing.assert_array_equal(loaded.predict(X), a.predict(X))
+
+
+def test_models_trained_in_worker_processes_equal_those_trained_here(tmp_path):
+    X, y = linear_data(n=4000, seed=1)
+    samples = pd.DataFrame({"space_gap_m": X[:, 0], "ego_speed_mps": X[:, 1], "leader_speed_mps": X[:, 2]})
+    samples["accel_mps2"] = y
+    im = ImitationConfig(epochs=3, max_training_samples=2500)  # both sets subsampled: the draws' order matters
+    here, logs_here, _ = fit_models(samples, im, seed=3, progress=False, workers=1)
+    apart, logs_apart, _ = fit_models(samples, im, seed=3, progress=False, workers=2)
+    assert set(here) == set(apart) == {"all", "close"}
+    for name in here:
+        assert logs_apart[name].val_loss == logs_here[name].val_loss
+        one, other = (m.save(tmp_path / f"{name}_{k}.npz") for k, m in (("here", here[name]), ("apart", apart[name])))
+        assert one.read_bytes() == other.read_bytes()
 
 
 def test_normalisation_is_the_training_one_at_inference(tmp_path):

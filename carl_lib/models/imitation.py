@@ -144,30 +144,45 @@ def training_sets(samples, im) -> dict:
     return {"all": samples, "close": samples[samples.space_gap_m <= im.training_headway_m]}
 
 
-def fit_models(samples, im, seed: int, progress: bool = True) -> tuple[dict, dict, dict]:
+def fit_models(samples, im, seed: int, progress: bool = True, workers: int = 1) -> tuple[dict, dict, dict]:
     """Train one model per :func:`training_sets` set, each on a seeded random subset of at most
     ``imitation.max_training_samples`` samples, targets clipped to +-``imitation.target_clip_mps2``.
 
+    With ``workers`` above 1 the models train at once, each in its own process (one torch thread each, as here):
+    the same subsets are drawn first, in the same order, so every model is the same whichever way it trained.
     Returns (models, training logs, the sets), each by set name.
     """
     rng = np.random.default_rng(seed)
     sets = training_sets(samples, im)
-    models, logs = {}, {}
+    data_of = {}
     for name, data in sets.items():
         if len(data) > im.max_training_samples:
             data = data.iloc[np.sort(rng.choice(len(data), im.max_training_samples, replace=False))]
         X = data[list(INPUTS)].to_numpy()
         y = np.clip(data.accel_mps2.to_numpy(), -im.target_clip_mps2, im.target_clip_mps2)
-        models[name], logs[name] = train_bc(
-            X,
-            y,
-            epochs=im.epochs,
-            seed=seed,
-            lr=im.learning_rate,
-            weight_decay=im.weight_decay,
-            batch_size=im.batch_size,
-            val_fraction=im.val_fraction,
-            dropout=im.dropout,
-            progress=progress,
-        )
+        data_of[name] = (X, y)
+    options = dict(
+        epochs=im.epochs,
+        seed=seed,
+        lr=im.learning_rate,
+        weight_decay=im.weight_decay,
+        batch_size=im.batch_size,
+        val_fraction=im.val_fraction,
+        dropout=im.dropout,
+    )
+    if workers > 1 and len(data_of) > 1:
+        from carl_lib.parallel import process_pool
+
+        with process_pool(min(workers, len(data_of))) as pool:  # no progress bars: they would print in the workers
+            futures = {name: pool.submit(_train_bc, X, y, options) for name, (X, y) in data_of.items()}
+            fitted = {name: future.result() for name, future in futures.items()}
+    else:
+        fitted = {name: train_bc(X, y, **options, progress=progress) for name, (X, y) in data_of.items()}
+    models = {name: model for name, (model, _) in fitted.items()}
+    logs = {name: log for name, (_, log) in fitted.items()}
     return models, logs, sets
+
+
+def _train_bc(X: np.ndarray, y: np.ndarray, options: dict) -> tuple[BCModel, BCLog]:
+    """:func:`train_bc` in a worker process, without its progress bar."""
+    return train_bc(X, y, **options, progress=False)
