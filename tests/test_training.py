@@ -63,6 +63,39 @@ def test_an_interrupted_run_starts_over_and_ends_in_the_uninterrupted_bytes(tmp_
     assert bigger["restarted_after"] is None and bigger["timesteps"] == 320  # another budget: a fresh run
 
 
+def test_a_shorter_run_saved_on_the_way_is_the_shorter_run_itself(tmp_path):
+    cfg = CFG.replace(rl={"ent_coef_schedule": [[0, 0.5], [320, 0.1]]})  # every rollout its own entropy coefficient
+    spec = PolicySpec("wu_p05", "wu", 0.05)
+    alone = train(cfg, spec, tmp_path / "alone", timesteps=128, progress=False)
+    short = train(cfg, spec, tmp_path / "long", timesteps=320, progress=False, snapshot=(128, tmp_path / "short"))
+    assert not short["loaded"] and short["timesteps"] == alone["timesteps"] == 128
+    assert (tmp_path / "short" / "wu_p05.zip").read_bytes() == (tmp_path / "alone" / "wu_p05.zip").read_bytes()
+    assert short["curve"] == alone["curve"] and short["trained_within"] == str(tmp_path / "long" / "wu_p05")
+    longer = json.loads((tmp_path / "long" / "wu_p05" / "record.json").read_text())
+    assert longer["timesteps"] == 320 and len(longer["curve"]) > len(short["curve"])
+    whole = train(cfg, spec, tmp_path / "whole", timesteps=320, progress=False)  # and the longer run is its own
+    assert (tmp_path / "long" / "wu_p05.zip").read_bytes() == (tmp_path / "whole" / "wu_p05.zip").read_bytes()
+    assert longer["curve"] == json.loads(json.dumps(whole["curve"]))
+    again = train(cfg, spec, tmp_path / "long", timesteps=320, progress=False, snapshot=(128, tmp_path / "short"))
+    assert again["loaded"] and again["timesteps"] == 128  # both trained already: the shorter one's record
+    with pytest.raises(ValueError, match="beyond the run"):
+        train(cfg, spec, tmp_path / "x", timesteps=128, progress=False, snapshot=(320, tmp_path / "y"))
+
+
+def test_train_all_saves_a_policy_on_the_way_of_its_longer_run_which_then_loads(tmp_path):
+    from carl_lib.rl.training import train_all
+
+    spec = PolicySpec("wu_p05", "wu", 0.05)
+    alone = train(CFG, spec, tmp_path / "alone", timesteps=128, progress=False)
+    longer = {"wu_p05": (320, tmp_path / "parity")}
+    records = train_all(CFG, [spec], tmp_path / "policies", {"wu": 128}, workers=1, longer=longer)
+    assert records["wu_p05"]["timesteps"] == 128 and not records["wu_p05"]["loaded"]
+    assert (tmp_path / "policies" / "wu_p05.zip").read_bytes() == (tmp_path / "alone" / "wu_p05.zip").read_bytes()
+    assert records["wu_p05"]["curve"] == alone["curve"]
+    parity = train_all(CFG, [spec], tmp_path / "parity", {"wu": 320}, workers=1)  # as notebook 06's parity cell
+    assert parity["wu_p05"]["loaded"] and parity["wu_p05"]["timesteps"] == 320
+
+
 def test_shipped_provenance_holds_what_notebook_06_records(tmp_path):
     """The paper's committed provenance has the fields notebook 06 keeps of a training record (less the volatile
     ones), no more, no fewer: else make reproduce rewrites it and leaves the checkout dirty."""

@@ -33,9 +33,14 @@ GOAL_HIGHER, GOAL_LOWER = 0.9, 1.1
 """Ours / theirs at least 0.9 where higher is better; at most 1.1 on DRAC."""
 
 
+def parity_budgets(cfg: Config) -> dict[str, int]:
+    """Training timesteps of :data:`PARITY_POLICIES` by setting: the authors' (``parity``)."""
+    return {"wu": cfg.parity.timesteps_wu, "efficiency": cfg.parity.timesteps_efficiency_leader}
+
+
 def train_parity(cfg: Config, out: Path, classifier_path: str, workers: int = 2, seed: int = 0) -> dict[str, dict]:
     """Train (or load) :data:`PARITY_POLICIES` into ``out`` with the budgets of ``parity`` (the authors')."""
-    budgets = {"wu": cfg.parity.timesteps_wu, "efficiency": cfg.parity.timesteps_efficiency_leader}
+    budgets = parity_budgets(cfg)
     return train_all(
         cfg, list(PARITY_POLICIES), out, budgets, seed=seed, classifier_path=classifier_path, workers=workers
     )

@@ -188,34 +188,37 @@ def train(
     leader_policy=None,
     progress: bool = True,
     leader_dir: Path | None = None,
+    snapshot: tuple[int, Path] | None = None,
 ) -> dict:
     """Train one policy (an interrupted run starts over; one trained already is loaded); returns its record
     (timesteps, wall seconds, backend, curve). A follower's leader is ``<leader_dir>/<leader>.zip`` (default:
-    ``out``)."""
+    ``out``).
+
+    ``snapshot`` (timesteps, folder): the same policy's shorter run, saved into that folder on the way, as a run of
+    those timesteps would have ended (the same bytes: nothing in training reads the budget), and its record
+    returned instead of this run's, which stays in ``out``."""
     import torch
     from stable_baselines3 import PPO
 
-    from carl_lib.artifacts import file_digest, make_sb3_zip_stable, require
+    from carl_lib.artifacts import file_digest, require
     from carl_lib.rl.envs import TwinVecEnv
 
     torch.set_num_threads(1)  # about 1.7x faster PPO on two cores
     out = Path(out)
     folder = out / spec.name
     folder.mkdir(parents=True, exist_ok=True)
-    record_path = folder / "record.json"
     # followers learn behind one particular leader: a retrained leader makes them stale
     leader_file = Path(leader_dir or out) / f"{spec.leader}.zip"
     leader_digest = file_digest(require(leader_file, f"training of {spec.leader}")) if spec.leader else None
     digest = training_digest(cfg, spec, classifier)
-    if record_path.is_file() and (out / f"{spec.name}.zip").is_file():
-        record = json.loads(record_path.read_text())
-        same = (
-            record.get("leader_sha256") == leader_digest
-            and record.get("config_sha256") == digest
-            and record.get("seed", seed) == seed  # a sweep may have kept another seed's policy here
-        )
-        if record["timesteps"] >= timesteps and same:
-            return dict(record, loaded=True)  # trained already to this budget, behind this leader, with these values
+    done = _trained_record(out, spec.name, timesteps, seed, leader_digest, digest)
+    if snapshot is not None:
+        if snapshot[0] > timesteps:
+            raise ValueError(f"{spec.name}: a snapshot at {snapshot[0]} steps lies beyond the run's {timesteps}")
+        short = _trained_record(Path(snapshot[1]), spec.name, snapshot[0], seed, leader_digest, digest)
+        done = short if done is not None and short is not None else None
+    if done is not None:
+        return dict(done, loaded=True)  # trained already to this budget, behind this leader, with these values
     cfg = training_config(cfg, spec)
     rl = cfg.rl
     if rl.backend == "twin":
@@ -263,6 +266,9 @@ def train(
         )
     for old_ckpt in folder.glob("checkpoints/ckpt_*_steps.zip"):
         old_ckpt.unlink()
+    if snapshot is not None:  # the shorter run's folder holds no checkpoints of an earlier run of its own
+        for old_ckpt in (Path(snapshot[1]) / spec.name).glob("checkpoints/ckpt_*_steps.zip"):
+            old_ckpt.unlink()
     run_path.write_text(json.dumps(run))
     model = PPO("MlpPolicy", env, **kwargs)
     from stable_baselines3.common.callbacks import CheckpointCallback
@@ -272,29 +278,94 @@ def train(
         save_freq=max(1, rl.checkpoint_every // env.num_envs), save_path=str(folder / "checkpoints"), name_prefix="ckpt"
     )
     start = time.perf_counter()
-    model.learn(total_timesteps=timesteps, callback=[entropy, bar, curve, checkpoint], tb_log_name="ppo")
-    wall = time.perf_counter() - start
-    model.save(out / f"{spec.name}.zip")
-    make_sb3_zip_stable(out / f"{spec.name}.zip", cfg.rv.accel_bound_mps2)  # equal weights, equal bytes
+
+    def finish(folder_out: Path, budget: int) -> dict:
+        """Save the policy and its record as a run of ``budget`` timesteps into ``folder_out`` ends."""
+        ran = {"timesteps": budget, "seed": seed, "leader_sha256": leader_digest, "config_sha256": digest}
+        (folder_out / spec.name).mkdir(parents=True, exist_ok=True)
+        _save_as_run(model, budget, folder_out / f"{spec.name}.zip", cfg.rv.accel_bound_mps2)
+        record = {
+            "name": spec.name,
+            "setting": spec.setting,
+            "penetration": spec.penetration,
+            "leader": spec.leader,
+            "timesteps": int(model.num_timesteps),
+            "wall_s": time.perf_counter() - start,
+            "backend": rl.backend,
+            "seed": seed,
+            "leader_sha256": leader_digest,
+            "config_sha256": digest,
+            "restarted_after": interrupted_at.name if interrupted_at else None,
+            "curve": list(getattr(curve, "points", [])),
+        }
+        if folder_out != out:
+            record["trained_within"] = str(folder)  # the longer run it was saved from
+        (folder_out / spec.name / "run.json").write_text(json.dumps(ran))
+        (folder_out / spec.name / "curve.json").write_text(json.dumps({"curve": record["curve"]}))
+        (folder_out / spec.name / "record.json").write_text(json.dumps(record))
+        return record
+
+    callbacks = [entropy, bar, curve, checkpoint]
+    shorter = None
+    if snapshot is not None:
+        shorter = _snapshot_callback(lambda: finish(Path(snapshot[1]), snapshot[0]), snapshot[0])
+        callbacks.insert(0, shorter)  # first: before the entropy schedule moves on to the next rollout's value
+    model.learn(total_timesteps=timesteps, callback=callbacks, tb_log_name="ppo")
+    if shorter is not None and shorter.record is None:  # the longer run ended where the shorter one would have
+        shorter.record = finish(Path(snapshot[1]), snapshot[0])
+    record = finish(out, timesteps)
     env.close()
-    curve_path = folder / "curve.json"
-    record = {
-        "name": spec.name,
-        "setting": spec.setting,
-        "penetration": spec.penetration,
-        "leader": spec.leader,
-        "timesteps": int(model.num_timesteps),
-        "wall_s": wall,
-        "backend": rl.backend,
-        "seed": seed,
-        "leader_sha256": leader_digest,
-        "config_sha256": digest,
-        "restarted_after": interrupted_at.name if interrupted_at else None,
-        "curve": getattr(curve, "points", []),
-    }
-    curve_path.write_text(json.dumps({"curve": record["curve"]}))
-    record_path.write_text(json.dumps(record))
-    return dict(record, loaded=False)
+    return dict(shorter.record if shorter is not None else record, loaded=False)
+
+
+def _trained_record(out: Path, name: str, timesteps: int, seed: int, leader_digest, digest: str) -> dict | None:
+    """The record of ``<out>/<name>.zip`` if it was trained to at least ``timesteps`` with this seed, behind this
+    leader and with these values; else None."""
+    record_path = Path(out) / name / "record.json"
+    if not (record_path.is_file() and (Path(out) / f"{name}.zip").is_file()):
+        return None
+    record = json.loads(record_path.read_text())
+    same = (
+        record.get("leader_sha256") == leader_digest
+        and record.get("config_sha256") == digest
+        and record.get("seed", seed) == seed  # a sweep may have kept another seed's policy here
+    )
+    return record if record["timesteps"] >= timesteps and same else None
+
+
+def _save_as_run(model, budget: int, path: Path, action_bound: float) -> None:
+    """Save ``model`` as ``learn(total_timesteps=budget)`` leaves it: SB3 records the budget and the progress left
+    (``1 - timesteps / budget``, as its learning loop last computed it) beside the weights."""
+    from carl_lib.artifacts import make_sb3_zip_stable
+
+    kept = model._total_timesteps, model._current_progress_remaining
+    model._total_timesteps = budget
+    model._current_progress_remaining = 1.0 - float(model.num_timesteps) / float(budget)
+    try:
+        model.save(path)
+    finally:
+        model._total_timesteps, model._current_progress_remaining = kept
+    make_sb3_zip_stable(path, action_bound)  # equal weights, equal bytes
+
+
+def _snapshot_callback(save, timesteps: int):
+    """A callback that calls ``save`` once, at the start of the first rollout from ``timesteps`` on: the point where
+    a run of ``timesteps`` has made its last update and returned from ``learn``; ``.record`` holds what it returned."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Snapshot(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.record = None
+
+        def _on_rollout_start(self) -> None:
+            if self.record is None and self.model.num_timesteps >= timesteps:
+                self.record = save()
+
+        def _on_step(self) -> bool:
+            return True
+
+    return Snapshot()
 
 
 def _train_in_worker(
@@ -306,8 +377,10 @@ def _train_in_worker(
     classifier_path: str | None,
     leader_dir: str | None = None,
     validate: bool = False,
+    snapshot: tuple[int, str] | None = None,
 ) -> dict:
-    """One policy trained in a worker; with ``validate``, its record carries its validation return too."""
+    """One policy trained in a worker; with ``validate``, its record carries its validation return too; with
+    ``snapshot``, the record of the shorter run saved on the way (:func:`train`)."""
     from carl_lib.config import from_dict
     from carl_lib.congestion.classifier import StageClassifier
 
@@ -325,6 +398,7 @@ def _train_in_worker(
         leader_policy=leader,
         progress=False,
         leader_dir=Path(leader_dir) if leader_dir else None,
+        snapshot=(snapshot[0], Path(snapshot[1])) if snapshot else None,
     )
     if not validate:
         return record
@@ -342,10 +416,15 @@ def train_all(
     seed: int = 0,
     classifier_path: str | None = None,
     workers: int = 1,
+    longer: dict[str, tuple[int, Path]] | None = None,
 ) -> dict[str, dict]:
     """Train (or load) every policy, ``workers`` at a time in separate processes: the policies without a leader
-    first, then the followers behind them. Each policy trains as :func:`train` would alone (same seed, same
-    result); returns the records by name, in ``specs`` order.
+    first, then the followers behind them, the longest budgets of each first. Each policy trains as :func:`train`
+    would alone (same seed, same result); returns the records by name, in ``specs`` order.
+
+    ``longer``: policies that also train to a larger budget elsewhere, by name, (timesteps, folder) (notebook 06's
+    parity runs): such a policy trains once, to that budget in that folder, and is saved here on the way
+    (:func:`train`'s ``snapshot``), which spares the shorter run.
 
     With ``rl.training_seeds`` above 1 each policy is a sweep (:mod:`carl_lib.rl.selection`): one task per
     training seed, the candidate with the best validation return kept as ``<out>/<name>.zip``."""
@@ -359,21 +438,33 @@ def train_all(
     records: dict[str, dict] = {}
     bar = tqdm(total=len(specs) * len(seeds), desc="policies" if not sweep else "policies x seeds")
     modules = setting_modules({s.setting for s in specs})  # a setting of a plugin module: the workers import it
+
+    def run_of(spec: PolicySpec) -> tuple[str | None, int, tuple[int, str] | None]:
+        """Where a policy's run trains (None: here), to how many timesteps, and the snapshot of its own budget it
+        saves here on the way when a longer run of it is wanted (not in a sweep: its candidates train apart)."""
+        budget, far = budgets[spec.setting], None if sweep else (longer or {}).get(spec.name)
+        if far is None or far[0] <= budget:
+            return None, budget, None
+        return str(Path(far[1]).resolve()), far[0], (budget, str(out))
+
     with worker_pool(cfg.engine, workers, modules) as pool:  # fresh processes (or Ray tasks): one torch thread each
         for stage in ([s for s in specs if not s.leader], [s for s in specs if s.leader]):
+            runs = {s.name: run_of(s) for s in stage}
+            # the longest first, so that the last to finish are short ones (the stage waits for its last)
             futures = {
                 (s.name, k): pool.submit(
                     _train_in_worker,
                     cfg.to_dict(),
                     s,
-                    str(candidate_dir(out, k) if sweep else out),
-                    budgets[s.setting],
+                    runs[s.name][0] or str(candidate_dir(out, k) if sweep else out),
+                    runs[s.name][1],
                     k,
                     classifier_path,
                     str(out),  # followers drive behind the leader kept, not their own seed's
                     sweep,
+                    runs[s.name][2],
                 )
-                for s in stage
+                for s in sorted(stage, key=lambda s: -runs[s.name][1])
                 for k in seeds
             }
             for s in stage:
@@ -381,6 +472,8 @@ def train_all(
                 bar.update(len(seeds))
                 records[s.name] = r = keep_chosen(out, s.name, candidates) if sweep else candidates[seed]
                 how = "loaded, trained before" if r.get("loaded") else f"trained in {r['wall_s']:.0f} s"
+                if r.get("trained_within") and not r.get("loaded"):
+                    how += f" on the way of its run to {runs[s.name][1]} steps"
                 chosen = f", seed {r['selection']['chosen_seed']} of {seeds} kept by validation" if sweep else ""
                 print(f"{s.name}: {r['timesteps']} steps, {how}{chosen}", flush=True)  # one line per policy
     bar.close()

@@ -6,6 +6,7 @@ notebook 06 makes beside the authors' policies (:mod:`carl_lib.rl.parity`).
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import pandas as pd
 
@@ -14,7 +15,7 @@ from carl_lib.artifacts import PRETRAINED_DIR
 from carl_lib.config import REPO_ROOT, Config
 from carl_lib.evaluation import grid
 from carl_lib.reporting import tables
-from carl_lib.rl.parity import AUTHORS_OF, parity_table, train_parity
+from carl_lib.rl.parity import AUTHORS_OF, PARITY_POLICIES, parity_budgets, parity_table, train_parity
 from carl_lib.rl.policies import all_policy_names, follower_name, leader_name, shipped
 from carl_lib.stages.stage import Stage
 
@@ -65,10 +66,17 @@ def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
     return cfg.replace(rl={"policy_dir": str(use_policies), "classifier_path": str(use_classifier)}), note
 
 
+def parity_runs(cfg: Config, profile: str) -> dict[str, tuple[int, Path]]:
+    """The parity policies' runs, by name, (timesteps, folder): notebook 06 trains its policies of the same names
+    on their way (:func:`~carl_lib.rl.training.train_all`'s ``longer``), and :func:`run_parity` then loads them."""
+    budgets, folder = parity_budgets(cfg), products.path(profile, "parity_policies")
+    return {s.name: (budgets[s.setting], folder) for s in PARITY_POLICIES}
+
+
 def run_parity(cfg: Config, profile: str, classifier_path: str, workers: int = 2) -> tuple[dict, pd.DataFrame]:
     """Train (or load) the parity policies of ``profile``, run ``parity.n_seeds`` Table II rollouts of ours and the
-    authors' at 5 % in SUMO (``cfg`` as evaluated: perturbations, BC model), and write ``parity.{csv,md}`` to the
-    training notebook's folders. Returns the training records and the parity table."""
+    authors' at 5 % on the profile's rollout backend (``cfg`` as evaluated: perturbations, BC model), and write
+    ``parity.{csv,md}`` to the training notebook's folders. Returns the training records and the parity table."""
     policy_dir = products.path(profile, "parity_policies")
     records = train_parity(cfg, policy_dir, classifier_path, workers=workers, seed=cfg.seed)
     eval_cfg = cfg.replace(rl={"policy_dir": str(policy_dir), "classifier_path": str(classifier_path)})
