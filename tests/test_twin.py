@@ -216,6 +216,22 @@ def test_a_twin_grid_checks_a_seed_of_every_cell_in_sumo(cfg, tmp_path):
     assert again["rollouts_run"] == 0 and "sumo_check" not in again  # the check's count is not the rollouts' identity
 
 
+def test_grids_of_other_profiles_in_one_pool_are_each_their_own_grid(cfg, tmp_path):
+    from carl_lib.evaluation.grid import SUMO_CHECK, Grid, Task, load_metrics, run_grid, run_grids
+
+    tasks = [Task("fs", 0.2, s) for s in (0, 1)] + [Task("idm", 0.0, 0)]
+    one, other = short_twin(cfg), short_twin(cfg).replace(perturbation={"intensity_range_mps2": (-1.0, 1.0)})
+    together = run_grids([Grid(one, tasks, tmp_path / "a"), Grid(other, tasks, tmp_path / "b")], 2, progress=False)
+    assert [t["rollouts_run"] for t in together] == [3, 3] and all(t["sumo_check"]["compared"] == 2 for t in together)
+    apart = run_grid(other, tasks, tmp_path / "b_alone", workers=2, progress=False)
+    assert apart["sumo_check"]["compared"] == 2
+    for k in ("b", "b_alone"):
+        assert (tmp_path / k / SUMO_CHECK / "fs" / "p20" / "seed_0" / "metrics.json").is_file()
+    strip = lambda ms: [{k: v for k, v in m.items() if k != "identity"} for m in ms]  # noqa: E731
+    assert strip(load_metrics(tasks, tmp_path / "b")) == strip(load_metrics(tasks, tmp_path / "b_alone"))
+    assert strip(load_metrics(tasks, tmp_path / "a")) != strip(load_metrics(tasks, tmp_path / "b"))  # its own profile
+
+
 def test_a_twin_that_drifts_from_sumo_stops_the_grid_and_names_the_rollout(cfg, tmp_path):
     """A twin whose fuel runs 1 % high (``tests/broken_twin.py``, imported by the workers as a method's module)."""
     import importlib

@@ -1,6 +1,6 @@
 """The rollout grid: methods x penetrations x seeds, in local worker processes or Ray tasks, resumable: one rollout
 per task on SUMO, up to ``TWIN_BATCH_RINGS`` of one method's rollouts per task on the twin. A grid on the twin also
-runs a sample of its rollouts in SUMO, its standing check (:func:`check_twin`), and stops if the two differ.
+runs a sample of its rollouts in SUMO, its standing check (:func:`run_grids`), and stops if the two differ.
 
 Each rollout lands in ``<out>/<method>/p<percent>/seed_<k>/`` (the exact percent: ``p20``, ``p20.5``) by one
 directory rename once it is complete, so a grid that was interrupted resumes by skipping the rollouts whose files
@@ -203,48 +203,101 @@ def run_grid(
 
     Returns timing: wall seconds, rollouts run and skipped, simulated steps per second of wall time.
     """
-    out = Path(out).resolve()  # workers elsewhere (Ray) must not resolve a relative path against their own folder
-    check_writable(out)
-    check_folders(tasks, out)
-    for family in {get_method(t.method).family for t in tasks}:  # here, once, not in every worker
-        check_ring(starting_ring(cfg.ring, family))
+    return run_grids([Grid(cfg, tasks, out)], workers, progress, address)[0]
+
+
+@dataclass(frozen=True)
+class Grid:
+    """One grid's profile, tasks and folder: :func:`run_grids` runs several in one pool."""
+
+    cfg: Config
+    tasks: list[Task]
+    out: Path
+
+
+def _todo(grid: Grid) -> list[Task]:
+    """The grid's tasks that are not done yet, after checking that its folder, tasks and rings are sound."""
     from carl_lib.evaluation.rollout import rollout_identity
 
+    check_writable(grid.out)
+    check_folders(grid.tasks, grid.out)
+    for family in {get_method(t.method).family for t in grid.tasks}:  # here, once, not in every worker
+        check_ring(starting_ring(grid.cfg.ring, family))
     # the parameters and file digests once per method and penetration, the seed per task
-    base = {key: rollout_identity(cfg, *key, 0) for key in {(t.method, t.penetration) for t in tasks}}
-    todo = [t for t in tasks if not is_done(t, out, {**base[(t.method, t.penetration)], "seed": t.seed})]
-    requested = workers or cfg.rollout.workers
-    workers = max(1, min(requested, len(todo) or 1))
+    keys = {(t.method, t.penetration) for t in grid.tasks}
+    base = {key: rollout_identity(grid.cfg, *key, 0) for key in keys}
+    return [t for t in grid.tasks if not is_done(t, grid.out, {**base[(t.method, t.penetration)], "seed": t.seed})]
+
+
+def run_grids(
+    grids: list[Grid], workers: int | None = None, progress: bool = True, address: str | None = None
+) -> list[dict]:
+    """:func:`run_grid` of several grids (each its own profile and folder) in one pool, and the standing checks of
+    those on the twin beside them, so that no worker waits for one grid's last rollout before the next grid's
+    start; returns each grid's timing, in order (its wall time: until its own last rollout). Every grid's standing
+    check must agree with its twin rollouts, else :class:`TwinDriftError` names every rollout that differs."""
+    grids = [Grid(g.cfg, g.tasks, Path(g.out).resolve()) for g in grids]  # workers elsewhere (Ray) resolve nothing
+    engines = {g.cfg.engine for g in grids}
+    if len(engines) > 1:
+        raise ValueError(f"grids run together share one engine, got {sorted(engines)}")
+    checks = {}  # grid index -> its standing check's grid: a sample of its tasks again in SUMO
+    for i, g in enumerate(grids):
+        if g.cfg.rollout.backend == "twin" and g.cfg.rollout.sumo_check_seeds:
+            sample = check_sample(g.tasks, g.cfg.rollout.sumo_check_seeds)
+            checks[i] = Grid(g.cfg.replace(rollout={"backend": "libsumo"}), sample, g.out / SUMO_CHECK)
+    every = grids + list(checks.values())
+    todo = [_todo(g) for g in every]
+    requested = workers or grids[0].cfg.rollout.workers
+    jobs = [
+        (k, job) for k, (g, t) in enumerate(zip(every, todo)) for job in batches(t, g.cfg.rollout.backend, requested)
+    ]
+    workers = max(1, min(requested, len(jobs) or 1))
     start = time.perf_counter()
-    durations = []
-    if todo:
+    finished = [start] * len(every)
+    durations: list[list[float]] = [[] for _ in every]
+    if jobs:
         from carl_lib.progress import progress_bar as tqdm
 
-        bar = tqdm(total=len(todo), desc="rollouts", disable=not progress)
+        bar = tqdm(total=sum(map(len, todo)), desc="rollouts", disable=not progress)
         # spawned workers, one libsumo each, that import the modules registering the methods (e.g. carl_lib.rl's)
         # and the metrics they record
-        modules = sorted(set(registering_modules({t.method for t in todo})) | set(metric_modules()))
-        with worker_pool(cfg.engine, workers, modules, address) as pool:
-            jobs = batches(todo, cfg.rollout.backend, workers)
-            futures = [pool.submit(_run_tasks, cfg.to_dict(), job, str(out)) for job in jobs]
+        methods = {t.method for t in (t for ts in todo for t in ts)}
+        modules = sorted(set(registering_modules(methods)) | set(metric_modules()))
+        with worker_pool(engines.pop(), workers, modules, address) as pool:
+            dicts = [g.cfg.to_dict() for g in every]
+            futures = {pool.submit(_run_tasks, dicts[k], job, str(every[k].out)): k for k, job in jobs}
             for fut in as_completed(futures):
                 done, seconds = fut.result()
-                durations.extend([seconds / len(done)] * len(done))
+                k = futures[fut]
+                durations[k].extend([seconds / len(done)] * len(done))
+                finished[k] = time.perf_counter()
                 bar.update(len(done))
         bar.close()
-    wall = time.perf_counter() - start
-    steps = len(todo) * (cfg.rollout.total_steps + 1)
-    timing = {
-        "wall_s": wall,
-        "rollouts_run": len(todo),
-        "rollouts_skipped": len(tasks) - len(todo),
-        "workers": workers,
-        "steps_per_s": steps / wall if todo else float("nan"),
-        "rollout_mean_s": sum(durations) / len(durations) if durations else float("nan"),
-    }
-    if cfg.rollout.backend == "twin" and cfg.rollout.sumo_check_seeds:
-        timing["sumo_check"] = check_twin(cfg, tasks, out, requested, progress, address)
-    return timing
+    timings = []
+    for k, g in enumerate(grids):
+        wall = finished[k] - start
+        steps = len(todo[k]) * (g.cfg.rollout.total_steps + 1)
+        timings.append(
+            {
+                "wall_s": wall,
+                "rollouts_run": len(todo[k]),
+                "rollouts_skipped": len(g.tasks) - len(todo[k]),
+                "workers": workers,
+                "steps_per_s": steps / wall if todo[k] else float("nan"),
+                "rollout_mean_s": sum(durations[k]) / len(durations[k]) if durations[k] else float("nan"),
+            }
+        )
+    drift = []
+    for i, check in checks.items():
+        drift += compare_with_sumo(check.tasks, grids[i].out, check.out)
+        timings[i]["sumo_check"] = {"compared": len(check.tasks), "folder": str(check.out)}
+    if drift:
+        folders = ", ".join(str(check.out) for check in checks.values())
+        raise TwinDriftError(
+            f"the twin no longer runs as SUMO does on {len(drift)} metric(s) of the standing check ({folders}); "
+            "run these methods with rollout.backend: libsumo until the twin is mended:\n  " + "\n  ".join(drift)
+        )
+    return timings
 
 
 SUMO_CHECK = "_sumo_check"
@@ -280,23 +333,12 @@ def twin_differences(twin: dict, sumo: dict) -> list[str]:
     return found
 
 
-def check_twin(cfg: Config, tasks: list[Task], out: Path, workers: int, progress: bool, address: str | None) -> dict:
-    """The twin's standing check: :func:`check_sample` of ``tasks`` runs again in SUMO (under ``<out>/_sumo_check``,
-    resumable like any grid) and every rollout's metrics must be the twin's; raises :class:`TwinDriftError`, naming
-    each rollout and metric that differ, otherwise returns how many rollouts were compared."""
-    sample = check_sample(tasks, cfg.rollout.sumo_check_seeds)
-    on_sumo = cfg.replace(rollout={"backend": "libsumo"})
-    folder = Path(out) / SUMO_CHECK
-    run_grid(on_sumo, sample, folder, workers=workers, progress=progress, address=address)
+def compare_with_sumo(sample: list[Task], twin_out: Path, sumo_out: Path) -> list[str]:
+    """Every metric on which a twin rollout of ``sample`` differs from its SUMO rollout, named by rollout."""
     drift = []
-    for t, twin, sumo in zip(sample, load_metrics(sample, out), load_metrics(sample, folder)):
+    for t, twin, sumo in zip(sample, load_metrics(sample, twin_out), load_metrics(sample, sumo_out)):
         drift += [f"{t.method} {t.penetration:g} seed {t.seed}: {d}" for d in twin_differences(twin, sumo)]
-    if drift:
-        raise TwinDriftError(
-            f"the twin no longer runs as SUMO does on {len(drift)} metric(s) of the standing check ({folder}); "
-            "run these methods with rollout.backend: libsumo until the twin is mended:\n  " + "\n  ".join(drift)
-        )
-    return {"compared": len(sample), "folder": str(folder)}
+    return drift
 
 
 def load_metrics(tasks: list[Task], out: Path) -> list[dict]:

@@ -58,7 +58,7 @@ class Metric:
     """Raise it when ``compute`` changes: rollouts recorded at another version are redone."""
     twin_tolerance: float = 0.0
     """Relative difference allowed between a twin rollout's value and SUMO's in the grid's standing check
-    (:func:`carl_lib.evaluation.grid.check_twin`): 0, equal, for what positions and speeds alone decide (the twin
+    (:func:`carl_lib.evaluation.grid.compare_with_sumo`): 0, equal, for what positions and speeds alone decide (the twin
     equals SUMO there bit for bit, and its fuel model is SUMO's to the coasting cut-off); :data:`ROUND_OFF_TOLERANCE`
 for what sums many values."""
     module: str = ""

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from carl_lib.config import Config
-from carl_lib.evaluation.grid import Task, grid_tasks, load_metrics, run_grid
+from carl_lib.evaluation.grid import Grid, Task, grid_tasks, load_metrics, run_grids
 from carl_lib.evaluation.metric_registry import table_metrics
 
 
@@ -57,12 +57,10 @@ def density_folder(out: Path, density_veh_per_km: float) -> Path:
 
 
 def run_sweep(cfg: Config, out: Path, workers: int | None = None, progress: bool = True) -> dict:
-    """Every density's grid; returns the timing of each, by density."""
-    tasks = sweep_tasks(cfg)
-    return {
-        d: run_grid(density_config(cfg, d), tasks, density_folder(out, d), workers=workers, progress=progress)
-        for d in cfg.sweep.densities_veh_per_km
-    }
+    """Every density's grid, in one pool; returns the timing of each, by density."""
+    tasks, densities = sweep_tasks(cfg), cfg.sweep.densities_veh_per_km
+    grids = [Grid(density_config(cfg, d), tasks, density_folder(out, d)) for d in densities]
+    return dict(zip(densities, run_grids(grids, workers=workers, progress=progress)))
 
 
 def wave_amplitude(metrics: dict) -> float:

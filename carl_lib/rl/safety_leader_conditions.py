@@ -41,34 +41,51 @@ def condition_rows(
     penetration: float = 0.05,
     seeds: range | None = None,
     conditions: dict[str, dict] = CONDITIONS,
+    workers: int = 1,
 ) -> pd.DataFrame:
     """Mean over ``seeds`` of the ring's mean speed in the metric window, the RV's mean gap there, TTC, DRAC,
-    fuel economy and throughput, per condition."""
+    fuel economy and throughput, per condition; the rollouts in ``workers`` processes (the same numbers)."""
     seeds = range(cfg.authors.condition_seeds) if seeds is None else seeds
-    rows = []
+    jobs = {}
     for name, change in conditions.items():
         change = dict(change)
         perturb = change.pop("perturb", True)
         run_cfg = cfg.replace(**change) if change else cfg
-        per_seed = []
-        for seed in seeds:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                rec = simulate(run_cfg, method, penetration, seed, perturb=perturb)
-            m = rollout_metrics(run_cfg, rec)
-            window = rec.rows(run_cfg.rollout.window_start_step, run_cfg.rollout.window_end_step)
-            per_seed.append(
-                {
-                    "ring_speed_mps": float(rec.speed[window].mean()),
-                    "rv_gap_m": float(rec.gap[window][:, rec.fleet.is_rv].mean()),
-                    "ttc_s": m["ttc_s"],
-                    "drac_mps2": m["drac_mps2"],
-                    "fuel_economy_mpg": m["fuel_economy_mpg"],
-                    "throughput_vph": m["throughput_vph"],
-                }
-            )
+        jobs[name] = [(run_cfg.to_dict(), method, penetration, seed, perturb) for seed in seeds]
+    if workers > 1:
+        from carl_lib.evaluation.methods import registering_modules
+        from carl_lib.parallel import process_pool
+
+        with process_pool(workers, registering_modules({method})) as pool:
+            futures = {name: [pool.submit(condition_rollout, *job) for job in js] for name, js in jobs.items()}
+            results = {name: [f.result() for f in fs] for name, fs in futures.items()}
+    else:
+        results = {name: [condition_rollout(*job) for job in js] for name, js in jobs.items()}
+    rows = []
+    for name, per_seed in results.items():
         frame = pd.DataFrame(per_seed)
         rows.append(
             {"condition": name, **frame.mean().to_dict(), "ring_speed_std_mps": float(np.std(frame.ring_speed_mps))}
         )
     return pd.DataFrame(rows).set_index("condition")
+
+
+def condition_rollout(cfg_dict: dict, method: str, penetration: float, seed: int, perturb: bool) -> dict:
+    """One rollout of a condition: the ring's mean speed and the RV's mean gap in the metric window, the safety,
+    fuel and throughput metrics."""
+    from carl_lib.config import from_dict
+
+    run_cfg = from_dict(cfg_dict)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rec = simulate(run_cfg, method, penetration, seed, perturb=perturb)
+    m = rollout_metrics(run_cfg, rec)
+    window = rec.rows(run_cfg.rollout.window_start_step, run_cfg.rollout.window_end_step)
+    return {
+        "ring_speed_mps": float(rec.speed[window].mean()),
+        "rv_gap_m": float(rec.gap[window][:, rec.fleet.is_rv].mean()),
+        "ttc_s": m["ttc_s"],
+        "drac_mps2": m["drac_mps2"],
+        "fuel_economy_mpg": m["fuel_economy_mpg"],
+        "throughput_vph": m["throughput_vph"],
+    }

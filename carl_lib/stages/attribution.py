@@ -18,7 +18,7 @@ import pandas as pd
 
 from carl_lib.config import FREE_FLOW_HOLD_KEYS, SUMO_CAP_KEYS, Config
 from carl_lib.controllers import classic_controllers
-from carl_lib.evaluation.grid import grid_tasks, load_metrics, run_grid
+from carl_lib.evaluation.grid import Grid, grid_tasks, load_metrics, run_grids
 from carl_lib.evaluation.rollout import RolloutConfigError, check_rollout
 from carl_lib.reporting.tables import METRICS, aggregate
 
@@ -70,9 +70,7 @@ def switched(base: Config, other: Config, switch: Switch) -> Config:
     return base.replace(**{section: {k: theirs[section][k] for k in keys} for section, keys in switch.keys.items()})
 
 
-def _means(cfg: Config, methods, penetrations, seeds, out: Path, workers: int | None) -> pd.DataFrame:
-    tasks = grid_tasks(methods, penetrations, seeds)
-    run_grid(cfg, tasks, out, workers=workers, progress=False)
+def _means(tasks, out: Path) -> pd.DataFrame:
     return aggregate(load_metrics(tasks, out)).set_index(["method", "penetration"])
 
 
@@ -88,10 +86,11 @@ def attribute(
     base_out: Path | None = None,
 ) -> list[dict]:
     """Switch by switch, the metrics of the rows it can move, unswitched and switched (rollouts under ``out``;
-    the unswitched ones under ``base_out`` if given, e.g. the Table II grid's folder, whose rollouts are reused)."""
+    the unswitched ones under ``base_out`` if given, e.g. the Table II grid's folder, whose rollouts are reused).
+    Every switch's grid runs in one pool."""
     out = Path(out)
-    reference = _means(base, methods, penetrations, seeds, Path(base_out) if base_out else out / "base", workers)
-    records = []
+    reference = Grid(base, grid_tasks(methods, penetrations, seeds), Path(base_out) if base_out else out / "base")
+    grids = {}
     for name, switch in switches.items():
         cfg = switched(base, other, switch)
         if cfg == base:
@@ -105,10 +104,15 @@ def attribute(
         except RolloutConfigError as err:  # e.g. the other profile's perturbation window outside a short run
             warnings.warn(f"switch {name!r} skipped: {err}", stacklevel=2)
             continue
-        moved = _means(cfg, rows, penetrations, seeds, folder, workers)
+        grids[name] = Grid(cfg, grid_tasks(rows, penetrations, seeds), folder)
+    run_grids([reference, *grids.values()], workers=workers, progress=False)
+    unswitched = _means(reference.tasks, reference.out)
+    records = []
+    for name, grid in grids.items():
+        moved = _means(grid.tasks, grid.out)
         for key in moved.index:
             for metric in METRICS:
-                a, b = float(reference.loc[key, f"{metric}_mean"]), float(moved.loc[key, f"{metric}_mean"])
+                a, b = float(unswitched.loc[key, f"{metric}_mean"]), float(moved.loc[key, f"{metric}_mean"])
                 records.append(
                     {
                         "switch": name,
