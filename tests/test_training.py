@@ -67,8 +67,9 @@ def test_a_shorter_run_saved_on_the_way_is_the_shorter_run_itself(tmp_path):
     cfg = CFG.replace(rl={"ent_coef_schedule": [[0, 0.5], [320, 0.1]]})  # every rollout its own entropy coefficient
     spec = PolicySpec("wu_p05", "wu", 0.05)
     alone = train(cfg, spec, tmp_path / "alone", timesteps=128, progress=False)
-    short = train(cfg, spec, tmp_path / "long", timesteps=320, progress=False, snapshot=(128, tmp_path / "short"))
-    assert not short["loaded"] and short["timesteps"] == alone["timesteps"] == 128
+    run = train(cfg, spec, tmp_path / "long", timesteps=320, progress=False, snapshot=(128, tmp_path / "short"))
+    short = run["snapshot"]
+    assert run["timesteps"] == 320 and not short["loaded"] and short["timesteps"] == alone["timesteps"] == 128
     assert (tmp_path / "short" / "wu_p05.zip").read_bytes() == (tmp_path / "alone" / "wu_p05.zip").read_bytes()
     assert short["curve"] == alone["curve"] and short["trained_within"] == str(tmp_path / "long" / "wu_p05")
     longer = json.loads((tmp_path / "long" / "wu_p05" / "record.json").read_text())
@@ -77,23 +78,25 @@ def test_a_shorter_run_saved_on_the_way_is_the_shorter_run_itself(tmp_path):
     assert (tmp_path / "long" / "wu_p05.zip").read_bytes() == (tmp_path / "whole" / "wu_p05.zip").read_bytes()
     assert longer["curve"] == json.loads(json.dumps(whole["curve"]))
     again = train(cfg, spec, tmp_path / "long", timesteps=320, progress=False, snapshot=(128, tmp_path / "short"))
-    assert again["loaded"] and again["timesteps"] == 128  # both trained already: the shorter one's record
+    assert again["loaded"] and again["snapshot"]["loaded"] and again["snapshot"]["timesteps"] == 128  # both there
     with pytest.raises(ValueError, match="beyond the run"):
         train(cfg, spec, tmp_path / "x", timesteps=128, progress=False, snapshot=(320, tmp_path / "y"))
 
 
-def test_train_all_saves_a_policy_on_the_way_of_its_longer_run_which_then_loads(tmp_path):
+def test_train_all_trains_a_policy_wanted_at_two_budgets_once_and_each_then_loads(tmp_path):
     from carl_lib.rl.training import train_all
 
     spec = PolicySpec("wu_p05", "wu", 0.05)
-    alone = train(CFG, spec, tmp_path / "alone", timesteps=128, progress=False)
-    longer = {"wu_p05": (320, tmp_path / "parity")}
-    records = train_all(CFG, [spec], tmp_path / "policies", {"wu": 128}, workers=1, longer=longer)
-    assert records["wu_p05"]["timesteps"] == 128 and not records["wu_p05"]["loaded"]
-    assert (tmp_path / "policies" / "wu_p05.zip").read_bytes() == (tmp_path / "alone" / "wu_p05.zip").read_bytes()
-    assert records["wu_p05"]["curve"] == alone["curve"]
-    parity = train_all(CFG, [spec], tmp_path / "parity", {"wu": 320}, workers=1)  # as notebook 06's parity cell
-    assert parity["wu_p05"]["loaded"] and parity["wu_p05"]["timesteps"] == 320
+    alone = {n: train(CFG, spec, tmp_path / f"alone{n}", timesteps=n, progress=False) for n in (128, 320)}
+    for here, there in ((128, 320), (320, 128)):  # the parity's budget above ours (the paper's), below (original's)
+        out, other = tmp_path / f"ours{here}", tmp_path / f"parity{there}"
+        records = train_all(CFG, [spec], out, {"wu": here}, workers=1, elsewhere={"wu_p05": (there, other)})
+        assert records["wu_p05"]["timesteps"] == here and not records["wu_p05"]["loaded"]
+        assert records["wu_p05"]["curve"] == alone[here]["curve"]
+        for folder, n in ((out, here), (other, there)):
+            assert (folder / "wu_p05.zip").read_bytes() == (tmp_path / f"alone{n}" / "wu_p05.zip").read_bytes()
+        parity = train_all(CFG, [spec], other, {"wu": there}, workers=1)  # as notebook 06's parity cell
+        assert parity["wu_p05"]["loaded"] and parity["wu_p05"]["timesteps"] == there
 
 
 def test_shipped_provenance_holds_what_notebook_06_records(tmp_path):

@@ -195,8 +195,8 @@ def train(
     ``out``).
 
     ``snapshot`` (timesteps, folder): the same policy's shorter run, saved into that folder on the way, as a run of
-    those timesteps would have ended (the same bytes: nothing in training reads the budget), and its record
-    returned instead of this run's, which stays in ``out``."""
+    those timesteps would have ended (the same bytes: nothing in training reads the budget); the record returned
+    holds its record under ``"snapshot"``."""
     import torch
     from stable_baselines3 import PPO
 
@@ -216,7 +216,7 @@ def train(
         if snapshot[0] > timesteps:
             raise ValueError(f"{spec.name}: a snapshot at {snapshot[0]} steps lies beyond the run's {timesteps}")
         short = _trained_record(Path(snapshot[1]), spec.name, snapshot[0], seed, leader_digest, digest)
-        done = short if done is not None and short is not None else None
+        done = dict(done, snapshot=dict(short, loaded=True)) if done is not None and short is not None else None
     if done is not None:
         return dict(done, loaded=True)  # trained already to this budget, behind this leader, with these values
     cfg = training_config(cfg, spec)
@@ -299,7 +299,7 @@ def train(
             "curve": list(getattr(curve, "points", [])),
         }
         if folder_out != out:
-            record["trained_within"] = str(folder)  # the longer run it was saved from
+            record["trained_within"] = str(folder)  # the run it was saved from
         (folder_out / spec.name / "run.json").write_text(json.dumps(ran))
         (folder_out / spec.name / "curve.json").write_text(json.dumps({"curve": record["curve"]}))
         (folder_out / spec.name / "record.json").write_text(json.dumps(record))
@@ -315,7 +315,9 @@ def train(
         shorter.record = finish(Path(snapshot[1]), snapshot[0])
     record = finish(out, timesteps)
     env.close()
-    return dict(shorter.record if shorter is not None else record, loaded=False)
+    if shorter is not None:
+        record["snapshot"] = dict(shorter.record, loaded=False)
+    return dict(record, loaded=False)
 
 
 def _trained_record(out: Path, name: str, timesteps: int, seed: int, leader_digest, digest: str) -> dict | None:
@@ -380,7 +382,7 @@ def _train_in_worker(
     snapshot: tuple[int, str] | None = None,
 ) -> dict:
     """One policy trained in a worker; with ``validate``, its record carries its validation return too; with
-    ``snapshot``, the record of the shorter run saved on the way (:func:`train`)."""
+    ``snapshot``, the record of the shorter run saved on the way under ``"snapshot"`` (:func:`train`)."""
     from carl_lib.config import from_dict
     from carl_lib.congestion.classifier import StageClassifier
 
@@ -416,15 +418,15 @@ def train_all(
     seed: int = 0,
     classifier_path: str | None = None,
     workers: int = 1,
-    longer: dict[str, tuple[int, Path]] | None = None,
+    elsewhere: dict[str, tuple[int, Path]] | None = None,
 ) -> dict[str, dict]:
     """Train (or load) every policy, ``workers`` at a time in separate processes: the policies without a leader
     first, then the followers behind them, the longest budgets of each first. Each policy trains as :func:`train`
     would alone (same seed, same result); returns the records by name, in ``specs`` order.
 
-    ``longer``: policies that also train to a larger budget elsewhere, by name, (timesteps, folder) (notebook 06's
-    parity runs): such a policy trains once, to that budget in that folder, and is saved here on the way
-    (:func:`train`'s ``snapshot``), which spares the shorter run.
+    ``elsewhere``: policies also wanted at another budget in another folder, by name, (timesteps, folder)
+    (notebook 06's parity runs): such a policy trains once, to the larger budget, and the smaller is saved where it
+    belongs on the way (:func:`train`'s ``snapshot``), which spares a run.
 
     With ``rl.training_seeds`` above 1 each policy is a sweep (:mod:`carl_lib.rl.selection`): one task per
     training seed, the candidate with the best validation return kept as ``<out>/<name>.zip``."""
@@ -439,13 +441,17 @@ def train_all(
     bar = tqdm(total=len(specs) * len(seeds), desc="policies" if not sweep else "policies x seeds")
     modules = setting_modules({s.setting for s in specs})  # a setting of a plugin module: the workers import it
 
-    def run_of(spec: PolicySpec) -> tuple[str | None, int, tuple[int, str] | None]:
-        """Where a policy's run trains (None: here), to how many timesteps, and the snapshot of its own budget it
-        saves here on the way when a longer run of it is wanted (not in a sweep: its candidates train apart)."""
-        budget, far = budgets[spec.setting], None if sweep else (longer or {}).get(spec.name)
-        if far is None or far[0] <= budget:
-            return None, budget, None
-        return str(Path(far[1]).resolve()), far[0], (budget, str(out))
+    def run_of(spec: PolicySpec) -> tuple[str | None, int, tuple[int, str] | None, bool]:
+        """Where a policy's run trains (None: here), to how many timesteps, the snapshot it saves on the way when
+        the policy is also wanted at another budget (not in a sweep: its candidates train apart), and whether
+        the policy wanted here is that snapshot."""
+        budget, other = budgets[spec.setting], None if sweep else (elsewhere or {}).get(spec.name)
+        if other is None or other[0] == budget:
+            return None, budget, None, False
+        there = str(Path(other[1]).resolve())
+        if other[0] > budget:
+            return there, other[0], (budget, str(out)), True
+        return None, budget, (other[0], there), False
 
     with worker_pool(cfg.engine, workers, modules) as pool:  # fresh processes (or Ray tasks): one torch thread each
         for stage in ([s for s in specs if not s.leader], [s for s in specs if s.leader]):
@@ -469,11 +475,14 @@ def train_all(
             }
             for s in stage:
                 candidates = {k: futures[s.name, k].result() for k in seeds}
+                if runs[s.name][3]:
+                    candidates = {k: r["snapshot"] for k, r in candidates.items()}
                 bar.update(len(seeds))
                 records[s.name] = r = keep_chosen(out, s.name, candidates) if sweep else candidates[seed]
                 how = "loaded, trained before" if r.get("loaded") else f"trained in {r['wall_s']:.0f} s"
-                if r.get("trained_within") and not r.get("loaded"):
-                    how += f" on the way of its run to {runs[s.name][1]} steps"
+                _, total, saved, is_snapshot = runs[s.name]
+                if saved and not r.get("loaded"):
+                    how += f" on the way of its run to {total} steps" if is_snapshot else f", saved at {saved[0]} too"
                 chosen = f", seed {r['selection']['chosen_seed']} of {seeds} kept by validation" if sweep else ""
                 print(f"{s.name}: {r['timesteps']} steps, {how}{chosen}", flush=True)  # one line per policy
     bar.close()

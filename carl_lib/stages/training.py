@@ -68,7 +68,8 @@ def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
 
 def parity_runs(cfg: Config, profile: str) -> dict[str, tuple[int, Path]]:
     """The parity policies' runs, by name, (timesteps, folder): notebook 06 trains its policies of the same names
-    on their way (:func:`~carl_lib.rl.training.train_all`'s ``longer``), and :func:`run_parity` then loads them."""
+    and these in one run each (:func:`~carl_lib.rl.training.train_all`'s ``elsewhere``), and :func:`run_parity`
+    then loads them."""
     budgets, folder = parity_budgets(cfg), products.path(profile, "parity_policies")
     return {s.name: (budgets[s.setting], folder) for s in PARITY_POLICIES}
 
