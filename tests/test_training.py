@@ -83,6 +83,19 @@ def test_a_shorter_run_saved_on_the_way_is_the_shorter_run_itself(tmp_path):
         train(cfg, spec, tmp_path / "x", timesteps=128, progress=False, snapshot=(320, tmp_path / "y"))
 
 
+def test_with_one_of_a_run_and_its_snapshot_there_only_the_other_trains(tmp_path):
+    spec = PolicySpec("wu_p05", "wu", 0.05)
+    train(CFG, spec, tmp_path / "long", timesteps=320, progress=False)  # the longer run alone, before
+    got = train(CFG, spec, tmp_path / "long", timesteps=320, progress=False, snapshot=(128, tmp_path / "short"))
+    assert got["loaded"] and not got["snapshot"]["loaded"] and got["snapshot"]["timesteps"] == 128
+    assert "trained_within" not in got["snapshot"]  # trained on its own, not a second longer run
+    (tmp_path / "long" / "wu_p05.zip").unlink()
+    again = train(CFG, spec, tmp_path / "long", timesteps=320, progress=False, snapshot=(128, tmp_path / "short"))
+    assert not again["loaded"] and again["snapshot"]["loaded"]
+    with pytest.raises(ValueError, match="another folder"):
+        train(CFG, spec, tmp_path / "long", timesteps=320, progress=False, snapshot=(128, tmp_path / "long"))
+
+
 def test_train_all_trains_a_policy_wanted_at_two_budgets_once_and_each_then_loads(tmp_path):
     from carl_lib.rl.training import train_all
 
@@ -95,6 +108,10 @@ def test_train_all_trains_a_policy_wanted_at_two_budgets_once_and_each_then_load
         assert records["wu_p05"]["curve"] == alone[here]["curve"]
         for folder, n in ((out, here), (other, there)):
             assert (folder / "wu_p05.zip").read_bytes() == (tmp_path / f"alone{n}" / "wu_p05.zip").read_bytes()
+        saved_on_the_way = out if here < there else other  # one run only: the smaller has no run of its own
+        record = json.loads((saved_on_the_way / "wu_p05" / "record.json").read_text())
+        assert record["trained_within"] == str((other if here < there else out) / "wu_p05")
+        assert not (saved_on_the_way / "wu_p05" / "tb").exists()
         parity = train_all(CFG, [spec], other, {"wu": there}, workers=1)  # as notebook 06's parity cell
         assert parity["wu_p05"]["loaded"] and parity["wu_p05"]["timesteps"] == there
 

@@ -232,6 +232,16 @@ def test_grids_of_other_profiles_in_one_pool_are_each_their_own_grid(cfg, tmp_pa
     assert strip(load_metrics(tasks, tmp_path / "a")) != strip(load_metrics(tasks, tmp_path / "b"))  # its own profile
 
 
+def test_grids_in_one_pool_need_folders_of_their_own(cfg, tmp_path):
+    from carl_lib.evaluation.grid import Grid, Task, run_grids
+
+    assert run_grids([]) == []
+    tasks = [Task("fs", 0.2, 0)]
+    with pytest.raises(ValueError, match="folders of their own"):
+        run_grids([Grid(short_twin(cfg), tasks, tmp_path / "g"), Grid(short_twin(cfg), tasks, tmp_path / "g")])
+    assert not (tmp_path / "g" / "fs").exists()  # refused before anything ran
+
+
 def test_a_twin_that_drifts_from_sumo_stops_the_grid_and_names_the_rollout(cfg, tmp_path):
     """A twin whose fuel runs 1 % high (``tests/broken_twin.py``, imported by the workers as a method's module)."""
     import importlib

@@ -235,8 +235,13 @@ def run_grids(
     """:func:`run_grid` of several grids (each its own profile and folder) in one pool, and the standing checks of
     those on the twin beside them, so that no worker waits for one grid's last rollout before the next grid's
     start; returns each grid's timing, in order (its wall time: until its own last rollout). Every grid's standing
-    check must agree with its twin rollouts, else :class:`TwinDriftError` names every rollout that differs."""
+    check must agree with its twin rollouts, else :class:`TwinDriftError` names every rollout that differs.
+    A grid's wall time and steps per second count from the pool's start, so a later grid's include the wait."""
     grids = [Grid(g.cfg, g.tasks, Path(g.out).resolve()) for g in grids]  # workers elsewhere (Ray) resolve nothing
+    if not grids:
+        return []
+    if len({g.out for g in grids}) < len(grids):  # two grids' workers would write the same rollout folders at once
+        raise ValueError(f"grids run together need folders of their own, got {[str(g.out) for g in grids]}")
     engines = {g.cfg.engine for g in grids}
     if len(engines) > 1:
         raise ValueError(f"grids run together share one engine, got {sorted(engines)}")
@@ -287,12 +292,13 @@ def run_grids(
                 "rollout_mean_s": sum(durations[k]) / len(durations[k]) if durations[k] else float("nan"),
             }
         )
-    drift = []
+    drift, drifted = [], []
     for i, check in checks.items():
-        drift += compare_with_sumo(check.tasks, grids[i].out, check.out)
+        found = compare_with_sumo(check.tasks, grids[i].out, check.out)
+        drift, drifted = drift + found, drifted + ([str(check.out)] if found else [])
         timings[i]["sumo_check"] = {"compared": len(check.tasks), "folder": str(check.out)}
     if drift:
-        folders = ", ".join(str(check.out) for check in checks.values())
+        folders = ", ".join(drifted)
         raise TwinDriftError(
             f"the twin no longer runs as SUMO does on {len(drift)} metric(s) of the standing check ({folders}); "
             "run these methods with rollout.backend: libsumo until the twin is mended:\n  " + "\n  ".join(drift)

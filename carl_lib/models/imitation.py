@@ -148,7 +148,8 @@ def fit_models(samples, im, seed: int, progress: bool = True, workers: int = 1) 
     """Train one model per :func:`training_sets` set, each on a seeded random subset of at most
     ``imitation.max_training_samples`` samples, targets clipped to +-``imitation.target_clip_mps2``.
 
-    With ``workers`` above 1 the models train at once, each in its own process (one torch thread each, as here):
+    With ``workers`` above 1 the models train at once, each in its own process (one torch thread each, as the suite
+    pins in every process):
     the same subsets are drawn first, in the same order, so every model is the same whichever way it trained.
     Returns (models, training logs, the sets), each by set name.
     """

@@ -56,7 +56,7 @@ def condition_rows(
         from carl_lib.evaluation.methods import registering_modules
         from carl_lib.parallel import process_pool
 
-        with process_pool(workers, registering_modules({method})) as pool:
+        with process_pool(min(workers, sum(map(len, jobs.values()))), registering_modules({method})) as pool:
             futures = {name: [pool.submit(condition_rollout, *job) for job in js] for name, js in jobs.items()}
             results = {name: [f.result() for f in fs] for name, fs in futures.items()}
     else:

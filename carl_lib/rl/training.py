@@ -4,7 +4,8 @@ SUMO rings in subprocesses (``rl.backend``).
 Every policy is named after its role (:mod:`carl_lib.rl.policies`). Training writes TensorBoard logs and checkpoints
 under ``<out>/<name>/``; a run that was interrupted starts over (its checkpoints are snapshots to look at, never
 resumed, so that it ends in the bytes of an uninterrupted run); the finished policy is ``<out>/<name>.zip``. A
-policy trained to the budget (behind the same leader) is loaded.
+policy trained to the budget (behind the same leader) is loaded. A policy saved on the way of a longer run (a
+snapshot) has its record, curve and ``run.json`` in its folder; its logs and checkpoints are the longer run's.
 """
 
 from __future__ import annotations
@@ -196,7 +197,8 @@ def train(
 
     ``snapshot`` (timesteps, folder): the same policy's shorter run, saved into that folder on the way, as a run of
     those timesteps would have ended (the same bytes: nothing in training reads the budget); the record returned
-    holds its record under ``"snapshot"``."""
+    holds its record under ``"snapshot"``. Whichever of the two is trained already is loaded, and only the other
+    trains (the shorter one then on its own)."""
     import torch
     from stable_baselines3 import PPO
 
@@ -215,8 +217,18 @@ def train(
     if snapshot is not None:
         if snapshot[0] > timesteps:
             raise ValueError(f"{spec.name}: a snapshot at {snapshot[0]} steps lies beyond the run's {timesteps}")
+        if Path(snapshot[1]).resolve() == out.resolve():
+            raise ValueError(f"{spec.name}: a snapshot goes to another folder than its run's ({out})")
         short = _trained_record(Path(snapshot[1]), spec.name, snapshot[0], seed, leader_digest, digest)
-        done = dict(done, snapshot=dict(short, loaded=True)) if done is not None and short is not None else None
+        if short is not None or done is not None:  # one of the two is there: the other trains alone, if at all
+            alone = dict(cfg=cfg, seed=seed, classifier=classifier, leader_policy=leader_policy, progress=progress)
+            if short is None:
+                short = train(
+                    spec=spec, out=Path(snapshot[1]), timesteps=snapshot[0], leader_dir=leader_file.parent, **alone
+                )
+            elif done is None:
+                done = train(spec=spec, out=out, timesteps=timesteps, leader_dir=leader_file.parent, **alone)
+            return dict(done, loaded=done.get("loaded", True), snapshot=dict(short, loaded=short.get("loaded", True)))
     if done is not None:
         return dict(done, loaded=True)  # trained already to this budget, behind this leader, with these values
     cfg = training_config(cfg, spec)
@@ -446,9 +458,11 @@ def train_all(
         the policy is also wanted at another budget (not in a sweep: its candidates train apart), and whether
         the policy wanted here is that snapshot."""
         budget, other = budgets[spec.setting], None if sweep else (elsewhere or {}).get(spec.name)
-        if other is None or other[0] == budget:
+        if other is None:
             return None, budget, None, False
         there = str(Path(other[1]).resolve())
+        if spec.leader or there == str(out):  # a follower's other run would drive behind another folder's leader
+            raise ValueError(f"{spec.name}: only a policy without a leader trains for another folder ({there})")
         if other[0] > budget:
             return there, other[0], (budget, str(out)), True
         return None, budget, (other[0], there), False
