@@ -266,7 +266,7 @@ def run_grids(
         bar = tqdm(total=sum(map(len, todo)), desc="rollouts", disable=not progress)
         # spawned workers, one libsumo each, that import the modules registering the methods (e.g. carl_lib.rl's)
         # and the metrics they record
-        methods = {t.method for t in (t for ts in todo for t in ts)}
+        methods = {t.method for ts in todo for t in ts}
         modules = sorted(set(registering_modules(methods)) | set(metric_modules()))
         with worker_pool(engines.pop(), workers, modules, address) as pool:
             dicts = [g.cfg.to_dict() for g in every]
@@ -295,7 +295,9 @@ def run_grids(
     drift, drifted = [], []
     for i, check in checks.items():
         found = compare_with_sumo(check.tasks, grids[i].out, check.out)
-        drift, drifted = drift + found, drifted + ([str(check.out)] if found else [])
+        if found:
+            drift.extend(found)
+            drifted.append(str(check.out))
         timings[i]["sumo_check"] = {"compared": len(check.tasks), "folder": str(check.out)}
     if drift:
         folders = ", ".join(drifted)

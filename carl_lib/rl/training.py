@@ -293,7 +293,6 @@ def train(
 
     def finish(folder_out: Path, budget: int) -> dict:
         """Save the policy and its record as a run of ``budget`` timesteps into ``folder_out`` ends."""
-        ran = {"timesteps": budget, "seed": seed, "leader_sha256": leader_digest, "config_sha256": digest}
         (folder_out / spec.name).mkdir(parents=True, exist_ok=True)
         _save_as_run(model, budget, folder_out / f"{spec.name}.zip", cfg.rv.accel_bound_mps2)
         record = {
@@ -312,7 +311,7 @@ def train(
         }
         if folder_out != out:
             record["trained_within"] = str(folder)  # the run it was saved from
-        (folder_out / spec.name / "run.json").write_text(json.dumps(ran))
+        (folder_out / spec.name / "run.json").write_text(json.dumps(dict(run, timesteps=budget)))
         (folder_out / spec.name / "curve.json").write_text(json.dumps({"curve": record["curve"]}))
         (folder_out / spec.name / "record.json").write_text(json.dumps(record))
         return record
