@@ -122,9 +122,16 @@ def tables_page(profile: str) -> str | None:
             continue
         text = path.read_text() if path.suffix == ".md" else pd.read_csv(path).round(3).to_markdown(index=False)
         parts += [f"## {title}", "", text, ""]
-    compare = REPO_ROOT / "figures" / "table2_compare.md"
-    if profile in PUBLISHED and compare.is_file():
-        parts += ["## The paper, the profiles, FLOW and the authors' policies", "", compare.read_text(), ""]
+    shared = {
+        "The paper's claims, with their evidence": "claims.md",
+        "Which configuration made the paper's Table II": "table2_identification.md",
+        "The paper, the profiles, FLOW and the authors' policies": "table2_compare.md",
+    }
+    for title, name in shared.items():
+        path = REPO_ROOT / "figures" / name
+        if profile in PUBLISHED and path.is_file():
+            text = path.read_text().replace("\n## ", "\n### ")  # its own headings below the page's
+            parts += [f"## {title}", "", text, ""]
     return "\n".join(parts) if len(parts) > 2 else None
 
 

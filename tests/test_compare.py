@@ -3,7 +3,7 @@
 import numpy as np
 import pandas as pd
 
-from carl_lib.reporting.compare import claims_by_column, compare, export
+from carl_lib.reporting.compare import compare, export
 from carl_lib.reporting.tables import METRICS
 
 
@@ -36,47 +36,57 @@ def test_every_cell_beside_the_papers():
     assert len(frame) == 25  # the paper's Table II: IDM* and six methods at four penetrations
 
 
-def test_claims_are_judged_per_column(tmp_path):
-    claims = claims_by_column({"paper": PAPER_PROFILE, "original": ORIGINAL})
-    assert set(claims.columns) == {
-        "paper profile, our policies",
-        "paper profile, the authors' policies",
-        "original profile, our policies",
-        "original profile, the authors' policies",
-    }
-    assert (claims["original profile, the authors' policies"] == "not evaluated").all()
-    assert (
-        claims.loc["safety RV TTC above 4.0 s at every penetration", "paper profile, the authors' policies"]
-        == "reproduces"
-    )
-    paths = export({"paper": PAPER_PROFILE, "original": ORIGINAL}, tmp_path)
-    assert {p.name for p in paths} == {
-        "table2_compare.csv",
-        "table2_compare.md",
-        "table2_compare.tex",
-        "claims_compare.md",
-    }
-    assert "reproduces only on implausible driving" in (tmp_path / "claims_compare.md").read_text()  # the legend
-
-
-def test_each_verdict_says_why_and_flagged_cells_carry_a_dagger(tmp_path):
-    """Reproduces, overshoots, falls short; a pass that rests on rows notebook 07 flagged reproduces only on
-    implausible driving, and those rows' cells carry a dagger in their profile's columns only."""
-    ours = claims_by_column({"paper": PAPER_PROFILE})["paper profile, our policies"]
-    assert ours["safety RV TTC above 4.0 s at every penetration"] == "reproduces"  # 5.0 s
-    assert ours["DRAC down by up to 80% vs IDM*"] == "reproduces"  # 0.3 against IDM*'s 2.0: 85 %, within 10 points
-    stalled = _table([("idm", 0.0, (1.0, 2.0, 7.0, 1000)), ("ours", 0.05, (500.0, 0.0, 7.5, 1050))])
-    verdicts = claims_by_column({"paper": stalled})["paper profile, our policies"]
-    assert verdicts["DRAC down by up to 80% vs IDM*"] == "overshoots"  # down by 100 %
-    assert verdicts["efficiency RV throughput up by up to 49% vs IDM*"] == "falls short"  # 5 %
+def test_flagged_cells_carry_a_dagger_in_their_profiles_columns_and_in_latex(tmp_path):
+    """A cell resting on RVs notebook 07 flagged carries a dagger in its profile's columns only, in the Markdown and
+    the LaTeX; the merged "Ours" row carries the safety RV's flag in TTC and DRAC only."""
     flags = {"paper": {("ours_safety", 0.05): ["RVs hang back beyond the 55 m sensing zone (median gap 86 m)"]}}
-    judged = claims_by_column({"paper": PAPER_PROFILE}, flags)["paper profile, our policies"]
-    assert judged["safety RV TTC above 4.0 s at every penetration"] == "reproduces only on implausible driving"
     export({"paper": PAPER_PROFILE, "original": ORIGINAL}, tmp_path, flags=flags)
     md = (tmp_path / "table2_compare.md").read_text()
     row = next(line for line in md.splitlines() if line.startswith("| 5 | Ours |"))
     assert "| 5.00 † |" in row and "| 1.00 |" in row  # the paper profile's cell, not the original profile's
-    assert "† RVs that drove implausibly in that profile" in md
+    assert "| 0.30 † |" in row and "| 13.00 |" in row and "| 1400 |" in row  # FE, throughput: the efficiency RV's
+    assert "† In that profile: RVs that drove implausibly" in md
+    tex = (tmp_path / "table2_compare.tex").read_text()
+    ours = next(line for line in tex.splitlines() if line.startswith("5 & Ours &"))
+    assert ours.count(r"$^\dagger$") == 2 and r"5.00$^\dagger$" in ours and r"0.30$^\dagger$" in ours
+    assert "% $^\\dagger$ in that profile" in tex
+
+
+def test_without_seeds_no_claims_with_seeds_claims_and_the_identification(tmp_path):
+    assert {p.name for p in export({"paper": PAPER_PROFILE}, tmp_path)} == {
+        "table2_compare.csv",
+        "table2_compare.md",
+        "table2_compare.tex",
+    }
+    rows = []
+    for k, (ttc, drac, fe, thr) in enumerate([(1.8, 1.6, 7.6, 990), (1.9, 1.7, 7.7, 985)]):
+        rows.append(
+            {
+                "method": "idm",
+                "penetration": 0.0,
+                "seed": k,
+                "ttc_s": ttc,
+                "drac_mps2": drac,
+                "fuel_economy_mpg": fe,
+                "throughput_vph": thr,
+            }
+        )
+    near = pd.DataFrame(rows)
+    far = near.assign(ttc_s=near.ttc_s * 3)
+    paths = export({"paper": PAPER_PROFILE, "original": ORIGINAL}, tmp_path, seeds={"paper": far, "original": near})
+    assert {"claims.csv", "claims.md", "table2_identification.csv", "table2_identification.md"} <= {
+        p.name for p in paths
+    }
+    found = pd.read_csv(tmp_path / "table2_identification.csv").set_index(["source", "metric"])
+    assert found.loc[("original", "ttc_s"), "paper_inside_interval"] == 1  # 1.82 inside [1.8, 1.9]
+    assert found.loc[("paper", "ttc_s"), "within_20pct"] == 0 and found.loc[("paper", "all"), "n_cells"] == 4
+    assert (
+        "Best match to the paper's policy-free rows: **original**"
+        in (tmp_path / "table2_identification.md").read_text()
+    )
+    claims = pd.read_csv(tmp_path / "claims.csv")
+    assert list(dict.fromkeys(claims.profile)) == ["original", "paper"]  # the best match first
+    assert set(claims.verdict) == {"not evaluated"}  # no RL rows in these seeds
 
 
 def test_a_third_profile_is_a_column_of_its_own_and_of_the_authors(tmp_path):
@@ -92,5 +102,3 @@ def test_a_third_profile_is_a_column_of_its_own_and_of_the_authors(tmp_path):
     legend = "% P paper, pp paper prof., op original prof., oh orig. head prof., F FLOW, app authors', paper prof., "
     assert legend + "aop authors', original prof., aoh authors', orig. head prof." in tex
     assert tex.count(r"\multicolumn{8}{c}") == 4  # 8 sources per metric
-    claims = (tmp_path / "claims_compare.md").read_text()
-    assert "original_head profile, the authors' policies" in claims

@@ -47,3 +47,27 @@ def test_flags_name_what_is_implausible():
     assert set(flags) == {("ours_safety", 0.05), ("wu", 0.6)}
     assert len(flags[("ours_safety", 0.05)]) == 2  # stands still and hangs back
     assert "bumper to bumper" in flags[("wu", 0.6)][0]
+
+
+def test_a_stalled_ring_is_flagged_by_its_throughput_as_by_its_speed():
+    """The authors' safety leader at 20 % in the original profile: a ring at 291 veh/h against IDM*'s 1000, whose
+    speed stays above a quarter of IDM*'s, was not flagged; now anything below half of IDM*'s speed or throughput
+    is."""
+    import pandas as pd
+
+    from carl_lib.evaluation.driving_checks import driving_flags
+
+    speeds = pd.Series({("idm", 0.0): 3.2, ("ours_authors_safety", 0.2): 2.0, ("fs", 0.2): 3.0, ("lacc", 0.4): 1.5})
+    flows = pd.Series(
+        {("idm", 0.0): 1000.0, ("ours_authors_safety", 0.2): 291.0, ("fs", 0.2): 980.0, ("lacc", 0.4): 900.0}
+    )
+    no_rvs = pd.DataFrame(columns=["median_gap_m", "median_time_headway_s"])
+    flags = driving_flags(speeds, no_rvs, 3.2, 55.0, flows, 1000.0)
+    assert set(flags) == {("ours_authors_safety", 0.2), ("lacc", 0.4)}  # by throughput; by speed (1.5 < 1.6)
+    assert flags[("ours_authors_safety", 0.2)] == [
+        "ring stalled, below half of IDM*'s (mean speed 2.00 m/s against IDM*'s 3.20, "
+        "throughput 291 veh/h against 1000)"
+    ]
+    assert driving_flags(speeds, no_rvs, 3.2, 55.0) == {
+        ("lacc", 0.4): [flags[("lacc", 0.4)][0].split(", throughput")[0] + ")"]
+    }

@@ -51,7 +51,7 @@ def test_the_authors_policies_drive_our_ring_as_they_drove_flows(head, method):
     ours = run_windows(cfg, bc, method)
     assert disagreements(ours, METHODS[method]) == []
     table = ref.window_table({method: ours})  # notebook 07's table of it
-    assert table.inside.all() and set(table.window) == set(ref.WINDOWS) and len(table) >= 15
+    assert table.inside_widened.all() and set(table.window) == set(ref.WINDOWS) and len(table) >= 15
 
 
 def test_the_ring_before_flows_facts_fails_this_oracle(head):

@@ -12,7 +12,6 @@ from carl_lib.artifacts import pct
 from carl_lib.config import ConfigError, from_dict, load_profile
 from carl_lib.evaluation.methods import MethodSpec, UnknownMethodError, available, get_method, registering_modules
 from carl_lib.models.imitation import training_sets
-from carl_lib.reporting.claims import judge
 from carl_lib.reporting.fig4 import aggregate
 from carl_lib.rl.settings import SETTINGS, SettingError, get_setting
 from carl_lib.rl.training import budgets, paper_policies
@@ -117,18 +116,6 @@ def test_products_name_every_notebooks_files(tmp_path, monkeypatch):
     assert products.figure_dirs("smoke", products.RESULTS) == [tmp_path / "smoke" / "07_results"]  # never figures/
     assert products.published_dirs("original", products.CLASSIFIER) == []  # the original profile publishes 07 only
     assert pct(0.05) == "p05" and pct(0.6) == "p60"
-
-
-def test_judge_marks_claims_resting_on_flagged_rvs():
-    claims = [
-        {"claim": "a", "method": "ours_safety", "reproduced": True},
-        {"claim": "b", "method": "ours_efficiency", "reproduced": True},
-        {"claim": "c", "method": "ours_safety", "reproduced": False},
-    ]
-    judged = judge(claims, {("ours_safety", 0.2): ["hangs back"]})
-    assert [c["verdict"] for c in judged] == ["ONLY MECHANICALLY", "REPRODUCED", "DOES NOT REPRODUCE"]
-    assert judged[0]["flagged_penetrations"] == ["20%"] and "flagged_penetrations" not in judged[2]
-    assert "verdict" not in claims[0]  # the input is left as it was
 
 
 def test_fig4_aggregate_averages_runs():

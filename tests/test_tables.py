@@ -41,6 +41,63 @@ def test_merged_ours_row_carries_the_flag_of_either_controller():
     assert tables._flagged({("ours_safety", 0.05): ["hangs back"]}, "ours", 0.2) == []
 
 
+def merged_table() -> pd.DataFrame:
+    rows = []
+    for method in ("idm", "ours_safety", "ours_efficiency"):
+        row = {"method": method, "penetration": 0.0 if method == "idm" else 0.2, "n_rollouts": 2, "collisions": 0}
+        for m in tables.METRICS:
+            row[f"{m}_mean"], row[f"{m}_std"], row[f"{m}_n_finite"] = 1.5, 0.25, 2
+        rows.append(row)
+    return tables.with_paper(tables.merge_ours(pd.DataFrame(rows)))
+
+
+def test_the_merged_row_carries_each_rvs_own_flag_in_its_own_columns(tmp_path):
+    """The safety RV flagged, the efficiency RV not: "Ours" 20 % marks TTC and DRAC, never fuel economy or
+    throughput, in the Markdown, the CSV and the LaTeX (the defect: "8.37 †" and "920 †" from the safety RV)."""
+    flags = {("ours_safety", 0.2): ["RVs platoon bumper to bumper (median time headway 0.17 s)"]}
+    tables.export(merged_table(), tmp_path, flags=flags)
+    row = next(line for line in (tmp_path / "table2.md").read_text().splitlines() if "| Ours |" in line)
+    cells = [c.strip() for c in row.strip("|").split("|")][2:]
+    assert [c.endswith("†") for c in cells] == [True, True, False, False]
+    csv = pd.read_csv(tmp_path / "table2.csv").set_index("method")
+    assert csv.loc["ours", ["ttc_s_flagged", "drac_mps2_flagged"]].all()
+    assert not csv.loc["ours", ["fuel_economy_mpg_flagged", "throughput_vph_flagged"]].any()
+    assert csv.loc["ours_safety", "fuel_economy_mpg_flagged"] and not csv.loc["ours_efficiency"].ttc_s_flagged
+    tex = next(line for line in (tmp_path / "table2.tex").read_text().splitlines() if "& Ours" in line)
+    assert tex.count(r"$^\dagger$") == 2 and r"Ours$^\dagger$" not in tex
+    efficiency_only = {("ours_efficiency", 0.2): ["bumper to bumper"]}
+    row = tables.display_table(merged_table(), efficiency_only).set_index("RV type").loc["Ours"]
+    assert [str(v).endswith("†") for v in row.iloc[1:]] == [False, False, True, True]
+
+
+def test_every_mean_carries_its_95_percent_interval_and_the_seeds_behind_it(tmp_path):
+    results = [
+        {
+            "method": "fs",
+            "penetration": 0.2,
+            "seed": k,
+            "ttc_s": v,
+            "drac_mps2": 1.0,
+            "fuel_economy_mpg": 10.0,
+            "throughput_vph": 1000.0 + k,
+            "mean_speed_mps": 5.0,
+            "collisions": 0,
+        }
+        for k, v in enumerate([3.0, 4.0, 5.0, 6.0])
+    ]
+    table = tables.aggregate(results)
+    low, high = table.loc[0, "ttc_s_ci_low"], table.loc[0, "ttc_s_ci_high"]
+    assert 3.0 <= low < 4.5 < high <= 6.0
+    assert table.loc[0, "drac_mps2_ci_low"] == table.loc[0, "drac_mps2_ci_high"] == 1.0  # constant: zero width
+    md = tables.to_markdown(tables.display_table(tables.with_paper(table)))
+    assert f"4.50 ± 1.12 [{tables.rounded(low, 2)}, {tables.rounded(high, 2)}] (paper 4.22" in md
+    seeds = tables.seed_table(results)
+    assert list(seeds.columns[:3]) == ["method", "penetration", "seed"] and len(seeds) == 4
+    assert seeds.ttc_s.mean() == table.loc[0, "ttc_s_mean"] and seeds.median_gap_m.isna().all()
+    tables.export(tables.with_paper(table), tmp_path, seeds=seeds)
+    assert pd.read_csv(tmp_path / "table2_seeds.csv").equals(seeds)  # every digit written
+
+
 def test_no_footnote_without_a_flagged_row_and_names_escaped():
     tex = tables.to_latex(small_table(), flags={("lacc", 0.4): ["near standstill"]})  # not in this table
     assert r"\dagger" not in tex

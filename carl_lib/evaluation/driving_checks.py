@@ -17,55 +17,87 @@ SHORT_TIME_HEADWAY_S = 0.5
 """RVs whose median time headway falls below this are flagged (drivers and ACC keep roughly 1-2 s)."""
 
 
-def rv_headways(tasks, rollout_dir: Path, window: tuple[int, int]) -> pd.DataFrame:
-    """Median gap (m) and median time headway (s, gap / speed for moving RVs) of the RVs over the metric window,
-    per method and penetration, pooled over seeds; tasks without RVs or a trajectory file are left out."""
+def _rv_window(task, rollout_dir: Path, window: tuple[int, int]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The RVs' gaps over the metric window of one rollout and their time headways (gap / speed, moving RVs
+    only); None for a rollout without RVs or a trajectory file."""
     import pyarrow.parquet as pq
 
-    pooled: dict[tuple[str, float], tuple[list, list]] = {}
-    for task in tasks:
-        path = task.folder(rollout_dir) / "trajectory.parquet"
-        if task.penetration == 0 or not path.is_file():
-            continue
-        t = pq.read_table(
-            path,
-            columns=["step", "kind", "gap_m", "speed_mps"],
-            filters=[("kind", "=", "rv"), ("step", ">=", window[0]), ("step", "<", window[1])],
-        )
-        gap, speed = t["gap_m"].to_numpy(), t["speed_mps"].to_numpy()
-        moving = speed > 0.5
-        gaps, headways = pooled.setdefault((task.method, task.penetration), ([], []))
-        gaps.append(gap)
-        headways.append(gap[moving] / speed[moving])
-    rows = {
-        key: {
-            "median_gap_m": float(np.median(np.concatenate(gaps))),
-            "median_time_headway_s": float(np.median(np.concatenate(headways)))
-            if sum(map(len, headways))
-            else float("nan"),
-        }
-        for key, (gaps, headways) in pooled.items()
+    path = task.folder(rollout_dir) / "trajectory.parquet"
+    if task.penetration == 0 or not path.is_file():
+        return None
+    t = pq.read_table(
+        path,
+        columns=["step", "kind", "gap_m", "speed_mps"],
+        filters=[("kind", "=", "rv"), ("step", ">=", window[0]), ("step", "<", window[1])],
+    )
+    gap, speed = t["gap_m"].to_numpy(), t["speed_mps"].to_numpy()
+    moving = speed > 0.5
+    return gap, gap[moving] / speed[moving]
+
+
+HEADWAY_COLUMNS = ["median_gap_m", "median_time_headway_s"]
+
+
+def _medians(gaps: list, headways: list) -> dict:
+    return {
+        "median_gap_m": float(np.median(np.concatenate(gaps))),
+        "median_time_headway_s": float(np.median(np.concatenate(headways)))
+        if sum(map(len, headways))
+        else float("nan"),
     }
-    columns = ["median_gap_m", "median_time_headway_s"]
+
+
+def rv_headways(tasks, rollout_dir: Path, window: tuple[int, int], by_seed: bool = False) -> pd.DataFrame:
+    """Median gap (m) and median time headway (s, gap / speed for moving RVs) of the RVs over the metric window,
+    per method and penetration, pooled over seeds (``by_seed``: per method, penetration and seed); tasks without
+    RVs or a trajectory file are left out."""
+    pooled: dict[tuple, tuple[list, list]] = {}
+    for task in tasks:
+        arrays = _rv_window(task, rollout_dir, window)
+        if arrays is None:
+            continue
+        key = (task.method, task.penetration, task.seed) if by_seed else (task.method, task.penetration)
+        gaps, headways = pooled.setdefault(key, ([], []))
+        gaps.append(arrays[0])
+        headways.append(arrays[1])
+    rows = {key: _medians(gaps, headways) for key, (gaps, headways) in pooled.items()}
+    names = ["method", "penetration", "seed"] if by_seed else ["method", "penetration"]
     if not rows:
-        return pd.DataFrame(columns=columns)
-    index = pd.MultiIndex.from_tuples(list(rows), names=["method", "penetration"])
-    return pd.DataFrame(list(rows.values()), index=index, columns=columns).sort_index()
+        return pd.DataFrame(columns=HEADWAY_COLUMNS, index=pd.MultiIndex.from_tuples([], names=names))
+    index = pd.MultiIndex.from_tuples(list(rows), names=names)
+    return pd.DataFrame(list(rows.values()), index=index, columns=HEADWAY_COLUMNS).sort_index()
 
 
-STANDSTILL_SPEED_SHARE = 0.25
-"""RVs whose ring's mean speed falls below this share of IDM*'s are flagged as nearly standing still."""
+STALLED_SHARE = 0.5
+"""A ring whose mean speed or throughput in the metric window falls below this share of the same profile's IDM*
+ring is flagged as stalled: whatever its RVs' safety numbers say, they come from a ring held slow."""
 
 
-def driving_flags(mean_speed: pd.Series, headways: pd.DataFrame, idm_speed: float, zone_m: float) -> dict:
+def driving_flags(
+    mean_speed: pd.Series,
+    headways: pd.DataFrame,
+    idm_speed: float,
+    zone_m: float,
+    throughput: pd.Series | None = None,
+    idm_throughput: float | None = None,
+) -> dict:
     """What is implausible about each (method, penetration)'s RVs, as {(method, penetration): [reasons]}.
 
-    ``mean_speed``: the ring's mean speed per (method, penetration); ``headways``: :func:`rv_headways`.
+    ``mean_speed`` (and ``throughput``): the ring's mean speed (throughput) per (method, penetration), means over
+    seeds; ``idm_speed`` (``idm_throughput``): the IDM* ring's; ``headways``: :func:`rv_headways`.
     """
     flags: dict = {}
     for key, v in mean_speed.items():
-        if key[0] != "idm" and v < STANDSTILL_SPEED_SHARE * idm_speed:
-            flags.setdefault(key, []).append(f"ring nearly stands still ({v:.2f} m/s)")
+        if key[0] == "idm":
+            continue
+        flow = throughput.get(key, np.nan) if throughput is not None else np.nan
+        slow = v < STALLED_SHARE * idm_speed
+        jammed = idm_throughput is not None and flow < STALLED_SHARE * idm_throughput
+        if slow or jammed:
+            said = f"mean speed {v:.2f} m/s against IDM*'s {idm_speed:.2f}"
+            if idm_throughput is not None and np.isfinite(flow):
+                said += f", throughput {flow:.0f} veh/h against {idm_throughput:.0f}"
+            flags.setdefault(key, []).append(f"ring stalled, below half of IDM*'s ({said})")
     for key, row in headways.iterrows():
         if row.median_gap_m > zone_m:
             flags.setdefault(key, []).append(

@@ -1,6 +1,23 @@
-"""The paper's claims about its RL rows, checked on a Table II of this replication."""
+"""The paper's claims about its RL rows, judged on a profile's per-seed results with 95 % intervals.
+
+Each claim is judged on the seeds of the cells it reads (``table2_seeds.csv``: one row per method, penetration and
+seed), by a rule written out in its row: the claim's quantity per penetration with a percentile-bootstrap interval
+(:mod:`carl_lib.reporting.intervals`), and a verdict from where that interval lies against the rule's boundary:
+
+- *reproduces*: the interval meets the rule;
+- *inconclusive*: the interval straddles a boundary of the rule (``seeds_to_decide`` says how many seeds per cell
+  would decide it at today's spread);
+- *falls short* / *overshoots*: the interval lies wholly below / above what the rule asks;
+
+each "on implausible driving" when a cell it rests on was flagged by the driving checks
+(:func:`carl_lib.evaluation.driving_checks.driving_flags`), failing verdicts included. A rank claim carries the
+bootstrap probability that the rank holds (``p_holds``) and is decided when that probability is at least 0.95 or
+at most 0.05.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -8,93 +25,279 @@ import yaml
 
 from carl_lib.config import PARAMS_DIR
 from carl_lib.controllers import classic_controllers
+from carl_lib.reporting import intervals
 
-COLUMNS = {"ours": "wu", "ours_authors": "wu_authors"}
-"""The merged CARL row of each column and the Wu row it is ranked with (this replication's policies, the
-authors')."""
+UP_TO_TOLERANCE = 0.10
+"""An "up to X %" claim reproduces when the best penetration's interval lies within 10 points of X, either side."""
+RANK_DECIDED = 0.95
+"""A rank claim is decided when the bootstrap probability that it holds is at least this (or at most 1 - this)."""
+POLICIES = {"ours": ("ours", "wu"), "authors": ("ours_authors", "wu_authors")}
+"""Whose policies a claim is judged on: the prefix of the CARL methods and the Wu method ranked beside them."""
+COLUMNS = [
+    "claim",
+    "profile",
+    "policies",
+    "paper",
+    "paper_source",
+    "unit",
+    "measured",
+    "ci_low",
+    "ci_high",
+    "n_seeds",
+    "penetration",
+    "rule",
+    "verdict",
+    "flagged",
+    "p_holds",
+    "seeds_to_decide",
+    "per_penetration",
+    "flagged_cells",
+]
+"""The columns of ``claims.csv``: ``measured`` and its interval are the quantity the rule judges, at
+``penetration`` (the worst for "at every", the best for "up to"); ``per_penetration`` lists each penetration's."""
 
 
 def paper_claims() -> dict:
+    """The claims' numbers as the paper's text gives them (``params/paper_results.yaml``)."""
     return yaml.safe_load((PARAMS_DIR / "paper_results.yaml").read_text())["claims"]
 
 
-def check_claims(table: pd.DataFrame, tolerance: float = 0.1, ours: str = "ours") -> list[dict]:
-    """Each claim with the replication's value and whether it reproduces, for the CARL row ``ours`` ("ours": our
-    policies; "ours_authors": the authors' own policies in our ring).
+def paper_table_best(metric: str, method: str = "ours") -> float:
+    """The paper's own Table II value of an "up to" claim: the best over penetrations of the reduction of DRAC
+    (``drac_mps2``) or the gain of throughput (``throughput_vph``) of its ``method`` row against its IDM* row."""
+    table = yaml.safe_load((PARAMS_DIR / "paper_results.yaml").read_text())["table2"]
+    idm = table["idm"][0.0][metric][0]
+    values = [cells[metric][0] for cells in table[method].values()]
+    return max(1 - v / idm for v in values) if metric == "drac_mps2" else max(v / idm - 1 for v in values)
 
-    "Up to X %" claims reproduce when the best value over penetrations comes within ``tolerance`` (absolute, as a
-    fraction) of X, on either side (far more than X is another number, not a reproduction); the TTC claim needs
-    every penetration above the threshold; the fuel-economy claim needs the efficiency RV second among the RV types
-    at every penetration. Each claim's ``reason`` says which: "reproduces", "overshoots" (an "up to" beyond it),
-    "falls short".
-    """
-    c = paper_claims()
-    t = table.set_index(["method", "penetration"])
-    pens = sorted(p for m, p in t.index if m == ours)
-    if not pens or ("idm", 0.0) not in t.index:
-        return [{"claim": "all", "reproduced": None, "reason": "the table has no Ours or IDM* rows"}]
-    idm = t.loc[("idm", 0.0)]
-    ttc = {p: float(t.loc[(ours, p), "ttc_s_mean"]) for p in pens}
-    drac_cut = {p: float(1 - t.loc[(ours, p), "drac_mps2_mean"] / idm["drac_mps2_mean"]) for p in pens}
-    gain = {p: float(t.loc[(ours, p), "throughput_vph_mean"] / idm["throughput_vph_mean"] - 1) for p in pens}
-    rank = {}
+
+@dataclass(frozen=True)
+class Cell:
+    """One method at one penetration: its seeds' values of one metric."""
+
+    method: str
+    penetration: float
+    values: np.ndarray
+
+
+def cell(seeds: pd.DataFrame, method: str, penetration: float, metric: str) -> Cell:
+    rows = seeds[(seeds.method == method) & np.isclose(seeds.penetration, penetration)]
+    return Cell(method, float(penetration), intervals.finite(rows[metric].to_numpy(dtype=float)))
+
+
+def penetrations(seeds: pd.DataFrame, method: str) -> list[float]:
+    return sorted({float(p) for p in seeds.penetration[seeds.method == method]})
+
+
+def _pct(p: float) -> str:
+    return f"{p * 100:.0f} %"
+
+
+def _flag_notes(flags: dict, method: str, pens: list[float]) -> list[str]:
+    return [f"{method} {_pct(p)}: {'; '.join(flags[(method, p)])}" for p in pens if (method, p) in flags]
+
+
+def _row(claim: str, paper: float, source: str, unit: str, rule: str, **values) -> dict:
+    """A claim's row; ``unit``: "s", "fraction" (of IDM*'s) or "rank"."""
+    return {"claim": claim, "paper": paper, "paper_source": source, "unit": unit, "rule": rule, **values}
+
+
+def _verdict(base: str, flagged: bool) -> str:
+    return base + (" on implausible driving" if flagged else "")
+
+
+def ttc_claim(seeds: pd.DataFrame, flags: dict, prefix: str) -> dict:
+    threshold = float(paper_claims()["safety_ttc_threshold_s"])
+    method = f"{prefix}_safety"
+    cells = [cell(seeds, method, p, "ttc_s") for p in penetrations(seeds, method)]
+    per = [(c, float(c.values.mean()), *intervals.mean_interval(c.values)) for c in cells]
+    claim = f"safety RV TTC above {threshold:g} s at every penetration"
+    rule = (
+        f"the lower bound of the 95 % interval of the safety RV's mean TTC above {threshold:g} s at each of "
+        + ", ".join(_pct(c.penetration) for c in cells)
+    )
+    if not per:
+        return _row(claim, threshold, "text", "s", rule, verdict="not evaluated")
+    below = [x for x in per if x[3] < threshold]
+    if below:
+        base, decide = "falls short", min(below, key=lambda x: x[3])
+    else:
+        base = "reproduces" if all(x[2] > threshold for x in per) else "inconclusive"
+        decide = min(per, key=lambda x: x[2])
+    needed = max(
+        (intervals.seeds_to_decide(len(c.values), m, lo, hi, threshold) for c, m, lo, hi in per if lo <= threshold),
+        default=float("nan"),
+    )
+    notes = _flag_notes(flags, method, [c.penetration for c in cells])
+    c, m, lo, hi = decide
+    return _row(
+        claim,
+        threshold,
+        "text",
+        "s",
+        rule,
+        measured=m,
+        ci_low=lo,
+        ci_high=hi,
+        n_seeds=len(c.values),
+        penetration=c.penetration,
+        verdict=_verdict(base, bool(notes)),
+        flagged=bool(notes),
+        seeds_to_decide=needed if base == "inconclusive" else float("nan"),
+        per_penetration="; ".join(f"{_pct(c.penetration)}: {m:.2f} [{lo:.2f}, {hi:.2f}] s" for c, m, lo, hi in per),
+        flagged_cells=" | ".join(notes),
+    )
+
+
+UP_TO = {
+    "drac_mps2": ("safety", "DRAC down by up to {text:.0%} vs IDM*", "reduction", lambda rv, idm: 1 - rv / idm),
+    "throughput_vph": (
+        "efficiency",
+        "efficiency RV throughput up by up to {text:.0%} vs IDM*",
+        "gain",
+        lambda rv, idm: rv / idm - 1,
+    ),
+}
+"""The "up to" claims: the RV they judge, their wording, what the quantity is, and it from the two means."""
+TEXT_KEY = {"drac_mps2": "drac_reduction_vs_idm", "throughput_vph": "throughput_gain_vs_idm"}
+
+
+def up_to_claim(seeds: pd.DataFrame, flags: dict, prefix: str, metric: str) -> dict:
+    kind, wording, noun, quantity = UP_TO[metric]
+    text_value = float(paper_claims()[TEXT_KEY[metric]])
+    paper = paper_table_best(metric)
+    method = f"{prefix}_{kind}"
+    idm = cell(seeds, "idm", 0.0, metric)
+    low, high = paper - UP_TO_TOLERANCE, paper + UP_TO_TOLERANCE
+    claim = wording.format(text=text_value)
+    rule = (
+        f"the 95 % interval of the {kind} RV's {noun} against IDM* (1 - its mean / IDM*'s), at its best penetration, "
+        f"inside [{low * 100:.1f} %, {high * 100:.1f} %]: the paper's Table II value {paper * 100:.1f} % (its text: "
+        f"{text_value:.0%}) ± {UP_TO_TOLERANCE * 100:.0f} points"
+    )
+    if metric == "throughput_vph":
+        rule = rule.replace("1 - its mean / IDM*'s", "its mean / IDM*'s - 1")
+    cells = [cell(seeds, method, p, metric) for p in penetrations(seeds, method)]
+    if not cells or idm.values.size == 0:
+        return _row(claim, paper, "Table II", "fraction", rule, verdict="not evaluated")
+    per = []
+    for c in cells:
+        m = float(quantity(c.values.mean(), idm.values.mean()))
+        per.append((c, m, *intervals.statistic_interval([c.values, idm.values], quantity)))
+    c, m, lo, hi = max(per, key=lambda x: x[1])
+    if low <= lo and hi <= high:
+        base = "reproduces"
+    elif lo > high:
+        base = "overshoots"
+    elif hi < low:
+        base = "falls short"
+    else:
+        base = "inconclusive"
+    straddled = [b for b in (low, high) if lo < b < hi]
+    needed = max((intervals.seeds_to_decide(len(c.values), m, lo, hi, b) for b in straddled), default=float("nan"))
+    notes = _flag_notes(flags, method, [c.penetration])
+    return _row(
+        claim,
+        paper,
+        "Table II",
+        "fraction",
+        rule,
+        measured=m,
+        ci_low=lo,
+        ci_high=hi,
+        n_seeds=len(c.values),
+        penetration=c.penetration,
+        verdict=_verdict(base, bool(notes)),
+        flagged=bool(notes),
+        seeds_to_decide=needed if base == "inconclusive" else float("nan"),
+        per_penetration="; ".join(
+            f"{_pct(c.penetration)}: {m * 100:.1f} % [{lo * 100:.1f}, {hi * 100:.1f}]" for c, m, lo, hi in per
+        ),
+        flagged_cells=" | ".join(notes),
+    )
+
+
+def ranks(means: np.ndarray) -> np.ndarray:
+    """Each row's rank of its first column among all its columns, highest first (1 = best); NaN ranks last."""
+    filled = np.where(np.isfinite(means), means, -np.inf)
+    return 1 + (filled[:, 1:] > filled[:, :1]).sum(axis=1)
+
+
+def rank_claim(seeds: pd.DataFrame, flags: dict, prefix: str, wu: str) -> dict:
+    rank = int(paper_claims()["fuel_economy_rank"])
+    method = f"{prefix}_efficiency"
+    rivals = [*classic_controllers(), wu]
+    pens = penetrations(seeds, method)
+    claim = "efficiency RV fuel economy second highest at every penetration"
+    rule = (
+        f"the efficiency RV's mean fuel economy ranked {rank} among the RV types ({', '.join(rivals)} and it) at "
+        f"each penetration in at least {RANK_DECIDED:.0%} of the bootstrap replicates (each method's seeds "
+        "resampled on its own)"
+    )
+    if not pens:
+        return _row(claim, rank, "text", "rank", rule, verdict="not evaluated")
+    samples, layout = [], []
     for p in pens:
-        ranked = (*classic_controllers(), COLUMNS[ours], ours)  # the RV types of the table
-        fe = {m: t.loc[(m, p), "fuel_economy_mpg_mean"] for m in ranked if (m, p) in t.index}
-        order = sorted(fe, key=lambda m: -fe[m] if np.isfinite(fe[m]) else np.inf)
-        rank[p] = order.index(ours) + 1
+        present = [m for m in [method, *rivals] if cell(seeds, m, p, "fuel_economy_mpg").values.size]
+        layout.append((p, len(present)))
+        samples += [cell(seeds, m, p, "fuel_economy_mpg").values for m in present]
+    means = intervals.resampled_means(samples)
+    point = [float(np.mean(s)) for s in samples]
+    holds = np.ones(intervals.RESAMPLES, dtype=bool)
+    per, start = [], 0
+    for p, width in layout:
+        replicate_ranks = ranks(np.column_stack(means[start : start + width]))
+        point_rank = int(ranks(np.array([point[start : start + width]]))[0])
+        holds &= replicate_ranks == rank
+        lo, hi = intervals.percentile_interval(replicate_ranks)
+        per.append((p, point_rank, float(np.mean(replicate_ranks == rank)), lo, hi))
+        start += width
+    p_holds = float(holds.mean())
+    p, point_rank, _, lo, hi = min(per, key=lambda x: x[2])
+    if p_holds >= RANK_DECIDED:
+        base = "reproduces"
+    elif p_holds <= 1 - RANK_DECIDED:
+        base = "overshoots" if point_rank < rank else "falls short"
+    else:
+        base = "inconclusive"
+    notes = _flag_notes(flags, method, pens)
+    return _row(
+        claim,
+        rank,
+        "text",
+        "rank",
+        rule,
+        measured=point_rank,
+        ci_low=lo,
+        ci_high=hi,
+        n_seeds=min(len(s) for s in samples),
+        penetration=p,
+        verdict=_verdict(base, bool(notes)),
+        flagged=bool(notes),
+        p_holds=p_holds,
+        per_penetration="; ".join(f"{_pct(p)}: rank {r} (P = {q:.2f})" for p, r, q, _, _ in per),
+        flagged_cells=" | ".join(notes),
+    )
 
-    def up_to(values: dict, claimed: float) -> dict:
-        best = max(values.values())
-        near = abs(best - claimed) <= tolerance
-        reason = "reproduces" if near else "overshoots" if best > claimed else "falls short"
-        return {"reproduced": near, "reason": reason}
 
-    def every(held: bool) -> dict:
-        return {"reproduced": held, "reason": "reproduces" if held else "falls short"}
-
-    return [
-        {
-            "claim": f"safety RV TTC above {c['safety_ttc_threshold_s']} s at every penetration",
-            "value": ttc,
-            "method": f"{ours}_safety",
-            **every(all(v > c["safety_ttc_threshold_s"] for v in ttc.values())),
-        },
-        {
-            "claim": f"DRAC down by up to {c['drac_reduction_vs_idm']:.0%} vs IDM*",
-            "value": drac_cut,
-            "method": f"{ours}_safety",
-            **up_to(drac_cut, c["drac_reduction_vs_idm"]),
-        },
-        {
-            "claim": f"efficiency RV throughput up by up to {c['throughput_gain_vs_idm']:.0%} vs IDM*",
-            "value": gain,
-            "method": f"{ours}_efficiency",
-            **up_to(gain, c["throughput_gain_vs_idm"]),
-        },
-        {
-            "claim": "efficiency RV fuel economy second highest at every penetration",
-            "value": rank,
-            "method": f"{ours}_efficiency",
-            **every(all(r == c["fuel_economy_rank"] for r in rank.values())),
-        },
+def judge_claims(seeds: pd.DataFrame, flags: dict, policies: str = "ours") -> list[dict]:
+    """Each paper claim judged on ``seeds`` (``table2_seeds.csv`` of one profile) with ``policies``' CARL rows
+    ("ours": this suite's; "authors": the authors' policies in the same ring), ``flags`` the profile's driving
+    flags by (method, penetration)."""
+    prefix, wu = POLICIES[policies]
+    rows = [
+        ttc_claim(seeds, flags, prefix),
+        up_to_claim(seeds, flags, prefix, "drac_mps2"),
+        up_to_claim(seeds, flags, prefix, "throughput_vph"),
+        rank_claim(seeds, flags, prefix, wu),
     ]
+    return [{"policies": policies, **row} for row in rows]
 
 
-def judge(claims: list[dict], flags: dict[tuple[str, float], list[str]]) -> list[dict]:
-    """Each claim with its ``verdict``: a claim that reproduces while it rests on RVs flagged by the driving checks
-    (:func:`carl_lib.evaluation.driving_checks.driving_flags`) passes "only mechanically", and names the flagged
-    penetrations."""
-    judged = []
-    for c in claims:
-        c = dict(c)
-        verdict = {True: "REPRODUCED", False: "DOES NOT REPRODUCE", None: "not evaluated"}[c["reproduced"]]
-        resting_on = [f"{p:.0%}" for (m, p) in sorted(flags) if m == c.get("method")]
-        if c["reproduced"] and resting_on:
-            verdict = "ONLY MECHANICALLY"
-            c["flagged_penetrations"] = resting_on
-            c["reason"] = "reproduces only on implausible driving"
-        c["verdict"] = verdict
-        c["resting_on"] = resting_on
-        judged.append(c)
-    return judged
+def claims_frame(by_profile: dict[str, tuple[pd.DataFrame, dict]]) -> pd.DataFrame:
+    """Every claim x profile x policies: ``by_profile`` maps a profile to its (per-seed table, flags)."""
+    rows = []
+    for profile, (seeds, flags) in by_profile.items():
+        for policies in POLICIES:
+            rows += [{"profile": profile, **row} for row in judge_claims(seeds, flags, policies)]
+    return pd.DataFrame(rows).reindex(columns=COLUMNS)

@@ -2,9 +2,12 @@
 original and ``original_head``, the last of these beside the same metrics on FLOW's own runs of it where they
 exist), and, for the RL rows, with the authors' own policies in each profile; the claims judged per column.
 
-Made from the profiles' exported Table II (``figures/table2.csv``, ``figures/<profile>/table2.csv``) and FLOW's
-Table II rows (:mod:`carl_lib.reporting.flow_reference`) by ``python -m carl_lib compare``, into
-``figures/table2_compare.{csv,md,tex}`` and ``figures/claims_compare.md``.
+Made from the profiles' exported Table II (``figures/table2.csv``, ``figures/<profile>/table2.csv``), their
+per-seed results (``table2_seeds.csv`` beside each) and FLOW's Table II rows (:mod:`carl_lib.reporting.flow_reference`)
+by ``python -m carl_lib compare``, into ``figures/table2_compare.{csv,md,tex}``, ``figures/claims.{csv,md}`` (every
+claim judged with its interval and rule, :mod:`carl_lib.reporting.claims`) and
+``figures/table2_identification.{csv,md}`` (which profile matches the paper's policy-free rows best,
+:mod:`carl_lib.reporting.identification`).
 """
 
 from __future__ import annotations
@@ -16,9 +19,12 @@ import pandas as pd
 
 from carl_lib.artifacts import write_text_atomic
 from carl_lib.evaluation.metric_registry import get_metric
-from carl_lib.reporting.claims import check_claims, judge
+from carl_lib.reporting import identification
+from carl_lib.reporting.claims import claims_frame
+from carl_lib.reporting.claims_table import claims_markdown
 from carl_lib.reporting.tables import (
     CSV_FLOAT_FORMAT,
+    FLAG_NOTE,
     LABELS,
     METHOD_NAMES,
     METRICS,
@@ -73,38 +79,6 @@ def _mean(table: pd.DataFrame, method: str, pen: float, metric: str) -> float:
     return float(table.loc[key, column]) if key in table.index and column in table.columns else np.nan
 
 
-CLAIMS_NOTE = (
-    "\nEach verdict on the profile's Table II: *reproduces*; *reproduces only on implausible driving* (it rests on RVs"
-    " the profile's notebook 07 flagged: hanging back beyond the sensing zone, nearly standing, bumper to bumper);"
-    ' *overshoots* (an "up to" claim far beyond its number, e.g. DRAC down by 100 % on a stalled ring); *falls'
-    " short*.\n"
-)
-
-
-def claim_columns(profiles) -> dict[str, tuple[str, str]]:
-    """Claims' column -> (profile, the row of "Ours"): our policies and the authors' in each profile."""
-    out = {}
-    for name in profiles:
-        out[f"{name} profile, our policies"] = (name, "ours")
-        out[f"{name} profile, the authors' policies"] = (name, "ours_authors")
-    return out
-
-
-def claims_by_column(tables: dict[str, pd.DataFrame], flags: dict[str, dict] | None = None) -> pd.DataFrame:
-    """Each paper claim's verdict in each column (our policies or the authors', in each profile), with its reason
-    (:func:`carl_lib.reporting.claims.check_claims`, :func:`~carl_lib.reporting.claims.judge` on the profile's
-    ``flags``), or "not evaluated" (the table lacks the column's rows)."""
-    out: dict[str, dict[str, str]] = {}
-    heads = claim_columns(tables)
-    for column, (profile, row) in heads.items():
-        for c in judge(check_claims(tables[profile], ours=row), (flags or {}).get(profile, {})):
-            if c["reproduced"] is None:  # no rows for this column: every claim unevaluated
-                continue
-            out.setdefault(c["claim"], {})[column] = c["reason"]
-    frame = pd.DataFrame.from_dict(out, orient="index").reindex(columns=list(heads))
-    return frame.astype(object).fillna("not evaluated").rename_axis("claim")
-
-
 def _cell(value: float, metric: str) -> str:
     if not np.isfinite(value):
         return "–"
@@ -122,20 +96,19 @@ def _profiles(frame: pd.DataFrame) -> list[str]:
     ]
 
 
-def _flag_of(column: str, method: str, penetration: float, flags: dict[str, dict]) -> str:
-    """A dagger when the column's rows drove implausibly in its profile (notebook 07's flags)."""
+def _flag_of(column: str, method: str, penetration: float, flags: dict[str, dict], metric: str) -> str:
+    """A dagger when the column's cell rests on RVs that drove implausibly in its profile (notebook 07's flags; a
+    merged "Ours" cell: the RV whose column it is)."""
     for name, profile_flags in flags.items():
-        if column == f"{name}_profile" and flagged(profile_flags, method, penetration):
+        if column == f"{name}_profile" and flagged(profile_flags, method, penetration, metric):
             return " †"
         authors = AUTHORS_ROW.get(method)
-        if authors and column == f"authors_{name}_profile" and flagged(profile_flags, authors, penetration):
+        if authors and column == f"authors_{name}_profile" and flagged(profile_flags, authors, penetration, metric):
             return " †"
     return ""
 
 
-FLAGS_NOTE = (
-    "\n† RVs that drove implausibly in that profile (beyond the sensing zone, near standstill or bumper to bumper).\n"
-)
+FLAGS_NOTE = f"\n† In that profile: {FLAG_NOTE}\n"
 
 
 def display(frame: pd.DataFrame, flags: dict[str, dict] | None = None) -> pd.DataFrame:
@@ -151,18 +124,25 @@ def display(frame: pd.DataFrame, flags: dict[str, dict] | None = None) -> pd.Dat
         for metric in METRICS:
             for column, head in heads:
                 cell = _cell(r[f"{metric}_{column}"], metric)
-                mark = _flag_of(column, r.method, r.penetration, flags or {}) if cell != "–" else ""
+                mark = _flag_of(column, r.method, r.penetration, flags or {}, metric) if cell != "–" else ""
                 row[f"{LABELS[metric]} {head}"] = cell + mark
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _latex_mark(row, metric: str, column: str, flags: dict[str, dict]) -> str:
+    """$^\\dagger$ on a value that rests on implausible driving in its profile."""
+    finite = np.isfinite(row[f"{metric}_{column}"])
+    return r"$^\dagger$" if finite and _flag_of(column, row.method, row.penetration, flags, metric) else ""
 
 
 SHORT = {"paper": "pp", "original": "op", "original_head": "oh"}
 """Column keys of the LaTeX table, per profile."""
 
 
-def to_latex(frame: pd.DataFrame) -> str:
-    """booktabs: per metric, the paper's value, each profile, FLOW, the authors' policies in each profile."""
+def to_latex(frame: pd.DataFrame, flags: dict[str, dict] | None = None) -> str:
+    """booktabs: per metric, the paper's value, each profile, FLOW, the authors' policies in each profile; a cell
+    resting on implausible driving in its profile (``flags``) carries $^\\dagger$."""
     profiles = _profiles(frame)
     keys = ["P"] + [SHORT.get(p, p) for p in profiles] + ["F"] + ["a" + SHORT.get(p, p) for p in profiles]
     heads = columns(profiles)
@@ -176,10 +156,17 @@ def to_latex(frame: pd.DataFrame) -> str:
     ]
     for _, r in frame.iterrows():
         pct = "0" if r.method == "idm" else f"{round(r.penetration * 100)}"
-        cells = [_cell(r[f"{m}_{c}"], m).replace("–", "--") for m in METRICS for c, _ in heads]
+        cells = [
+            _cell(r[f"{m}_{c}"], m).replace("–", "--") + _latex_mark(r, m, c, flags or {})
+            for m in METRICS
+            for c, _ in heads
+        ]
         lines.append(f"{pct} & {METHOD_NAMES.get(r.method, r.method)} & " + " & ".join(cells) + r" \\")
     legend = ", ".join(f"{k} {h}" for k, (_, h) in zip(keys, heads))
-    lines += [r"\bottomrule", r"\end{tabular}", f"% {legend}", ""]
+    lines += [r"\bottomrule", r"\end{tabular}", f"% {legend}"]
+    if flags and any(flags.values()):
+        lines.append(f"% $^\\dagger$ in that profile: {FLAG_NOTE}")
+    lines.append("")
     return "\n".join(lines)
 
 
@@ -188,18 +175,34 @@ def export(
     folder: Path,
     flow: pd.DataFrame | None = None,
     flags: dict[str, dict] | None = None,
+    seeds: dict[str, pd.DataFrame] | None = None,
+    flow_seeds: pd.DataFrame | None = None,
 ) -> list[Path]:
-    """``table2_compare.{csv,md,tex}`` and ``claims_compare.md`` into ``folder``; ``flags``: each profile's
-    implausible rows (its ``table2_flags.csv``), which mark the Markdown's cells and decide the claims' verdicts."""
+    """``table2_compare.{csv,md,tex}`` into ``folder``; ``flags``: each profile's implausible rows (its
+    ``table2_flags.csv``), which mark the cells; with ``seeds`` (each profile's ``table2_seeds.csv``) also
+    ``claims.{csv,md}`` and ``table2_identification.{csv,md}`` (with FLOW's IDM* runs, ``flow_seeds``)."""
     frame = compare(tables, flow)
-    claims = claims_by_column(tables, flags)
     folder = Path(folder)
     marked = any(flags.values()) if flags else False
-    return [
+    paths = [
         write_text_atomic(folder / "table2_compare.csv", frame.to_csv(index=False, float_format=CSV_FLOAT_FORMAT)),
         write_text_atomic(
             folder / "table2_compare.md", to_markdown(display(frame, flags)) + (FLAGS_NOTE if marked else "")
         ),
-        write_text_atomic(folder / "table2_compare.tex", to_latex(frame)),
-        write_text_atomic(folder / "claims_compare.md", to_markdown(claims.reset_index()) + CLAIMS_NOTE),
+        write_text_atomic(folder / "table2_compare.tex", to_latex(frame, flags)),
     ]
+    if not seeds:
+        return paths
+    found = identification.identification({**seeds, **({"flow": flow_seeds} if flow_seeds is not None else {})})
+    best = identification.best_match(found)
+    order = [best, *[p for p in seeds if p != best]] if best in seeds else list(seeds)
+    claims = claims_frame({p: (seeds[p], (flags or {}).get(p, {})) for p in order})
+    paths += [
+        write_text_atomic(folder / "claims.csv", claims.to_csv(index=False, float_format=CSV_FLOAT_FORMAT)),
+        write_text_atomic(folder / "claims.md", claims_markdown(claims, best)),
+        write_text_atomic(
+            folder / "table2_identification.csv", found.to_csv(index=False, float_format=CSV_FLOAT_FORMAT)
+        ),
+        write_text_atomic(folder / "table2_identification.md", identification.markdown(found)),
+    ]
+    return paths

@@ -42,6 +42,9 @@ WINDOWS = {
     "15000-17500": (15000, 17500),
 }
 """FLOW's summary windows, steps [start, end)."""
+WIDENING = "FLOW's min-max range widened on each side by {floor:g} + half its width"
+"""The widened range's rule: three seeds of a chaotic ring span less than its spread, so the raw range alone is
+too narrow a target; the floor (per quantity, :data:`FLOOR`) covers a range of width zero."""
 FLOOR = {"ring_speed": 0.1, "rv_speed": 0.1, "rv_gap": 2.0, "stage_frac": 0.05, "hold_frac": 0.05}
 """The least widening of FLOW's seed range: m/s for speeds, m for gaps, a share of steps for the stages and hold."""
 POLICIES = {
@@ -88,8 +91,8 @@ def window_summary(
 
 def window_rows(ours: dict[int, dict], policy: str, flow: dict | None = None) -> list[dict]:
     """Every (window, quantity) of our seeds' summaries ``ours`` beside FLOW's runs of ``policy``: FLOW's seed range
-    and mean, our mean and range, the widened range and whether ours lies inside it (a stage share: one row per
-    stage)."""
+    and mean, our mean and range, whether our mean lies inside FLOW's raw seed range (``inside_raw``) and inside it
+    widened by :data:`WIDENING` (``widened_by``, ``inside_widened``; a stage share: one row per stage)."""
     flow = flow or flow_windows()
     rows = []
     for window in WINDOWS:
@@ -113,7 +116,10 @@ def window_rows(ours: dict[int, dict], policy: str, flow: dict | None = None) ->
                         "ours_mean": mean,
                         "ours_min": o.min(),
                         "ours_max": o.max(),
-                        "inside": bool(lo - slack <= mean <= hi + slack),
+                        "inside_raw": bool(lo <= mean <= hi),
+                        "widened_by": slack,
+                        "inside_widened": bool(lo - slack <= mean <= hi + slack),
+                        "widening": WIDENING.format(floor=floor),
                     }
                 )
     return rows
@@ -124,7 +130,7 @@ def disagreements(ours: dict[int, dict], policy: str) -> list[str]:
     return [
         f"{r['window']} {r['quantity']}: ours {r['ours_mean']:.3f}, FLOW {r['flow_min']:.3f}-{r['flow_max']:.3f}"
         for r in window_rows(ours, policy)
-        if not r["inside"]
+        if not r["inside_widened"]
     ]
 
 
@@ -164,13 +170,20 @@ def idm_metrics(seed: int, folder: Path = FLOW_REFERENCE, cfg: Config | None = N
     }
 
 
+def flow_seeds_table(folder: Path = FLOW_REFERENCE) -> pd.DataFrame:
+    """FLOW's IDM* runs as a profile's ``table2_seeds.csv`` holds them: one row per seed, the four metrics."""
+    cfg = load_profile(PROFILE)
+    return pd.DataFrame(
+        [{"method": "idm", "penetration": 0.0, "seed": s, **idm_metrics(s, folder, cfg)} for s in SEEDS]
+    )
+
+
 def flow_table2(folder: Path = FLOW_REFERENCE) -> pd.DataFrame:
     """FLOW's Table II rows as a profile's exported Table II holds them (``<metric>_mean``, ``_std``, ``n_rollouts``):
     the IDM* row, over its three seeds."""
-    cfg = load_profile(PROFILE)
-    runs = [idm_metrics(s, folder, cfg) for s in SEEDS]
+    runs = flow_seeds_table(folder)
     row: dict = {"method": "idm", "penetration": 0.0, "n_rollouts": len(runs)}
-    for key in runs[0]:
-        values = [r[key] for r in runs]
+    for key in runs.columns[3:]:
+        values = runs[key].to_numpy(dtype=float)
         row[f"{key}_mean"], row[f"{key}_std"] = float(np.mean(values)), float(np.std(values))
     return pd.DataFrame([row])

@@ -18,6 +18,7 @@ from carl_lib.config import PARAMS_DIR
 from carl_lib.controllers import CONTROLLERS
 from carl_lib.evaluation.metric_registry import MetricField, get_metric, table_metrics
 from carl_lib.evaluation.metrics import summarise
+from carl_lib.reporting.intervals import mean_interval
 
 METRICS = ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph")
 """The paper's Table II metrics: what its numbers compare with. Table II itself has a column group for every
@@ -85,8 +86,32 @@ def paper_table() -> dict:
     return paper_results()["table2"]
 
 
+SEED_COLUMNS = ["method", "penetration", "seed"]
+"""The keys of ``table2_seeds.csv``; after them every registered Table II metric, then what the driving checks
+read (:data:`PLAUSIBILITY_COLUMNS`)."""
+PLAUSIBILITY_COLUMNS = ["mean_speed_mps", "collisions", "median_gap_m", "median_time_headway_s"]
+
+
+def seed_table(results: list[dict], headways: pd.DataFrame | None = None) -> pd.DataFrame:
+    """One row per method, penetration and seed: the Table II metrics of each rollout and the quantities the
+    plausibility flags read (the ring's mean speed; the RVs' median gap and time headway, ``headways`` of
+    :func:`~carl_lib.evaluation.driving_checks.rv_headways` by seed, NaN without RVs). Table II's means are its
+    means."""
+    frame = pd.DataFrame(results)
+    out = frame[SEED_COLUMNS + columns() + PLAUSIBILITY_COLUMNS[:2]].copy()
+    out["penetration"] = out.penetration.astype(float)
+    if headways is not None and len(headways):
+        keyed = headways.reset_index()
+        keyed["penetration"] = keyed.penetration.astype(float)
+        out = out.merge(keyed, on=SEED_COLUMNS, how="left")
+    else:
+        out["median_gap_m"] = out["median_time_headway_s"] = np.nan
+    return out.reindex(columns=SEED_COLUMNS + columns() + PLAUSIBILITY_COLUMNS).reset_index(drop=True)
+
+
 def aggregate(results: list[dict]) -> pd.DataFrame:
-    """One row per (method, penetration): mean and std over rollouts of each metric, and the rollout count."""
+    """One row per (method, penetration): mean, std and 95 % interval of the mean over rollouts of each metric
+    (:func:`~carl_lib.reporting.intervals.mean_interval`), and the rollout count."""
     rows = []
     frame = pd.DataFrame(results)
     for (method, pen), group in frame.groupby(["method", "penetration"], sort=False):
@@ -94,6 +119,7 @@ def aggregate(results: list[dict]) -> pd.DataFrame:
         for metric in columns():
             mean, std, n = summarise(list(group[metric]))
             row[f"{metric}_mean"], row[f"{metric}_std"] = mean, std
+            row[f"{metric}_ci_low"], row[f"{metric}_ci_high"] = mean_interval(list(group[metric]))
             row[f"{metric}_n_finite"] = n
         row["collisions"] = int(group["collisions"].sum())
         rows.append(row)
@@ -120,8 +146,9 @@ def _merged_rows(table: pd.DataFrame, merged: str, safety_method: str, efficienc
     for pen in sorted(set(safety.index) & set(efficiency.index)):
         row = efficiency.loc[pen].to_dict()
         for metric in safety_metrics():
-            for suffix in ("_mean", "_std", "_n_finite"):
-                row[metric + suffix] = safety.loc[pen, metric + suffix]
+            for suffix in ("_mean", "_std", "_ci_low", "_ci_high", "_n_finite"):
+                if metric + suffix in safety.columns:
+                    row[metric + suffix] = safety.loc[pen, metric + suffix]
         row.update(
             method=merged,
             penetration=pen,
@@ -168,31 +195,62 @@ def _cell(mean: float, std: float, metric: str) -> str:
     return f"{rounded(mean, get_metric(metric).decimals)} ± {rounded(std, 2)}"
 
 
+def _interval(row, metric: str) -> str:
+    """The 95 % interval of a cell's mean as " [low, high]", at the mean's decimals ("" for a table without)."""
+    low, high = row.get(f"{metric}_ci_low", np.nan), row.get(f"{metric}_ci_high", np.nan)
+    if not (np.isfinite(low) and np.isfinite(high)):
+        return ""
+    decimals = get_metric(metric).decimals
+    return f" [{rounded(low, decimals)}, {rounded(high, decimals)}]"
+
+
 def display_table(table: pd.DataFrame, flags: dict | None = None) -> pd.DataFrame:
-    """The paper's layout: RV%, RV type, then "mean ± std (paper X, +d %)" per metric, units in the header; RV
-    types whose RVs drove implausibly (``flags``, keyed by method and penetration) carry a dagger."""
+    """The paper's layout: RV%, RV type, then "mean ± std [95 % interval] (paper X, +d %)" per metric, units in
+    the header; RV types whose RVs drove implausibly (``flags``, keyed by method and penetration) carry a dagger,
+    and a merged row each of its RVs' in that RV's own columns."""
     rows = []
     for _, r in table.iterrows():
         name = METHOD_NAMES.get(r.method, r.method)
         row = {
             "RV%": "0" if r.method == "idm" else f"{round(r.penetration * 100)}",
-            "RV type": name + (" †" if flags and _flagged(flags, r.method, r.penetration) else ""),
+            "RV type": name + (" †" if _name_flagged(flags, r.method, r.penetration) else ""),
         }
         for metric in columns():
-            text = _cell(r[f"{metric}_mean"], r[f"{metric}_std"], metric)
+            text = _cell(r[f"{metric}_mean"], r[f"{metric}_std"], metric) + _interval(r, metric)
             paper = r.get(f"{metric}_paper", np.nan)
             if np.isfinite(paper):
                 diff = r[f"{metric}_rel_diff"]
                 text += f" (paper {paper:g}, {diff:+.0%})" if np.isfinite(diff) else f" (paper {paper:g})"
+            text += " †" if _cell_flagged(flags, r.method, r.penetration, metric) else ""
             row[f"{LABELS[metric]} ({UNITS[metric]})"] = text
         rows.append(row)
     return pd.DataFrame(rows)
 
 
-def _flagged(flags: dict, method: str, penetration: float) -> list[str]:
-    """The reasons a method's RVs were flagged at a penetration (the merged "Ours" rows: either of theirs)."""
+def _flagged(flags: dict, method: str, penetration: float, metric: str | None = None) -> list[str]:
+    """The reasons a method's RVs were flagged at a penetration; a merged "Ours" row's: either of its RVs', or,
+    for one ``metric``, the RV whose column it is (safety: TTC, DRAC; efficiency: the rest)."""
     methods = MERGED.get(method, (method,))
+    if metric is not None and method in MERGED:
+        methods = methods[:1] if metric in safety_metrics() else methods[1:]
     return [reason for m in methods for reason in flags.get((m, penetration), [])]
+
+
+def _name_flagged(flags: dict | None, method: str, penetration: float) -> bool:
+    """Whether a row's name carries the dagger: a row of one RV type (a merged row carries it per column)."""
+    return bool(flags) and method not in MERGED and bool(_flagged(flags, method, penetration))
+
+
+def _cell_flagged(flags: dict | None, method: str, penetration: float, metric: str) -> bool:
+    """Whether a merged row's cell carries the dagger: the RV whose column it is was flagged."""
+    return bool(flags) and method in MERGED and bool(_flagged(flags, method, penetration, metric))
+
+
+FLAG_NOTE = (
+    "RVs that drove implausibly (a stalled ring, beyond the sensing zone or bumper to bumper); in a merged row the "
+    "columns of the RV flagged."
+)
+"""What the dagger says, in every table that carries one."""
 
 
 def _md_footnote(flags: dict | None, table: pd.DataFrame | None = None) -> str:
@@ -200,7 +258,7 @@ def _md_footnote(flags: dict | None, table: pd.DataFrame | None = None) -> str:
         table is not None and not any(_flagged(flags, m, p) for m, p in zip(table.method, table.penetration))
     ):
         return ""
-    return "\n† RVs that drove implausibly (beyond the sensing zone, near standstill or bumper to bumper).\n"
+    return f"\n† {FLAG_NOTE}\n"
 
 
 def to_markdown(frame: pd.DataFrame) -> str:
@@ -243,10 +301,14 @@ def to_latex(table: pd.DataFrame, flags: dict | None = None) -> str:
         if previous is not None and pct != previous:
             lines.append(r"\midrule")
         previous = pct
-        flagged = bool(flags) and bool(_flagged(flags, r.method, r.penetration))
-        flagged_any |= flagged
+        flagged = _name_flagged(flags, r.method, r.penetration)
+        marks = [_cell_flagged(flags, r.method, r.penetration, m) for m in columns()]
+        flagged_any |= flagged or any(marks)
         name = _latex_escape(METHOD_NAMES.get(r.method, r.method)) + (r"$^\dagger$" if flagged else "")
-        ours = [_cell(r[f"{m}_mean"], r[f"{m}_std"], m).replace("±", r"$\pm$") for m in columns()]
+        ours = [
+            _cell(r[f"{m}_mean"], r[f"{m}_std"], m).replace("±", r"$\pm$") + (r"$^\dagger$" if mark else "")
+            for m, mark in zip(columns(), marks)
+        ]
         lines.append(f"{pct} & {name} & " + " & ".join(ours) + r" \\")
         papers = [r.get(f"{m}_paper", np.nan) for m in columns()]
         if any(np.isfinite(v) for v in papers):
@@ -254,7 +316,7 @@ def to_latex(table: pd.DataFrame, flags: dict | None = None) -> str:
             lines.append(" & & " + " & ".join(cells) + r" \\")
     note = r"Mean $\pm$ std over rollouts; [bracketed]: the paper's mean."
     if flagged_any:
-        note += r" $^\dagger$RVs that drove implausibly (beyond the sensing zone, near standstill or bumper to bumper)."
+        note += r" $^\dagger$" + FLAG_NOTE
     width = 2 + len(metrics)
     lines += [
         r"\bottomrule",
@@ -280,12 +342,23 @@ def write_frame(frame: pd.DataFrame, folder: Path, stem: str) -> list[Path]:
     ]
 
 
-def export(table: pd.DataFrame, folder: Path, stem: str = "table2", flags: dict | None = None) -> list[Path]:
+def export(
+    table: pd.DataFrame,
+    folder: Path,
+    stem: str = "table2",
+    flags: dict | None = None,
+    seeds: pd.DataFrame | None = None,
+) -> list[Path]:
     """Write ``<stem>.csv`` (all numbers), ``<stem>.md`` (paper layout with paper values, units, flagged RV types
-    marked) and ``<stem>.tex`` (a drop-in of the paper's table)."""
+    marked) and ``<stem>.tex`` (a drop-in of the paper's table); with ``seeds`` (:func:`seed_table`) also
+    ``<stem>_seeds.csv``, the per-seed results its means and intervals come from."""
     folder = Path(folder)
+    csv = table.copy()
+    if flags is not None:  # each cell's own flag: a merged row's columns follow their own RV
+        for metric in columns():
+            csv[f"{metric}_flagged"] = [flagged(flags, m, p, metric) for m, p in zip(table.method, table.penetration)]
     paths = [
-        write_text_atomic(folder / f"{stem}.csv", table.to_csv(index=False, float_format=CSV_FLOAT_FORMAT)),
+        write_text_atomic(folder / f"{stem}.csv", csv.to_csv(index=False, float_format=CSV_FLOAT_FORMAT)),
         write_text_atomic(folder / f"{stem}.md", to_markdown(display_table(table, flags)) + _md_footnote(flags, table)),
         write_text_atomic(folder / f"{stem}.tex", to_latex(table, flags)),
     ]
@@ -297,6 +370,9 @@ def export(table: pd.DataFrame, folder: Path, stem: str = "table2", flags: dict 
         ]
         frame = pd.DataFrame(rows, columns=["method", "penetration", "reason"])
         paths.append(write_text_atomic(folder / f"{stem}_flags.csv", frame.to_csv(index=False)))
+    if seeds is not None:
+        text = seeds.to_csv(index=False)  # every digit: the claims and intervals are recomputed from it
+        paths.append(write_text_atomic(folder / f"{stem}_seeds.csv", text))
     return paths
 
 
@@ -310,6 +386,7 @@ def read_flags(path: Path) -> dict[tuple[str, float], list[str]]:
     return flags
 
 
-def flagged(flags: dict, method: str, penetration: float) -> bool:
-    """Whether a row (a merged "Ours" row: either of its two) drove implausibly."""
-    return bool(_flagged(flags, method, penetration))
+def flagged(flags: dict, method: str, penetration: float, metric: str | None = None) -> bool:
+    """Whether a row (a merged "Ours" row: either of its two, or for ``metric`` the one whose column it is)
+    drove implausibly."""
+    return bool(_flagged(flags, method, penetration, metric))
