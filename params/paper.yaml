@@ -95,6 +95,7 @@ config:
     congested_factor: 1.2
     ring_lengths_m: [166.0, 180.0, 196.0, 214.0, 235.0, 258.0, 284.0, 314.0]   # paper: 70-133 veh/km
     runs_per_length: 10        # the original: 100
+    test_runs_per_length: 3    # not in the paper (it reports validation accuracy): held-out rings for a test set
     steps_per_run: 3500        # facts §5
     brake_windows_steps: [[2900, 3000], [3400, 3500]]   # facts §5 (the RV forced to -1 m/s^2)
     brake_mps2: -1.0

@@ -16,6 +16,7 @@ config:
     trajectory: rv_window      # the RVs' rows of the metric window (as the paper profile)
   congestion:
     runs_per_length: 1         # paper: 10
+    test_runs_per_length: 1    # paper: 3
     steps_per_run: 2500        # paper: 3500
     brake_windows_steps: [[1900, 2000], [2400, 2500]]
     epochs: 3                  # paper: 50

@@ -560,6 +560,9 @@ class CongestionConfig:
     """Rings of the data collection (22 vehicles: 133 down to 70 veh/km)."""
     runs_per_length: int = 10
     """Seeded runs per ring length."""
+    test_runs_per_length: int = 3
+    """Further runs per ring length, of seeds the training never sees: the held-out test set, balanced like the
+    training data, on which no epoch is chosen."""
     steps_per_run: int = 3500
     """Steps recorded per run, from the start at rest."""
     brake_windows_steps: tuple = ((2900, 3000), (3400, 3500))

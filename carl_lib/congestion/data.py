@@ -65,12 +65,24 @@ def _collect(args: tuple[dict, float, int]) -> Run:
     return collect_run(from_dict(cfg_dict), length, seed)
 
 
-def collect(cfg: Config, progress: bool = True) -> list[Run]:
-    """Every (ring length, run) of the profile, in parallel worker processes (one SUMO each), in a fixed order."""
+def training_seeds(c) -> range:
+    """The runs' seeds per ring length of the training data (training and validation split)."""
+    return range(c.runs_per_length)
+
+
+def test_seeds(c) -> range:
+    """The runs' seeds per ring length of the held-out test set: after the training data's, never among them."""
+    return range(c.runs_per_length, c.runs_per_length + c.test_runs_per_length)
+
+
+def collect(cfg: Config, progress: bool = True, seeds: range | None = None) -> list[Run]:
+    """Every (ring length, run) of the profile (``seeds``: the runs per length, default :func:`training_seeds`),
+    in parallel worker processes (one SUMO each), in a fixed order."""
     from carl_lib.progress import progress_bar as tqdm
 
     c = cfg.congestion
-    jobs = [(cfg.to_dict(), length, k) for length in c.ring_lengths_m for k in range(c.runs_per_length)]
+    seeds = training_seeds(c) if seeds is None else seeds
+    jobs = [(cfg.to_dict(), length, k) for length in c.ring_lengths_m for k in seeds]
     with process_pool(min(c.workers, len(jobs))) as pool:
         return list(tqdm(pool.map(_collect, jobs), total=len(jobs), desc="CSC runs", disable=not progress))
 
