@@ -130,3 +130,15 @@ def test_collected_run_is_seeded_and_labelled():
     assert not np.array_equal(a.X, collect_run(cfg, 258.0, 1).X)
     # at rest and evenly spaced (11.73 m centre to centre, above 1.45 x 6.8 m) the zone is in free flow
     assert a.y[0] == FREE_FLOW
+
+
+def test_the_test_rings_are_seeds_the_training_never_sees():
+    """The held-out test set's runs come after the training data's in every ring length, none of theirs among
+    them; the paper profile holds out three per length, smoke one."""
+    from carl_lib.congestion.data import test_seeds, training_seeds
+
+    for profile, held_out in (("paper", 3), ("smoke", 1)):
+        c = load_profile(profile).congestion
+        train_runs, test_runs = set(training_seeds(c)), set(test_seeds(c))
+        assert len(test_runs) == held_out and not train_runs & test_runs
+        assert min(test_runs) == max(train_runs) + 1
