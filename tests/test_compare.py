@@ -102,3 +102,11 @@ def test_a_third_profile_is_a_column_of_its_own_and_of_the_authors(tmp_path):
     legend = "% P paper, pp paper prof., op original prof., oh orig. head prof., F FLOW, app authors', paper prof., "
     assert legend + "aop authors', original prof., aoh authors', orig. head prof." in tex
     assert tex.count(r"\multicolumn{8}{c}") == 4  # 8 sources per metric
+
+
+def test_the_policy_free_cells_are_idm_and_the_classical_controllers_68_in_all():
+    from carl_lib.reporting.identification import policy_free_cells
+
+    cells = policy_free_cells()
+    assert cells[0] == ("idm", 0.0) and len(cells) == 17 and len(cells) * len(METRICS) == 68
+    assert {m for m, _ in cells} == {"idm", "fs", "piws", "bcm", "lacc"}
