@@ -10,6 +10,32 @@ import warnings
 from pathlib import Path
 
 
+def _positive_int(text: str) -> int:
+    """An argument that counts something (steps): a whole number of at least 1; 0 or less is refused, never
+    replaced by a default."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text[:40]!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _minutes(text: str) -> float:
+    """The length of a synthetic day (:func:`carl_lib.i24.synthetic.check_minutes`)."""
+    from carl_lib.i24.synthetic import check_minutes
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text[:40]!r} is not a number") from None
+    try:
+        return check_minutes(value)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def _run(args: argparse.Namespace) -> int:
     from carl_lib.notebooks import run_notebooks
 
@@ -145,7 +171,7 @@ def _train(args: argparse.Namespace) -> int:
         cfg,
         specs,
         Path(args.out),
-        {k: args.timesteps for k in budgets(cfg)} if args.timesteps else budgets(cfg),
+        {k: args.timesteps for k in budgets(cfg)} if args.timesteps is not None else budgets(cfg),
         seed=cfg.seed,
         classifier_path=str(classifier),
         workers=args.workers or cfg.rl.workers,
@@ -285,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
     sy = sub.add_parser("synth-i24", help="write a SYNTHETIC stand-in I-24 MOTION day file")
     sy.add_argument("--out", required=True)
     sy.add_argument("--seed", type=int, default=0)
-    sy.add_argument("--minutes", type=float, default=10.0)
+    sy.add_argument("--minutes", type=_minutes, default=10.0, help="length of the day, 0 < minutes <= 1440")
     sy.set_defaults(func=_synth_i24)
 
     fi = sub.add_parser("filter", help="car-following filter of a day file into a samples parquet")
@@ -310,7 +336,9 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--policy", nargs="+", help="policy names (e.g. wu_p05 efficiency_leader); default: all twelve")
     tr.add_argument("--training-seeds", type=int, help="seeds per policy; default: the profile's rl.training_seeds")
     tr.add_argument("--classifier", help="congestion classifier (.npz); default: notebook 05's, else the shipped one")
-    tr.add_argument("--timesteps", type=int, help="training steps per policy; default: the profile's budgets")
+    tr.add_argument(
+        "--timesteps", type=_positive_int, help="training steps per policy (at least 1); default: the profile's budgets"
+    )
     tr.add_argument("--out", required=True, help="output folder (policies trained there before are loaded)")
     tr.add_argument("--workers", type=int, help="parallel processes; default: the profile's rl.workers")
     tr.add_argument("--engine", choices=["local", "ray"], help="worker processes or Ray tasks")

@@ -34,8 +34,14 @@ class MissingArtifactError(FileNotFoundError):
 
 
 def artifacts_root() -> Path:
-    """``$CARL_ARTIFACTS`` if set, else ``artifacts/`` at the top of the repository."""
-    return Path(os.environ.get("CARL_ARTIFACTS", REPO_ROOT / "artifacts"))
+    """``$CARL_ARTIFACTS`` if set, else ``artifacts/`` at the top of the repository; a NotADirectoryError when it
+    names something other than a folder (a file: every product would be "missing", every write would fail)."""
+    root = Path(os.environ.get("CARL_ARTIFACTS", REPO_ROOT / "artifacts"))
+    if root.exists() and not root.is_dir():
+        raise NotADirectoryError(
+            f"CARL_ARTIFACTS={root} is not a folder: point it at a folder, or unset it for artifacts/"
+        )
+    return root
 
 
 def notebook_dir(profile: str, notebook: str) -> Path:
@@ -240,10 +246,14 @@ def read_npz(path: Path, made_by: str = "the notebook that makes it") -> dict:
 
     import numpy as np
 
+    from carl_lib.limits import LimitError
+    from carl_lib.limits import read_npz as read_bounded
+
     path = require(Path(path), made_by)
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {name: data[name] for name in data.files}
+        arrays = read_bounded(path)  # each entry's size and array header checked before its array is allocated
+    except LimitError as err:
+        raise ProductFileError(f"{err}; make it again with {made_by}") from None
     except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as err:
         raise ProductFileError(
             f"{path}: not a readable .npz ({str(err)[:120]}); make it again with {made_by}"

@@ -43,12 +43,19 @@ class NotebookRun:
 
 
 def discover(only: list[str] | None = None) -> list[Path]:
-    """The numbered notebooks (``NN_name.ipynb``) in order; ``only`` keeps those whose number or name matches."""
+    """The numbered notebooks (``NN_name.ipynb``) in order; ``only`` keeps those it names, each by its number
+    (``07``), its name (``07_results``, ``07_results.ipynb``) or the start of its name past the number
+    (``07_res``). A value that names no notebook is an error: ``0`` (the start of every number) or ``""`` would
+    otherwise run them all."""
     found = sorted(p for p in NOTEBOOKS_DIR.glob("[0-9][0-9]_*.ipynb"))
     if not only:
         return found
-    chosen = [p for p in found if any(p.name.startswith(o) or p.stem == o for o in only)]
-    missing = [o for o in only if not any(p.name.startswith(o) or p.stem == o for p in found)]
+
+    def names(p: Path, o: str) -> bool:
+        return o in (p.name[:2], p.stem, p.name) or (len(o) >= 3 and p.name.startswith(o))
+
+    chosen = [p for p in found if any(names(p, o) for o in only)]
+    missing = [o for o in only if not any(names(p, o) for p in found)]
     if missing:
         raise ValueError(f"no notebook matches {missing}; notebooks: {[p.name for p in found]}")
     return chosen
@@ -85,13 +92,14 @@ def _run_all(profile: str, only: list[str] | None, progress: bool, pm) -> list[N
 
     from carl_lib import timings
 
+    notebooks = discover(only)  # a value naming no notebook is refused before anything is written
     parameters = profile_parameters(profile)
     parameters.setdefault("profile", profile_name(profile))  # a YAML file without a profile: key names itself
     out_dir = RUNS_DIR / check_profile_name(parameters.get("profile", profile))
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = []
     timing = timings.start_run(out_dir)
-    for nb in discover(only):
+    for nb in notebooks:
         output = out_dir / nb.name
         # executed beside the last complete copy, which it replaces only once it has run to its end
         partial = partial_copy(output)

@@ -29,6 +29,7 @@ import numpy as np
 from carl_lib import numeric_platform
 from carl_lib.artifacts import artifacts_root, file_digest, product_files, stable_provenance, write_json
 from carl_lib.config import REPO_ROOT
+from carl_lib.limits import LimitError, loads_json, read_npz
 
 MANIFEST_DIR = REPO_ROOT / "figures" / "manifests"
 COMMITTED = {
@@ -87,14 +88,14 @@ def fingerprint(path: Path) -> dict:
     if (suffix in TEXT_SUFFIXES or not suffix) and path.stat().st_size <= MAX_TABLE_BYTES:  # tables, LICENSE
         return {"text": path.read_text()}
     if suffix == ".npz":
-        with np.load(path, allow_pickle=False) as data:
-            return {
-                "arrays": {
-                    k: {"shape": list(data[k].shape), **_statistics(data[k])}
-                    for k in sorted(data.files)
-                    if data[k].dtype.kind in "fiub"
-                }
+        data = read_npz(path)  # bounded, as every model reader
+        return {
+            "arrays": {
+                k: {"shape": list(data[k].shape), **_statistics(data[k])}
+                for k in sorted(data)
+                if data[k].dtype.kind in "fiub"
             }
+        }
     if suffix == ".parquet":
         import pyarrow.parquet as pq
         import pyarrow.types as pt
@@ -338,10 +339,21 @@ def verify_report(profile: str, root: Path | None = None) -> Report:
     if not path.is_file():
         raise FileNotFoundError(f"no manifest for profile {profile!r} ({path}): make one with make verify UPDATE=1")
     try:
-        manifest = json.loads(path.read_text())
+        manifest = loads_json(path.read_bytes(), str(path))
         entries = manifest["products"]
-    except (json.JSONDecodeError, KeyError, TypeError) as err:
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, LimitError) as err:
         raise ValueError(f"{path} is not a manifest ({err}): restore it with git checkout, or remake it") from None
+    records = isinstance(entries, dict) and all(
+        isinstance(e, dict) and isinstance(e.get("sha256"), str) for e in entries.values()
+    )
+    platform = manifest.get("numeric_platform", {})
+    if not records or not isinstance(platform, dict):
+        what = (
+            f"its products are a {type(entries).__name__}, not a mapping of each product to a record with its sha256"
+            if not records
+            else f"its numeric_platform is a {type(platform).__name__}, not a mapping"
+        )
+        raise ValueError(f"{path} is not a manifest ({what}): restore it with git checkout, or remake it")
     comparison, why = comparison_for(manifest, profile, root)
     made = products(profile, root)
     findings = []

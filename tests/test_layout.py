@@ -97,8 +97,10 @@ def test_lower_layers_never_import_rl(lower):
 def test_config_imports_nothing_of_the_library():
     inside = {m for m in MODULES if m.startswith("carl_lib.config")}
     assert inside == {"carl_lib.config", "carl_lib.config.sections", "carl_lib.config.loader", "carl_lib.config.reads"}
-    assert set().union(*(GRAPH[m] for m in inside)) <= inside
-    assert GRAPH["carl_lib.config.sections"] == set()  # the sections know nothing of files
+    # the limits every reader shares (carl_lib.limits) are a leaf: the loader's bounds are theirs
+    assert set().union(*(GRAPH[m] for m in inside)) <= inside | {"carl_lib.limits"}
+    assert GRAPH["carl_lib.limits"] == set()
+    assert GRAPH["carl_lib.config.sections"] <= {"carl_lib.limits"}  # the sections know nothing of files
 
 
 PACKAGES = sorted(p.name for p in LIB.iterdir() if (p / "__init__.py").is_file())
@@ -127,7 +129,7 @@ PACKAGE_ARROWS = {
     "i24": {"sim"},
     "evaluation": {"controllers", "models", "perturbation", "sim"},
     "reporting": {"controllers", "evaluation", "sim"},  # sim: HBEFA3's fuel formula, for FLOW's speeds
-    "authors": {"congestion", "sim"},
+    "authors": {"congestion", "models", "sim"},  # models: the MLP files' checks, for their converted networks
     "rl": {"authors", "congestion", "controllers", "evaluation", "sim"},
     "stages": {"authors", "controllers", "evaluation", "perturbation", "reporting", "rl"},  # authors: FLOW windows
 }

@@ -15,6 +15,8 @@ import numpy as np
 
 from carl_lib.artifacts import read_npz, save_npz_stable
 from carl_lib.authors.rllib import AuthorsModelError
+from carl_lib.limits import loads_json
+from carl_lib.models.mlp_file import check_layers
 
 __all__ = [
     "AuthorsPolicy",
@@ -65,9 +67,11 @@ def load_npz_model(
     n = sum(1 for k in npz if k.startswith("W") and k[1:].isdigit())
     try:
         layers = [(npz[f"W{i}"], npz[f"b{i}"]) for i in range(n)]
-        mean, std, meta = npz["mean"], npz["std"], json.loads(str(npz["meta"].reshape(-1)[0]))
+        mean, std = npz["mean"], npz["std"]
+        meta = loads_json(str(npz["meta"].reshape(-1)[0]), f"{path}: entry meta")
     except (KeyError, ValueError) as err:
         raise AuthorsModelError(f"{path}: not a converted authors' model (missing or unreadable {err})") from None
+    check_layers(Path(path), [w for w, _ in layers], [b for _, b in layers], mean, std)
     return layers, mean, std, meta
 
 

@@ -44,6 +44,14 @@ from carl_lib.config.sections import (
     SweepConfig,
     WuPPOConfig,
 )
+from carl_lib.limits import (
+    MAX_PROFILE_BYTES,
+    MAX_QUOTED_CHARS,
+    MAX_RECORDING_BYTES,
+    MAX_YAML_ALIASES,
+    MAX_YAML_DEPTH,
+    recording_bytes,
+)
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 PARAMS_DIR = REPO_ROOT / "params"
@@ -110,6 +118,20 @@ class Config:
     ``parameters``), by plugin name: each a dataclass of the plugin's, checked at load like any section
     (:func:`register_section`); a plugin the profile does not name runs with its defaults."""
 
+    def __post_init__(self) -> None:
+        # a rollout records every vehicle at every step (or over its metric window): refused here what one ring's
+        # arrays would not fit in memory, before any worker starts allocating them
+        r = self.rollout
+        window = None if r.trajectory == "full" else r.window_end_step - r.window_start_step
+        need = recording_bytes(self.ring.n_vehicles, r.total_steps, window)
+        if need > MAX_RECORDING_BYTES:
+            budget = MAX_RECORDING_BYTES / 2**30
+            raise ConfigError(
+                f"ring.n_vehicles {self.ring.n_vehicles:,} x rollout.total_steps {r.total_steps:,} record "
+                f"{need / 2**30:.1f} GiB per ring ({r.trajectory!r} trajectory): at most {budget:.0f} GiB; use fewer "
+                "vehicles or steps" + ("" if window is not None else ", or rollout.trajectory 'window'")
+            )
+
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (tuples as lists), the inverse of :func:`from_dict`."""
         return _plain(dataclasses.asdict(self))
@@ -133,13 +155,6 @@ class Config:
         return plain
 
 
-MAX_QUOTED_CHARS = 200
-"""An error quotes at most this much of a value (a value can be megabytes: aliases, a pasted array)."""
-MAX_PROFILE_BYTES = 1_000_000
-"""The largest profile file read: the suite's own are a few kB."""
-MAX_YAML_ALIASES = 16
-"""YAML aliases a profile may use; each can stand for a whole tree, so that a few hundred bytes expand to
-gigabytes once traversed (the suite's own profiles use none)."""
 PROFILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 """A profile's name: it names folders (``artifacts/<profile>``, ``runs/<profile>``), so a plain name only."""
 
@@ -320,16 +335,58 @@ def profile_path(name: str) -> Path:
     return Path(name) if str(name).endswith((".yaml", ".yml")) else PARAMS_DIR / f"{name}.yaml"
 
 
+class ProfileLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a mapping that gives a key twice (PyYAML keeps the last silently, so a
+    profile's second ``ring:`` would drop its first without a word)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        first: dict[Any, tuple[int, yaml.Node]] = {}
+        for i, (key_node, _) in enumerate(node.value):
+            if key_node.tag == "tag:yaml.org,2002:merge":  # "<<": merged keys may be overridden, as YAML says
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                at, seen = first.setdefault(key, (i, key_node))
+            except TypeError:  # an unhashable key: PyYAML's own error below says so
+                continue
+            if at != i:
+                raise yaml.constructor.ConstructorError(
+                    None,
+                    None,
+                    f"duplicate key {quoted(key)} (first given on line {seen.start_mark.line + 1}): give each key once",
+                    key_node.start_mark,
+                )
+        return super().construct_mapping(node, deep=deep)
+
+
+def _check_events(text: str, path: Path) -> None:
+    """Count the aliases and follow the nesting of ``text`` from the parser's events, without building anything:
+    too many aliases, or collections nested too deep, are refused before the loader would recurse into them."""
+    aliases = depth = 0
+    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        if isinstance(event, yaml.AliasEvent):
+            aliases += 1
+        elif isinstance(event, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_YAML_DEPTH:
+                raise ConfigError(
+                    f"{path} line {event.start_mark.line + 1}: collections nested more than {MAX_YAML_DEPTH} deep: "
+                    "a profile nests a few levels (sections, keys, lists)"
+                )
+        elif isinstance(event, yaml.CollectionEndEvent):
+            depth -= 1
+    if aliases > MAX_YAML_ALIASES:
+        raise ConfigError(f"{path} uses {aliases} YAML aliases: a profile may use at most {MAX_YAML_ALIASES}")
+
+
 def _load_yaml(path: Path) -> Any:
     size = path.stat().st_size
     if size > MAX_PROFILE_BYTES:
         raise ConfigError(f"{path} is {size:,} bytes: a profile may hold at most {MAX_PROFILE_BYTES:,}")
     try:
         text = path.read_text()
-        aliases = sum(isinstance(event, yaml.AliasEvent) for event in yaml.parse(text, Loader=yaml.SafeLoader))
-        if aliases > MAX_YAML_ALIASES:
-            raise ConfigError(f"{path} uses {aliases} YAML aliases: a profile may use at most {MAX_YAML_ALIASES}")
-        return yaml.safe_load(text)
+        _check_events(text, path)
+        return yaml.load(text, Loader=ProfileLoader)
     except UnicodeDecodeError as err:
         raise ConfigError(f"{path}: not a UTF-8 text file ({err.reason} at byte {err.start})") from None
     except yaml.YAMLError as err:

@@ -7,6 +7,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from carl_lib.limits import MAX_N_VEHICLES, MAX_STEP_S, MAX_TOTAL_STEPS, MIN_STEP_S
+
 
 class ConfigError(ValueError):
     """A profile is missing, malformed, or holds a key that does not exist."""
@@ -47,6 +49,10 @@ class RingConfig:
         for key in ("length_m", "step_s", "vehicle_length_m", "n_vehicles"):
             if not getattr(self, key) > 0:
                 raise ConfigError(f"ring.{key} must be positive, got {getattr(self, key)}")
+        if not MIN_STEP_S <= self.step_s <= MAX_STEP_S:  # SUMO refuses a shorter step, in a worker's traceback
+            raise ConfigError(f"ring.step_s must lie in [{MIN_STEP_S}, {MAX_STEP_S}] s, got {self.step_s}")
+        if self.n_vehicles > MAX_N_VEHICLES:
+            raise ConfigError(f"ring.n_vehicles must be at most {MAX_N_VEHICLES:,}, got {self.n_vehicles:,}")
 
 
 @dataclass(frozen=True)
@@ -458,6 +464,8 @@ class RolloutConfig:
                 "rollout steps must satisfy 0 <= window_start_step < window_end_step <= total_steps, got "
                 f"{self.window_start_step}, {self.window_end_step}, {self.total_steps}"
             )
+        if self.total_steps > MAX_TOTAL_STEPS:
+            raise ConfigError(f"rollout.total_steps must be at most {MAX_TOTAL_STEPS:,}, got {self.total_steps:,}")
         for key in ("n_seeds", "workers"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"rollout.{key} must be at least 1, got {getattr(self, key)}")
@@ -483,6 +491,10 @@ class Fig4Config:
     """Traffic counts as stabilised once the speed spread across vehicles stays below this ..."""
     stable_hold_steps: int = 100
     """... for this many steps."""
+
+    def __post_init__(self) -> None:
+        if self.total_steps > MAX_TOTAL_STEPS:
+            raise ConfigError(f"fig4.total_steps must be at most {MAX_TOTAL_STEPS:,}, got {self.total_steps:,}")
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from carl_lib.config import CongestionConfig
+from carl_lib.congestion.zones import LABELS
 from carl_lib.models.mlp_file import SavedMLP
 from carl_lib.models.torch_fit import FitResult, fit
 
@@ -36,6 +37,14 @@ class StageClassifier(SavedMLP):
     meta_key = "layout"
     made_by = "notebook 05 (the congestion classifier)"
     activation = staticmethod(relu)
+
+    @classmethod
+    def shape_of_use(cls, meta: dict) -> tuple[int | None, int]:
+        """A zone input of 2 x ``max_rows`` (from the layout its record holds: the suite's own, or the authors'
+        under ``layout``), one logit per stage."""
+        layout = meta["layout"] if isinstance(meta.get("layout"), dict) else meta
+        rows = layout.get("max_rows")
+        return (2 * rows if isinstance(rows, int) and not isinstance(rows, bool) else None), len(LABELS)
 
     def logits(self, X: np.ndarray) -> np.ndarray:
         return self.forward(X)

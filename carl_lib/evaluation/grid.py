@@ -21,6 +21,7 @@ from pathlib import Path
 from carl_lib.config import Config
 from carl_lib.evaluation.methods import get_method, registering_modules
 from carl_lib.evaluation.metric_registry import modules as metric_modules
+from carl_lib.limits import MAX_GRID_TASKS, MAX_RECORDING_BYTES, MAX_SEEDS, recording_bytes
 from carl_lib.parallel import worker_pool
 from carl_lib.sim.ring import check_ring, starting_ring
 
@@ -41,12 +42,6 @@ def penetration_tag(penetration: float) -> str:
     percent = f"{round(penetration * 100, 6):.6f}".rstrip("0").rstrip(".")
     whole, _, fraction = percent.partition(".")
     return f"p{int(whole):02d}" + (f".{fraction}" if fraction else "")
-
-
-MAX_SEEDS = 10_000
-"""Seeds one command may ask for: each is a rollout per method and penetration (the paper's grid uses 10)."""
-MAX_GRID_TASKS = 100_000
-"""Rollouts one grid may hold (the paper profile's Table II grid holds about a thousand)."""
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -160,19 +155,31 @@ little more for 40 rings than for 10 (NumPy's per-call cost dominates), while ea
 (about 16 MB on the paper's 17,500 steps), so the cap bounds a worker's memory near 0.7 GB."""
 
 
-def batches(tasks: list[Task], backend: str, workers: int) -> list[list[Task]]:
+def batch_rings(cfg: Config) -> int:
+    """Rings one twin task may step: ``TWIN_BATCH_RINGS``, fewer when their recordings together would take more
+    than :data:`carl_lib.limits.MAX_RECORDING_BYTES` (rings of many vehicles or steps; the rollouts are the same
+    in any batch)."""
+    r = cfg.rollout
+    window = None if r.trajectory == "full" else r.window_end_step - r.window_start_step
+    ring = recording_bytes(cfg.ring.n_vehicles, r.total_steps, window)
+    return max(1, min(TWIN_BATCH_RINGS, MAX_RECORDING_BYTES // ring))
+
+
+def batches(tasks: list[Task], backend: str, workers: int, rings: int | None = None) -> list[list[Task]]:
     """What one worker runs at a time: one rollout on SUMO; on the twin, the rollouts of one method (all its
-    penetrations and seeds as rings side by side in one process), in pieces of at most ``TWIN_BATCH_RINGS``, and
-    in more pieces when there are fewer methods than workers, to keep every core busy."""
+    penetrations and seeds as rings side by side in one process), in pieces of at most ``rings`` (default
+    ``TWIN_BATCH_RINGS``; see :func:`batch_rings`), and in more pieces when there are fewer methods than workers,
+    to keep every core busy."""
     if backend != "twin":
         return [[t] for t in tasks]
+    rings = TWIN_BATCH_RINGS if rings is None else rings
     groups: dict[str, list[Task]] = {}
     for t in tasks:
         groups.setdefault(t.method, []).append(t)
     spread = -(-workers // len(groups)) if groups else 1
     out = []
     for group in groups.values():
-        pieces = max(spread, -(-len(group) // TWIN_BATCH_RINGS))
+        pieces = max(spread, -(-len(group) // rings))
         size = -(-len(group) // pieces)
         out.extend(group[i : i + size] for i in range(0, len(group), size))
     return out
@@ -254,7 +261,9 @@ def run_grids(
     todo = [_todo(g) for g in every]
     requested = workers or grids[0].cfg.rollout.workers
     jobs = [
-        (k, job) for k, (g, t) in enumerate(zip(every, todo)) for job in batches(t, g.cfg.rollout.backend, requested)
+        (k, job)
+        for k, (g, t) in enumerate(zip(every, todo))
+        for job in batches(t, g.cfg.rollout.backend, requested, batch_rings(g.cfg))
     ]
     workers = max(1, min(requested, len(jobs) or 1))
     start = time.perf_counter()

@@ -25,6 +25,8 @@ from typing import Any
 import msgspec
 import numpy as np
 
+from carl_lib.limits import MAX_JSON_DEPTH, JsonDepth
+
 REQUIRED = {
     "_id": dict,
     "timestamp": list,
@@ -106,26 +108,38 @@ def _check_start(f, path: Path) -> None:
 
 class ArraySpan(io.RawIOBase):
     """Bytes ``start`` to ``end`` of a day file read as a JSON array of its own: ``[`` before a span that starts at a
-    document, ``]`` after one that ends before a separating comma."""
+    document, ``]`` after one that ends before a separating comma.
+
+    The bytes pass a :class:`carl_lib.limits.JsonDepth` on their way to the parser: the span ends just before a
+    bracket that nests deeper than :data:`carl_lib.limits.MAX_JSON_DEPTH` (ijson's memory grows with the square
+    of the depth), and ``too_deep`` holds that bracket's file offset, so that the parser stops at it as at a
+    truncated file, after every document before it."""
 
     def __init__(self, f, start: int, end: int) -> None:
         self.f, self.end = f, end
         f.seek(start)
         self.head = b"[" if start else b""
         self.tail = b"]" if end < os.fstat(f.fileno()).st_size else b""
+        self.depth, self.too_deep = JsonDepth(), None
 
     def readable(self) -> bool:
         return True
 
     def readinto(self, buffer) -> int:
-        if not len(buffer):
+        if not len(buffer) or self.too_deep is not None:
             return 0
+        at = self.f.tell()
         if self.head:
             data, self.head = self.head, b""
         else:
-            data = self.f.read(min(len(buffer), self.end - self.f.tell()))
+            data = self.f.read(min(len(buffer), self.end - at))
             if not data:
                 data, self.tail = self.tail, b""
+        fed = self.depth.offset
+        cut = self.depth.feed(data)
+        if cut is not None:  # only the bytes before the bracket reach the parser
+            data = data[: cut - fed]
+            self.too_deep = at + len(data)
         buffer[: len(data)] = data
         return len(data)
 
@@ -268,7 +282,7 @@ def _decoded(data: bytes) -> list[dict] | None:
     """The block's documents, or None if one fails to decode or to pass the checks."""
     try:
         structs = _DECODER.decode(b"[" + data + b"]")
-    except msgspec.DecodeError:
+    except (msgspec.DecodeError, RecursionError):  # msgspec's own bound on nesting: ijson's reading says where
         return None
     docs = [_as_document(t) for t in structs]
     return None if any(d is None for d in docs) else docs
@@ -287,10 +301,13 @@ def _documents_one_by_one(raw, start: int, end: int, index: int) -> Iterator[dic
                 raise I24FormatError(reason, index, f.tell())
             yield doc
             index += 1
-    except ijson.common.IncompleteJSONError as err:
-        raise I24FormatError(f"truncated or malformed JSON ({_one_line(err)})", index, f.tell()) from None
     except ijson.common.JSONError as err:
-        raise I24FormatError(f"malformed JSON ({_one_line(err)})", index, f.tell()) from None
+        if f.too_deep is not None:  # the parser stopped where the span was cut
+            reason = f"arrays and objects nested more than {MAX_JSON_DEPTH} deep (a trajectory document nests three)"
+            raise I24FormatError(reason, index, f.too_deep) from None
+        incomplete = isinstance(err, ijson.common.IncompleteJSONError)
+        what = "truncated or malformed JSON" if incomplete else "malformed JSON"
+        raise I24FormatError(f"{what} ({_one_line(err)})", index, f.tell()) from None
 
 
 def _one_line(err: Exception) -> str:

@@ -20,6 +20,7 @@ import numpy as np
 
 from carl_lib.artifacts import write_text_atomic
 from carl_lib.i24 import FEET_TO_M, FRAME_S
+from carl_lib.limits import MAX_SYNTHETIC_MINUTES
 
 T0_UNIX = 1669118400.0
 """2022-11-22 06:00 CST, the start of the day CARL used."""
@@ -60,6 +61,19 @@ class SyntheticDay:
     lateral_noise_ft: float = 0.5
     fragment_probability: float = 0.1
     """Share of tracks split into two documents with lost samples between them."""
+
+    def __post_init__(self) -> None:
+        check_minutes(self.minutes)
+
+
+def check_minutes(minutes: float) -> float:
+    """``minutes`` if a stand-in day can last that long: more than 0, at most :data:`MAX_SYNTHETIC_MINUTES`
+    (NaN, a negative or zero length would write a day of nothing, or simulate without end)."""
+    if not 0 < minutes <= MAX_SYNTHETIC_MINUTES:
+        raise ValueError(
+            f"a synthetic day lasts more than 0 and at most {MAX_SYNTHETIC_MINUTES:,} minutes, got {minutes}"
+        )
+    return minutes
 
 
 def _network(folder: Path, day: SyntheticDay) -> Path:

@@ -48,7 +48,12 @@ class BCModel(SavedMLP):
         bc_model.npz``, record under "meta", inputs scaled as their ring simulator scaled them)."""
         data = read_npz(Path(path), cls.made_by)
         key = "meta" if "meta" in data and cls.meta_key not in data else cls.meta_key
-        return cls(*load_mlp(path, key, cls.made_by))
+        return cls.checked(path, *load_mlp(path, key, cls.made_by))
+
+    @classmethod
+    def shape_of_use(cls, meta: dict) -> tuple[int, int]:
+        """The three inputs of :data:`INPUTS`, one acceleration out."""
+        return len(INPUTS), 1
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """Accelerations for rows of (space headway, ego speed, leader speed)."""

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from carl_lib.artifacts import ProductFileError, read_npz, save_npz_stable
+from carl_lib.limits import LimitError, loads_json
 
 
 def save_mlp(path: Path, weights, biases, mean, std, meta_key: str, meta: dict) -> Path:
@@ -15,6 +16,44 @@ def save_mlp(path: Path, weights, biases, mean, std, meta_key: str, meta: dict) 
     arrays = {"mean": mean, "std": std, meta_key: np.array(json.dumps(meta, sort_keys=True))}
     arrays |= {f"W{i}": W for i, W in enumerate(weights)} | {f"b{i}": b for i, b in enumerate(biases)}
     return save_npz_stable(Path(path), arrays)
+
+
+def check_layers(
+    path: Path,
+    weights: list,
+    biases: list,
+    mean: np.ndarray,
+    std: np.ndarray,
+    n_inputs: int | None = None,
+    n_outputs: int | None = None,
+) -> None:
+    """Refuse weights that are not a chain of layers: each ``W`` a float matrix (inputs, outputs) taking what the
+    one before gives, each ``b`` its outputs' length, ``mean`` and ``std`` one per input with ``std`` nonzero (the
+    input is divided by it), and the inputs and outputs the model's use needs (None: any); one line naming the file
+    and the entry, instead of a shape error at the first call."""
+    if not weights:
+        raise ProductFileError(f"{path}: no layers (entries W0, b0, ...)")
+    width = None
+    for i, (W, b) in enumerate(zip(weights, biases)):
+        if W.ndim != 2 or W.dtype.kind != "f":
+            raise ProductFileError(f"{path}: entry W{i} is {W.dtype} of shape {W.shape}, not a float matrix")
+        if width is not None and W.shape[0] != width:
+            raise ProductFileError(f"{path}: entry W{i} takes {W.shape[0]} inputs where W{i - 1} gives {width}")
+        width = W.shape[1]
+        if b.shape != (width,) or b.dtype.kind != "f":
+            raise ProductFileError(f"{path}: entry b{i} is {b.dtype} of shape {b.shape}, W{i} needs ({width},) floats")
+    n_in = weights[0].shape[0]
+    for name, a in (("mean", mean), ("std", std)):
+        if a.shape != (n_in,) or a.dtype.kind != "f":
+            raise ProductFileError(f"{path}: entry {name} is {a.dtype} of shape {a.shape}, W0 needs ({n_in},) floats")
+    if not (std != 0).all():
+        zero = np.flatnonzero(std == 0)[:10].tolist()
+        raise ProductFileError(f"{path}: entry std is 0 at input(s) {zero}: the inputs are divided by it")
+    if n_inputs is not None and n_in != n_inputs:
+        raise ProductFileError(f"{path}: entry W0 takes {n_in} inputs where the model's use gives {n_inputs}")
+    if n_outputs is not None and width != n_outputs:
+        last = len(weights) - 1
+        raise ProductFileError(f"{path}: entry W{last} gives {width} outputs where the model's use needs {n_outputs}")
 
 
 def load_mlp(path: Path, meta_key: str, made_by: str):
@@ -27,8 +66,10 @@ def load_mlp(path: Path, meta_key: str, made_by: str):
             [data[f"b{i}"] for i in range(n)],
             data["mean"],
             data["std"],
-            json.loads(str(data[meta_key])),
+            loads_json(str(data[meta_key]), f"{path}: entry {meta_key}"),
         )
+    except LimitError as err:
+        raise ProductFileError(f"{err}; make it again with {made_by}") from None
     except (KeyError, ValueError) as err:
         raise ProductFileError(
             f"{path}: not a saved MLP (missing or unreadable {err}); make it with {made_by}"
@@ -45,6 +86,11 @@ class SavedMLP:
 
     def __init__(self, weights, biases, mean, std, meta: dict) -> None:
         self.weights, self.biases, self.mean, self.std, self.meta = weights, biases, mean, std, meta
+
+    @classmethod
+    def shape_of_use(cls, meta: dict) -> tuple[int | None, int | None]:
+        """(inputs, outputs) the model's use gives and needs, from its record (None: not known here)."""
+        return None, None
 
     def normalise(self, X: np.ndarray) -> np.ndarray:
         return (np.asarray(X, dtype=float) - self.mean) / self.std
@@ -63,4 +109,12 @@ class SavedMLP:
 
     @classmethod
     def load(cls, path: Path):
-        return cls(*load_mlp(path, cls.meta_key, cls.made_by))
+        return cls.checked(path, *load_mlp(path, cls.meta_key, cls.made_by))
+
+    @classmethod
+    def checked(cls, path: Path, weights, biases, mean, std, meta):
+        """The model of arrays read from ``path``, once :func:`check_layers` passes them."""
+        if not isinstance(meta, dict):
+            raise ProductFileError(f"{path}: entry {cls.meta_key} is not a JSON object; make it with {cls.made_by}")
+        check_layers(path, weights, biases, mean, std, *cls.shape_of_use(meta))
+        return cls(weights, biases, mean, std, meta)

@@ -29,8 +29,10 @@ class WuDriver:
 
     def __init__(self, cfg: Config, penetration: float, rng: np.random.Generator | None = None) -> None:
         self.cfg = cfg
-        self.columns = S.wu_columns(cfg, rv_count(cfg.ring.n_vehicles, penetration))
-        self.policy = load_policy(policy_files(cfg, "wu", penetration)["policy"], cfg.rv.accel_bound_mps2)
+        n_rv = rv_count(cfg.ring.n_vehicles, penetration)
+        self.columns = S.wu_columns(cfg, n_rv)
+        obs_dim = S.get_setting("wu").obs_size(n_rv)
+        self.policy = load_policy(policy_files(cfg, "wu", penetration)["policy"], cfg.rv.accel_bound_mps2, obs_dim)
 
     def __call__(self, state: RingState) -> np.ndarray:
         x, v = state.travelled[None, :], state.speed[None, :]
@@ -46,8 +48,10 @@ class CarlDriver:
         self.n_rv = rv_count(cfg.ring.n_vehicles, penetration)
         classifier = require(files["classifier"], "notebook 05 (the congestion classifier)")
         self.classifier = StageClassifier.load(classifier)
-        self.leader = load_policy(files["leader"], cfg.rv.accel_bound_mps2)
-        self.followers = load_policy(files["followers"], cfg.rv.accel_bound_mps2) if "followers" in files else None
+        bound = cfg.rv.accel_bound_mps2
+        self.leader = load_policy(files["leader"], bound, S.get_setting(kind).obs_size(1))
+        followers = S.get_setting("follower").obs_size(self.n_rv)
+        self.followers = load_policy(files["followers"], bound, followers) if "followers" in files else None
         self.hold = FreeFlowHold.of(cfg, kind, with_followers=self.followers is not None)
 
     def __call__(self, state: RingState) -> np.ndarray:

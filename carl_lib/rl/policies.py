@@ -83,12 +83,13 @@ def _mlp_actor(policy) -> list | None:
     return layers
 
 
-def load_policy(path: Path, action_bound: float) -> Policy:
+def load_policy(path: Path, action_bound: float, obs_dim: int | None = None) -> Policy:
     """A saved SB3 policy (zip) as a deterministic policy function, read as data
     (:func:`carl_lib.rl.policy_file.load_actor_critic`); ``action_bound``: the profile's RV acceleration bound,
-    for a file that does not record the one it trained with."""
+    for a file that does not record the one it trained with; ``obs_dim``: the observation size it will be given,
+    which its first layer must take (None: any)."""
     found = require(Path(path), "notebook 06 (the RV training), or python -m carl_lib train,")
-    policy = load_actor_critic(found, action_bound)
+    policy = load_actor_critic(found, action_bound, obs_dim)
     return frozen(SimpleNamespace(policy=policy, predict=policy.predict))
 
 

@@ -25,6 +25,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from carl_lib.limits import MAX_ACTION_BOUND, LimitError, check_file_size, checked_zip, loads_json, read_member
+
 ALLOWED_GLOBALS = {
     ("numpy", "dtype"),
     ("numpy._core.numeric", "_frombuffer"),
@@ -102,11 +104,15 @@ def read_data(path: Path) -> dict:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such policy file")
     try:
+        check_file_size(path)
         with zipfile.ZipFile(path) as zf:
+            checked_zip(zf, path)  # every entry's declared size, before any is read
             missing = [m for m in REQUIRED_MEMBERS if m not in zf.namelist()]
             if missing:
                 raise PolicyFileError(f"{path}: not a policy file (no {', '.join(missing)} in the zip)")
-            data = json.loads(zf.read("data"))
+            data = loads_json(read_member(zf, "data", path), f"{path}: entry 'data'")
+    except LimitError as err:
+        raise PolicyFileError(str(err)) from None
     except (zipfile.BadZipFile, OSError) as err:
         raise PolicyFileError(f"{path}: not a readable zip ({err}); retrain it or restore it") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
@@ -134,8 +140,13 @@ def read_data(path: Path) -> dict:
 def _weights(path: Path) -> dict:
     import torch
 
-    with zipfile.ZipFile(path) as zf:
-        blob = zf.read("policy.pth")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            blob = read_member(zf, "policy.pth", path)
+    except LimitError as err:
+        raise PolicyFileError(str(err)) from None
+    except (zipfile.BadZipFile, OSError) as err:  # a damaged entry: its CRC or its inflated size
+        raise PolicyFileError(f"{path}: not a readable zip ({err}); retrain it or restore it") from None
     try:
         return torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises its own unpickling errors for anything but tensors
@@ -144,12 +155,62 @@ def _weights(path: Path) -> dict:
 
 def _layer_sizes(state: dict, prefix: str) -> list[int]:
     """Hidden layer widths of one of an SB3 MLP's nets (``mlp_extractor.policy_net`` or ``value_net``)."""
-    layers = sorted(
-        (int(k[len(prefix) :].split(".")[0]), v)
-        for k, v in state.items()
-        if k.startswith(prefix) and k.endswith(".weight")
-    )
-    return [int(w.shape[0]) for _, w in layers]
+    return [int(state[key].shape[0]) for key in _layer_keys(state, prefix)]
+
+
+def _layer_keys(state: dict, prefix: str) -> list[str]:
+    """The weight entries of one of an SB3 MLP's nets, in layer order."""
+    keys = [k for k in state if k.startswith(prefix) and k.endswith(".weight")]
+    index = {k: k[len(prefix) : -len(".weight")] for k in keys}
+    if not all(i.isdigit() for i in index.values()):
+        raise PolicyFileError(f"entries {sorted(keys)[:4]} are not the layers of an MLP")
+    return sorted(keys, key=lambda k: int(index[k]))
+
+
+def _check_weights(path: Path, state: dict, obs_dim: int | None) -> None:
+    """Refuse weights that are not the data of a tanh MLP actor-critic of one action: every entry a finite float
+    tensor, each layer taking what the one before gives, the heads one output each, and the first layers taking
+    ``obs_dim`` observations (None: the file's own); one line naming the file and the entry."""
+    import torch
+
+    for key, value in state.items():
+        if not isinstance(value, torch.Tensor) or not value.is_floating_point():
+            raise PolicyFileError(f"{path}: entry {key!r} of policy.pth is not a float tensor")
+        if not torch.isfinite(value).all():
+            raise PolicyFileError(f"{path}: entry {key!r} of policy.pth holds NaN or infinite values")
+
+    def shape(key: str, expected: tuple[int | None, ...]) -> None:
+        found = tuple(state[key].shape)
+        if len(found) != len(expected) or any(e is not None and f != e for f, e in zip(found, expected)):
+            want = "(" + ", ".join("n" if e is None else str(e) for e in expected) + ")"
+            raise PolicyFileError(f"{path}: entry {key!r} of policy.pth has shape {found}, the network needs {want}")
+
+    first = state["mlp_extractor.policy_net.0.weight"]
+    width = obs_dim if obs_dim is not None else (int(first.shape[1]) if first.ndim == 2 else None)
+    last = {}
+    for net in ("policy_net", "value_net"):
+        prefix = f"mlp_extractor.{net}."
+        try:
+            keys = _layer_keys(state, prefix)
+        except PolicyFileError as err:
+            raise PolicyFileError(f"{path}: {err}") from None
+        given: int | None = width
+        for key in keys:
+            shape(key, (None, given))
+            given = int(state[key].shape[0])
+            bias = key[: -len("weight")] + "bias"
+            if bias in state:  # a missing one: load_state_dict names it
+                shape(bias, (given,))
+        last[net] = given
+    for key, expected in (
+        ("action_net.weight", (1, last["policy_net"])),
+        ("action_net.bias", (1,)),
+        ("value_net.weight", (1, last["value_net"])),
+        ("value_net.bias", (1,)),
+        ("log_std", (1,)),
+    ):
+        if key in state:
+            shape(key, expected)
 
 
 def action_bound(path: Path, data: dict, profile_bound: float) -> float:
@@ -161,21 +222,28 @@ def action_bound(path: Path, data: dict, profile_bound: float) -> float:
         return float(profile_bound)
     if isinstance(recorded, bool) or not isinstance(recorded, (int, float)) or not 0 < recorded < float("inf"):
         raise PolicyFileError(f"{path}: its carl_action_bound is {str(recorded)[:40]!r}, not a positive number")
+    if recorded > MAX_ACTION_BOUND:  # no car accelerates at that: a file damaged or made for something else
+        raise PolicyFileError(
+            f"{path}: its carl_action_bound is {recorded}, more than {MAX_ACTION_BOUND} m/s2, no vehicle's bound"
+        )
     return float(recorded)
 
 
-def load_actor_critic(path: Path, profile_bound: float):
+def load_actor_critic(path: Path, profile_bound: float, obs_dim: int | None = None):
     """The policy of a zip as an SB3 ``ActorCriticPolicy`` built by the suite around the file's weights, in eval
     mode; nothing in the file is unpickled or imported. ``profile_bound``: the profile's RV acceleration bound,
-    used for a file that does not record the bound it trained with."""
+    used for a file that does not record the bound it trained with; ``obs_dim``: the size of the observations it
+    will be given, which its first layers must take (None: whatever they take)."""
     import torch
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     path = Path(path)
     data = read_data(path)
     state = _weights(path)
-    if "mlp_extractor.policy_net.0.weight" not in state or "action_net.weight" not in state:
+    needed = ("mlp_extractor.policy_net.0.weight", "action_net.weight")
+    if not isinstance(state, dict) or any(key not in state for key in needed):
         raise PolicyFileError(f"{path}: its weights are not an MLP actor-critic's")
+    _check_weights(path, state, obs_dim)
     obs_dim = int(state["mlp_extractor.policy_net.0.weight"].shape[1])
     observation_space, action_space = spaces(action_bound(path, data, profile_bound), obs_dim)
     arch = dict(pi=_layer_sizes(state, "mlp_extractor.policy_net."), vf=_layer_sizes(state, "mlp_extractor.value_net."))

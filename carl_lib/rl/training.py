@@ -445,6 +445,10 @@ def train_all(
     from carl_lib.progress import progress_bar as tqdm
     from carl_lib.rl.selection import candidate_dir, candidate_seeds, keep_chosen
 
+    # a budget of 0 would train one rollout's worth anyway, a negative one save an untrained policy: refused
+    wrong = {k: v for k, v in budgets.items() if isinstance(v, bool) or not isinstance(v, int) or v < 1}
+    if wrong:
+        raise ValueError(f"training budgets must be whole numbers of at least 1 timestep, got {wrong}")
     out = Path(out).resolve()
     seeds = candidate_seeds(seed, cfg.rl.training_seeds, cfg.rl.n_rings if cfg.rl.backend == "libsumo" else 1)
     sweep = len(seeds) > 1
