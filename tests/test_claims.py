@@ -84,6 +84,7 @@ def test_a_rank_that_holds_in_some_replicates_only_is_inconclusive_with_its_prob
     judged = judge_claims(world(fe=(11.0, 12.5), rivals_fe={"fs": (12.0,), "bcm": (9.0,)}), {})[3]
     assert judged["verdict"] == "inconclusive" and 0.05 < judged["p_holds"] < 0.95
     assert "P = " in judged["per_penetration"]
+    assert judged["seeds_to_decide"] > 10  # to settle the 0.25 mpg below FS at today's spread
 
 
 def test_every_verdict_on_a_flagged_cell_says_so_failing_ones_included():

@@ -12,7 +12,8 @@ seed), by a rule written out in its row: the claim's quantity per penetration wi
 each "on implausible driving" when a cell it rests on was flagged by the driving checks
 (:func:`carl_lib.evaluation.driving_checks.driving_flags`), failing verdicts included. A rank claim carries the
 bootstrap probability that the rank holds (``p_holds``) and is decided when that probability is at least 0.95 or
-at most 0.05.
+at most 0.05; its ``seeds_to_decide`` are those that would settle the sign of every fuel-economy difference to a
+rival whose interval straddles zero.
 """
 
 from __future__ import annotations
@@ -244,13 +245,22 @@ def rank_claim(seeds: pd.DataFrame, flags: dict, prefix: str, wu: str) -> dict:
     means = intervals.resampled_means(samples)
     point = [float(np.mean(s)) for s in samples]
     holds = np.ones(intervals.RESAMPLES, dtype=bool)
-    per, start = [], 0
+    per, start, needed = [], 0, []
     for p, width in layout:
-        replicate_ranks = ranks(np.column_stack(means[start : start + width]))
+        block = np.column_stack(means[start : start + width])
+        replicate_ranks = ranks(block)
         point_rank = int(ranks(np.array([point[start : start + width]]))[0])
         holds &= replicate_ranks == rank
         lo, hi = intervals.percentile_interval(replicate_ranks)
         per.append((p, point_rank, float(np.mean(replicate_ranks == rank)), lo, hi))
+        # the rank is undecided where the difference to a rival straddles zero: the seeds that would settle it
+        n = len(samples[start])
+        for k in range(1, width):
+            gap = block[:, 0] - block[:, k]
+            g_lo, g_hi = intervals.percentile_interval(gap)
+            if g_lo < 0 < g_hi:
+                diff = point[start] - point[start + k]
+                needed.append(intervals.seeds_to_decide(n, diff, g_lo, g_hi, 0.0))
         start += width
     p_holds = float(holds.mean())
     p, point_rank, _, lo, hi = min(per, key=lambda x: x[2])
@@ -275,6 +285,7 @@ def rank_claim(seeds: pd.DataFrame, flags: dict, prefix: str, wu: str) -> dict:
         verdict=_verdict(base, bool(notes)),
         flagged=bool(notes),
         p_holds=p_holds,
+        seeds_to_decide=max(needed, default=float("nan")) if base == "inconclusive" else float("nan"),
         per_penetration="; ".join(f"{_pct(p)}: rank {r} (P = {q:.2f})" for p, r, q, _, _ in per),
         flagged_cells=" | ".join(notes),
     )
