@@ -49,7 +49,7 @@ def test_claims_as_the_paper_states_them_reproduce_with_their_evidence():
     assert [c["verdict"] for c in judged.values()] == ["reproduces"] * 4
     drac = judged["DRAC down by up to 80% vs IDM*"]
     assert drac["paper"] == pytest.approx(1 - 0.36 / 1.62) and drac["paper_source"] == "Table II"
-    assert "77.8 %" in drac["rule"] and "its text: 80%" in drac["rule"]
+    assert "77.8 %" in drac["rule"] and "its text: 80 %" in drac["rule"]
     assert drac["measured"] == pytest.approx(0.78) and drac["ci_low"] == drac["ci_high"]  # constant: zero width
     assert drac["n_seeds"] == 10
     ttc = judged["safety RV TTC above 4 s at every penetration"]

@@ -174,7 +174,7 @@ def up_to_claim(seeds: pd.DataFrame, flags: dict, prefix: str, metric: str) -> d
     rule = (
         f"the 95 % interval of the {kind} RV's {noun} against IDM* (1 - its mean / IDM*'s), at its best penetration, "
         f"inside [{low * 100:.1f} %, {high * 100:.1f} %]: the paper's Table II value {paper * 100:.1f} % (its text: "
-        f"{text_value:.0%}) ± {UP_TO_TOLERANCE * 100:.0f} points"
+        f"{text_value * 100:.0f} %) ± {UP_TO_TOLERANCE * 100:.0f} points"
     )
     if metric == "throughput_vph":
         rule = rule.replace("1 - its mean / IDM*'s", "its mean / IDM*'s - 1")
@@ -232,7 +232,7 @@ def rank_claim(seeds: pd.DataFrame, flags: dict, prefix: str, wu: str) -> dict:
     claim = "efficiency RV fuel economy second highest at every penetration"
     rule = (
         f"the efficiency RV's mean fuel economy ranked {rank} among the RV types ({', '.join(rivals)} and it) at "
-        f"each penetration in at least {RANK_DECIDED:.0%} of the bootstrap replicates (each method's seeds "
+        f"each penetration in at least {RANK_DECIDED * 100:.0f} % of the bootstrap replicates (each method's seeds "
         "resampled on its own)"
     )
     if not pens:

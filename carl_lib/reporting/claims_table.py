@@ -10,6 +10,8 @@ import pandas as pd
 from carl_lib.reporting.tables import to_markdown
 
 POLICY_NAMES = {"ours": "ours", "authors": "the authors'"}
+"""The policies column's words; a sentence says "our policies" / "the authors' policies"."""
+WHOSE = {"ours": "our", "authors": "the authors'"}
 
 
 def value(x: float, unit: str) -> str:
@@ -86,7 +88,7 @@ def claims_markdown(frame: pd.DataFrame, best: str | None = None) -> str:
     for claim, rows in frame.groupby("claim", sort=False):
         lines.append(f"## {claim}\n\nRule: {rows.rule.iloc[0]}.\n")
         for r in rows.itertuples():
-            line = f"- {r.profile}, {POLICY_NAMES.get(r.policies, r.policies)} policies: {r.per_penetration}"
+            line = f"- {r.profile}, {WHOSE.get(r.policies, r.policies)} policies: {r.per_penetration}"
             if isinstance(r.flagged_cells, str) and r.flagged_cells:
                 line += f". Flagged: {r.flagged_cells}"
             lines.append(line)
