@@ -48,7 +48,7 @@ def test_the_smoke_products_are_those_of_the_manifest(artifact_root, monkeypatch
 
 
 def test_one_changed_controller_parameter_names_exactly_the_products_it_feeds(artifact_root, monkeypatch, tmp_path):
-    """make verify after FollowerStopper's desired speed changed: Table II, the attribution (FS rows) and notebook
+    """make verify after FollowerStopper's desired speed changed: Table II and its seeds, the attribution (FS rows) and notebook
     08's sweep differ, and Fig. 4's image, whose title names the profile; every other product (Fig. 4's numbers,
     the parity table, models, policies, 01-06) stays identical."""
     import shutil
@@ -81,7 +81,7 @@ def test_one_changed_controller_parameter_names_exactly_the_products_it_feeds(ar
     monkeypatch.setattr(V, "MANIFEST_DIR", tmp_path / "manifests")
     V.write_manifest("smoke", artifact_root)
     changed = {f.product for f in V.verify("smoke", root) if f.status != "identical"}
-    table = {f"07_results/table2.{x}" for x in ("csv", "md", "tex")}
+    table = {f"07_results/table2.{x}" for x in ("csv", "md", "tex")} | {"07_results/table2_seeds.csv"}
     attribution = {f"07_results/attribution.{x}" for x in ("csv", "md")}
     attribution |= {f"07_results/attribution_ranking.{x}" for x in ("md", "pdf", "png")}
     sweep = {"08_beyond_the_paper/sweep.csv"}
