@@ -48,9 +48,9 @@ def test_the_smoke_products_are_those_of_the_manifest(artifact_root, monkeypatch
 
 
 def test_one_changed_controller_parameter_names_exactly_the_products_it_feeds(artifact_root, monkeypatch, tmp_path):
-    """make verify after FollowerStopper's desired speed changed: Table II and its seeds, the attribution (FS rows) and notebook
-    08's sweep differ, and Fig. 4's image, whose title names the profile; every other product (Fig. 4's numbers,
-    the parity table, models, policies, 01-06) stays identical."""
+    """make verify after FollowerStopper's desired speed changed: Table II and its seeds, the attribution (FS rows)
+    and notebook 08's sweep differ, and Fig. 4's image, whose title names the profile; every other product (Fig. 4's
+    numbers, the parity table, models, policies, 01-06) stays identical."""
     import shutil
 
     import yaml
