@@ -81,7 +81,7 @@ def test_without_seeds_no_claims_with_seeds_claims_and_the_identification(tmp_pa
     assert found.loc[("original", "ttc_s"), "paper_inside_interval"] == 1  # 1.82 inside [1.8, 1.9]
     assert found.loc[("paper", "ttc_s"), "within_20pct"] == 0 and found.loc[("paper", "all"), "n_cells"] == 4
     assert (
-        "Best match to the paper's policy-free rows: **original**"
+        "Best match to the paper's policy-independent rows: **original**"
         in (tmp_path / "table2_identification.md").read_text()
     )
     claims = pd.read_csv(tmp_path / "claims.csv")

@@ -74,8 +74,8 @@ def claims_markdown(frame: pd.DataFrame, best: str | None = None) -> str:
     lines = [to_markdown(compact(frame))]
     if best:
         lines.append(
-            f"Profiles in the order of `table2_identification.md`: **{best}** matches the paper's policy-free rows "
-            "best, so its verdicts are read first.\n"
+            f"Profiles in the order of `table2_identification.md`: **{best}** matches the paper's "
+            "policy-independent rows best, so its verdicts are read first.\n"
         )
     lines.append(
         "Verdicts: *reproduces* (the interval meets the rule), *inconclusive* (it straddles a boundary of the rule; "

@@ -6,7 +6,7 @@ Made from the profiles' exported Table II (``figures/table2.csv``, ``figures/<pr
 per-seed results (``table2_seeds.csv`` beside each) and FLOW's Table II rows (:mod:`carl_lib.reporting.flow_reference`)
 by ``python -m carl_lib compare``, into ``figures/table2_compare.{csv,md,tex}``, ``figures/claims.{csv,md}`` (every
 claim judged with its interval and rule, :mod:`carl_lib.reporting.claims`) and
-``figures/table2_identification.{csv,md}`` (which profile matches the paper's policy-free rows best,
+``figures/table2_identification.{csv,md}`` (which profile matches the paper's policy-independent rows best,
 :mod:`carl_lib.reporting.identification`).
 """
 

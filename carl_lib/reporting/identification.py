@@ -29,7 +29,8 @@ def policy_free_cells() -> list[tuple[str, float]]:
 
 
 def cell_rows(source: str, seeds: pd.DataFrame) -> list[dict]:
-    """Every policy-free cell of one source's per-seed table (``table2_seeds.csv``'s columns) beside the paper's."""
+    """Every policy-independent cell of one source's per-seed table (``table2_seeds.csv``'s columns) beside the
+    paper's."""
     paper = paper_table()
     rows = []
     for method, pen in policy_free_cells():
@@ -60,7 +61,7 @@ def cell_rows(source: str, seeds: pd.DataFrame) -> list[dict]:
 
 
 def identification(seeds_by_source: dict[str, pd.DataFrame]) -> pd.DataFrame:
-    """Per source and metric (and "all"): how many policy-free cells it has, how many hold the paper's value
+    """Per source and metric (and "all"): how many policy-independent cells it has, how many hold the paper's value
     inside their interval, how many lie within 20 %."""
     cells = pd.DataFrame([r for source, seeds in seeds_by_source.items() for r in cell_rows(source, seeds)])
     rows = []
@@ -82,7 +83,7 @@ def identification(seeds_by_source: dict[str, pd.DataFrame]) -> pd.DataFrame:
 
 
 def best_match(frame: pd.DataFrame) -> str | None:
-    """The source with every policy-free cell that holds the most of the paper's values inside its intervals
+    """The source with every policy-independent cell that holds the most of the paper's values inside its intervals
     (ties: the most within 20 %); None without one."""
     overall = frame[frame.metric == "all"]
     complete = overall[overall.n_cells == overall.n_cells.max()] if len(overall) else overall
@@ -104,9 +105,9 @@ def markdown(frame: pd.DataFrame) -> str:
     best = best_match(frame)
     note = (
         "\nEach cell: how many of the paper's values lie inside the 95 % interval of the source's mean / how many "
-        f"of its means lie within {NEAR:.0%} of the paper's, of the policy-free cells it has (IDM* and the "
-        "classical controllers at 5-60 %; FLOW's own runs: IDM* only, three seeds).\n"
+        f"of its means lie within {NEAR * 100:.0f} % of the paper's, of the policy-independent cells it has (IDM* "
+        "and the classical controllers at 5-60 %; FLOW's own runs: IDM* only, three seeds).\n"
     )
     if best:
-        note += f"\nBest match to the paper's policy-free rows: **{best}**.\n"
+        note += f"\nBest match to the paper's policy-independent rows: **{best}**.\n"
     return to_markdown(pd.DataFrame(rows).fillna("–")) + note
