@@ -107,6 +107,25 @@ def _verdict(base: str, flagged: bool) -> str:
     return base + (" on implausible driving" if flagged else "")
 
 
+def _interval_row(row: dict, deciding: tuple, base: str, notes: list[str], needed: float, per_text: str) -> dict:
+    """A claim judged on an interval: ``deciding`` (cell, measured, low, high) the penetration the verdict rests
+    on, ``base`` the verdict before the flags, ``notes`` the flagged cells, ``needed`` the seeds that would decide."""
+    c, m, lo, hi = deciding
+    return {
+        **row,
+        "measured": m,
+        "ci_low": lo,
+        "ci_high": hi,
+        "n_seeds": len(c.values),
+        "penetration": c.penetration,
+        "verdict": _verdict(base, bool(notes)),
+        "flagged": bool(notes),
+        "seeds_to_decide": needed if base == "inconclusive" else float("nan"),
+        "per_penetration": per_text,
+        "flagged_cells": " | ".join(notes),
+    }
+
+
 def ttc_claim(seeds: pd.DataFrame, flags: dict, prefix: str) -> dict:
     threshold = float(paper_claims()["safety_ttc_threshold_s"])
     method = f"{prefix}_safety"
@@ -130,24 +149,8 @@ def ttc_claim(seeds: pd.DataFrame, flags: dict, prefix: str) -> dict:
         default=float("nan"),
     )
     notes = _flag_notes(flags, method, [c.penetration for c in cells])
-    c, m, lo, hi = decide
-    return _row(
-        claim,
-        threshold,
-        "text",
-        "s",
-        rule,
-        measured=m,
-        ci_low=lo,
-        ci_high=hi,
-        n_seeds=len(c.values),
-        penetration=c.penetration,
-        verdict=_verdict(base, bool(notes)),
-        flagged=bool(notes),
-        seeds_to_decide=needed if base == "inconclusive" else float("nan"),
-        per_penetration="; ".join(f"{_pct(c.penetration)}: {m:.2f} [{lo:.2f}, {hi:.2f}] s" for c, m, lo, hi in per),
-        flagged_cells=" | ".join(notes),
-    )
+    text = "; ".join(f"{_pct(c.penetration)}: {m:.2f} [{lo:.2f}, {hi:.2f}] s" for c, m, lo, hi in per)
+    return _interval_row(_row(claim, threshold, "text", "s", rule), decide, base, notes, needed, text)
 
 
 UP_TO = {
@@ -197,25 +200,8 @@ def up_to_claim(seeds: pd.DataFrame, flags: dict, prefix: str, metric: str) -> d
     straddled = [b for b in (low, high) if lo < b < hi]
     needed = max((intervals.seeds_to_decide(len(c.values), m, lo, hi, b) for b in straddled), default=float("nan"))
     notes = _flag_notes(flags, method, [c.penetration])
-    return _row(
-        claim,
-        paper,
-        "Table II",
-        "fraction",
-        rule,
-        measured=m,
-        ci_low=lo,
-        ci_high=hi,
-        n_seeds=len(c.values),
-        penetration=c.penetration,
-        verdict=_verdict(base, bool(notes)),
-        flagged=bool(notes),
-        seeds_to_decide=needed if base == "inconclusive" else float("nan"),
-        per_penetration="; ".join(
-            f"{_pct(c.penetration)}: {m * 100:.1f} % [{lo * 100:.1f}, {hi * 100:.1f}]" for c, m, lo, hi in per
-        ),
-        flagged_cells=" | ".join(notes),
-    )
+    text = "; ".join(f"{_pct(c.penetration)}: {m * 100:.1f} % [{lo * 100:.1f}, {hi * 100:.1f}]" for c, m, lo, hi in per)
+    return _interval_row(_row(claim, paper, "Table II", "fraction", rule), (c, m, lo, hi), base, notes, needed, text)
 
 
 def ranks(means: np.ndarray) -> np.ndarray:
