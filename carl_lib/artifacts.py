@@ -185,15 +185,25 @@ WORKING_MATERIAL = (
 day, the run's own records."""
 
 
+def regular_inside(path: Path, folder: Path) -> bool:
+    """Whether ``path`` is a regular file of ``folder`` itself: no symbolic link on the way, nothing that resolves
+    outside it (a link planted in a run's folder must not carry another file into a manifest or a book)."""
+    path, folder = Path(path), Path(folder).resolve()
+    if path.is_symlink() or not path.is_file():
+        return False
+    return path.resolve().is_relative_to(folder)
+
+
 def product_files(folder: Path) -> list[Path]:
-    """The products in a notebook's folder: tables, figures, models, samples, policies; not working material."""
+    """The products in a notebook's folder: tables, figures, models, samples, policies; not working material, and
+    never a file reached through a symbolic link."""
     folder = Path(folder)
     found = []
     for path in sorted(folder.rglob("*")):
         rel = path.relative_to(folder)
         scratch = any(part.startswith(".") or part.endswith(".partial") for part in rel.parts)  # staging, chunks
-        if path.is_file() and path.suffix in PRODUCT_SUFFIXES and not set(rel.parts) & set(WORKING_MATERIAL):
-            if not scratch:
+        if path.suffix in PRODUCT_SUFFIXES and not set(rel.parts) & set(WORKING_MATERIAL):
+            if not scratch and regular_inside(path, folder):
                 found.append(path)
     return found
 

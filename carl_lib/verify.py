@@ -27,7 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from carl_lib import numeric_platform
-from carl_lib.artifacts import artifacts_root, file_digest, product_files, stable_provenance, write_json
+from carl_lib.artifacts import (
+    artifacts_root,
+    file_digest,
+    product_files,
+    regular_inside,
+    stable_provenance,
+    write_json,
+)
 from carl_lib.config import REPO_ROOT
 from carl_lib.limits import LimitError, loads_json, read_npz
 
@@ -63,7 +70,7 @@ def products(profile: str, root: Path | None = None) -> dict[str, Path]:
         found = {}
         for pattern in COMMITTED[profile]:
             for path in sorted(REPO_ROOT.glob(pattern)):
-                if path.is_file() and path.parent.name != "manifests":
+                if regular_inside(path, REPO_ROOT) and path.parent.name != "manifests":
                     found[str(path.relative_to(REPO_ROOT))] = path
         return found
     base = (root or artifacts_root()) / profile

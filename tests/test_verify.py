@@ -176,3 +176,18 @@ def test_a_product_with_nothing_to_compare_by_number_fails_on_another_platform(e
     (out / "plot.pdf").write_bytes(b"%PDF-1.4 other bytes")
     (detail,) = [f.detail for f in V.verify_report("mine", root).failed]
     assert detail.startswith("the manifest holds nothing to compare it by number")
+
+
+def test_a_symlink_in_a_runs_folder_is_never_a_product(tmp_path):
+    """A link planted in a run's folder (to the system's password file, say) is not read into a manifest or a
+    book: only regular files inside the folder are products, through no linked file or folder."""
+    from carl_lib.artifacts import product_files
+
+    run, outside = tmp_path / "07_results", tmp_path / "elsewhere"
+    run.mkdir()
+    outside.mkdir()
+    (run / "table2.md").write_text("| a |\n")
+    (outside / "secret.md").write_text("root:x:0:0\n")
+    (run / "passwd.md").symlink_to(outside / "secret.md")
+    (run / "linked").symlink_to(outside, target_is_directory=True)
+    assert product_files(run) == [run / "table2.md"]
