@@ -150,9 +150,10 @@ def provenance() -> dict[str, Any]:
 
 def write_meta(folder: Path, parameters: dict[str, Any], seed: int | None = None, **more: dict[str, Any]) -> Path:
     """``meta.json``: parameters, seed, what else the run records (``more``: e.g. the earlier products it read),
-    git commit, package versions."""
+    git commit, package versions; paths inside the artifacts root or the repository relative to it."""
     extra = {key: relative_paths(value) for key, value in more.items() if value}
-    return write_json(Path(folder) / "meta.json", {"parameters": parameters, "seed": seed, **extra, **provenance()})
+    record = {"parameters": relative_paths(parameters), "seed": seed, **extra}  # no checkout's path in the record
+    return write_json(Path(folder) / "meta.json", {**record, **provenance()})
 
 
 def write_summary(folder: Path, summary: dict[str, Any]) -> Path:

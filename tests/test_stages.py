@@ -119,3 +119,13 @@ def test_an_optional_input_is_read_when_asked_and_recorded_then(artifacts):
     assert meta["inputs"]["classifier"]["sha256"] == file_digest(folder / "classifier.npz")
     assert run.input("bc_model") is None  # notebook 03 never ran: recorded as not made
     assert json.loads((run.out_dir / "meta.json").read_text())["inputs"]["bc_model"] is None
+
+
+def test_meta_json_names_no_path_of_this_checkout(artifacts):
+    """Notebook 07's set-up points the profile at the shipped policies and classifier by absolute path; its
+    meta.json names them relative to the repository (the same record on every machine)."""
+    run = results.STAGE.start("smoke", prepare=results.evaluation_config)
+    text = (run.out_dir / "meta.json").read_text()
+    meta = json.loads(text)
+    assert meta["parameters"]["rl"]["policy_dir"] == "carl_lib/pretrained"
+    assert str(REPO_ROOT) not in text
