@@ -209,28 +209,9 @@ def _verify(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    import pandas as pd
+    from carl_lib.stages.results import publish_comparison
 
-    from carl_lib.config import REPO_ROOT
-    from carl_lib.reporting.compare import PROFILES, export
-    from carl_lib.reporting.flow_reference import flow_seeds_table, flow_table2
-    from carl_lib.reporting.tables import read_flags
-
-    figures = REPO_ROOT / "figures"
-    tables, flags, seeds = {}, {}, {}
-    for profile in PROFILES:
-        path = figures / ("" if profile == "paper" else profile) / "table2.csv"
-        if path.is_file():
-            tables[profile] = pd.read_csv(path)
-            flags[profile] = read_flags(path.with_name("table2_flags.csv"))
-        else:
-            print(f"note: no {path} (the {profile} profile's notebook 07 has not published): no columns of it")
-        if path.with_name("table2_seeds.csv").is_file():
-            seeds[profile] = pd.read_csv(path.with_name("table2_seeds.csv"))
-        elif path.is_file():
-            print(f"note: no per-seed results beside {path}: no claims or identification of {profile}")
-    out = Path(args.out) if args.out else figures
-    for path in export(tables, out, flow_table2(), flags, seeds, flow_seeds_table()):
+    for path in publish_comparison(Path(args.out) if args.out else None, say=print):
         print(f"written: {path}")
     return 0
 

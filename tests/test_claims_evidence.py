@@ -150,3 +150,14 @@ def test_table_ii_means_and_intervals_are_the_seeds(profile):
             lo, hi = interval([x])
             got = [getattr(r, f"{metric}_mean"), getattr(r, f"{metric}_ci_low"), getattr(r, f"{metric}_ci_high")]
             assert got == pytest.approx([x.mean(), lo, hi], rel=1e-5, abs=1e-9), (r.method, r.penetration, metric)
+
+
+def test_the_committed_comparison_is_what_the_committed_tables_make(tmp_path):
+    """figures/claims.*, table2_identification.* and table2_compare.* are, byte for byte, what notebook 07 (and
+    python -m carl_lib compare) make from the committed Table II, flags and seeds: none is stale."""
+    from carl_lib.stages.results import publish_comparison
+
+    made = publish_comparison(tmp_path)
+    assert {p.name for p in made} >= {"claims.csv", "claims.md", "table2_identification.md", "table2_compare.md"}
+    for path in made:
+        assert path.read_bytes() == (FIGURES / path.name).read_bytes(), path.name

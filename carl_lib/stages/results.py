@@ -47,3 +47,35 @@ def flow_window_summaries(cfg: Config, method: str, bc_model=None, backend: str 
         )
         for s, r in zip(seeds, recs)
     }
+
+
+def publish_comparison(out=None, say=None) -> list:
+    """The comparison of the committed Table II of every published profile (``figures/table2.csv``,
+    ``figures/<profile>/table2.csv``, their flags and per-seed results) with the paper's and FLOW's: the claims
+    judged with their evidence, the identification and the side-by-side table, into ``out`` (default
+    ``figures/``); ``say`` hears what was missing. Notebook 07 of a published profile and ``python -m carl_lib
+    compare`` both make it."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    from carl_lib.config import REPO_ROOT
+    from carl_lib.reporting.compare import PROFILES, export
+    from carl_lib.reporting.flow_reference import flow_seeds_table, flow_table2
+    from carl_lib.reporting.tables import read_flags
+
+    say = say or (lambda text: None)
+    figures = REPO_ROOT / "figures"
+    tables, flags, seeds = {}, {}, {}
+    for profile in PROFILES:
+        path = figures / ("" if profile == "paper" else profile) / "table2.csv"
+        if not path.is_file():
+            say(f"note: no {path} (the {profile} profile's notebook 07 has not published): no columns of it")
+            continue
+        tables[profile] = pd.read_csv(path)
+        flags[profile] = read_flags(path.with_name("table2_flags.csv"))
+        if path.with_name("table2_seeds.csv").is_file():
+            seeds[profile] = pd.read_csv(path.with_name("table2_seeds.csv"))
+        else:
+            say(f"note: no per-seed results beside {path}: no claims or identification of {profile}")
+    return export(tables, Path(out) if out else figures, flow_table2(), flags, seeds, flow_seeds_table())
