@@ -31,8 +31,8 @@ def measured(row) -> str:
         return "not evaluated"
     if row.unit == "rank":
         return f"rank {row.measured:.0f} (P = {row.p_holds:.2f})"
-    low, high = value(row.ci_low, row.unit), value(row.ci_high, row.unit)
-    return f"{value(row.measured, row.unit)} [{low.split()[0]}, {high}] at {row.penetration * 100:.0f} %"
+    low, high = (value(x, row.unit).split()[0] for x in (row.ci_low, row.ci_high))  # the unit once, after the value
+    return f"{value(row.measured, row.unit)} [{low}, {high}] at {row.penetration * 100:.0f} %"
 
 
 def paper(row) -> str:
