@@ -225,9 +225,10 @@ def rank_claim(seeds: pd.DataFrame, flags: dict, prefix: str, wu: str) -> dict:
         return _row(claim, rank, "text", "rank", rule, verdict="not evaluated")
     samples, layout = [], []
     for p in pens:
-        present = [m for m in [method, *rivals] if cell(seeds, m, p, "fuel_economy_mpg").values.size]
+        found = [cell(seeds, m, p, "fuel_economy_mpg").values for m in [method, *rivals]]
+        present = [values for values in found if values.size]  # the RV types this penetration has
         layout.append((p, len(present)))
-        samples += [cell(seeds, m, p, "fuel_economy_mpg").values for m in present]
+        samples += present
     means = intervals.resampled_means(samples)
     point = [float(np.mean(s)) for s in samples]
     holds = np.ones(intervals.RESAMPLES, dtype=bool)
