@@ -37,13 +37,17 @@ PINNED_KERNELS = {
     "ONEDNN_MAX_CPU_ISA": "AVX2",  # torch's oneDNN
     "NPY_ENABLE_CPU_FEATURES": "X86_V3",  # NumPy's dispatched loops (transcendentals, sorts) at the v3 level
     "ARROW_USER_SIMD_LEVEL": "AVX2",  # pyarrow's compute kernels
+    # numba's compiled kernels: code for no particular CPU (no FMA to contract into, whatever LLVM would do) and
+    # without Intel's SVML; its cache is keyed on the CPU name, so a cache made for another never loads
+    "NUMBA_CPU_NAME": "generic",
+    "NUMBA_DISABLE_INTEL_SVML": "1",
 }
 """Environment that selects the pinned kernels; each library reads it when it loads."""
 PINNED_THREADS = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 """One thread per numeric library."""
 CONFLICTING = ("NPY_DISABLE_CPU_FEATURES",)
 """Variables that contradict the pin (NumPy refuses to load with both lists set): removed where it pins."""
-HEAVY_MODULES = ("numpy", "torch", "scipy", "pyarrow")
+HEAVY_MODULES = ("numpy", "torch", "scipy", "pyarrow", "numba")
 """Libraries that read the pin when they load: loaded before :func:`pin`, they keep their own choice."""
 
 
@@ -145,6 +149,15 @@ def _openblas_cores() -> list[str] | None:
     return sorted({info.get("architecture", "?") for info in threadpool_info() if info["internal_api"] == "openblas"})
 
 
+def _numba_cpu() -> str | None:
+    """The CPU numba compiles for and whether it may call SVML, as loaded (None: numba not loaded)."""
+    if "numba" not in sys.modules:
+        return None
+    from numba.core import config
+
+    return f"{config.CPU_NAME or 'host'}/{'svml' if config.USING_SVML else 'no-svml'}"
+
+
 def describe() -> dict:
     """The numeric platform of this process, as a manifest records it.
 
@@ -160,11 +173,13 @@ def describe() -> dict:
     numpy_features = _numpy_features()
     openblas = _openblas_cores()
     torch_capability = sys.modules["torch"].backends.cpu.get_cpu_capability() if "torch" in sys.modules else None
+    numba_cpu = _numba_cpu()
     if pinned:
         pinned = (
             (numpy_features is None or numpy_features == ["X86_V3"])
             and (openblas is None or openblas == ["Haswell"])
             and (torch_capability is None or torch_capability == "AVX2")
+            and (numba_cpu is None or numba_cpu == "generic/no-svml")
         )
     if pinned:
         return {
@@ -179,6 +194,7 @@ def describe() -> dict:
         "numpy_features": numpy_features,
         "openblas_cores": openblas,
         "torch_cpu_capability": torch_capability,
+        "numba_cpu": numba_cpu,
     }
 
 

@@ -18,7 +18,7 @@ import carl_lib  # noqa: F401  (first: it pins the numeric platform)
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-STEPS = ("filter", "bc_model", "classifier", "tsne_kmeans", "ppo")
+STEPS = ("filter", "bc_model", "classifier", "tsne_kmeans", "ppo", "twin_kernel")
 
 
 def digest(*arrays) -> str:
@@ -133,6 +133,25 @@ def main(steps: list[str]) -> dict:
             out[name] = fn(Path(tmp)) if name == "filter" else fn()
     out["platform"] = describe()["id"]
     return out
+
+
+def step_twin_kernel() -> str:
+    """A short FollowerStopper rollout of two rings on the compiled twin kernel, perturbed, no BC model (so that
+    nothing of it runs on a BLAS): numba's code for whatever CPU it was compiled for."""
+    import warnings
+
+    from carl_lib.config import load_profile
+    from carl_lib.evaluation.rollout import simulate_batch
+
+    cfg = load_profile("smoke").replace(
+        ring={"warmup_steps": 300},
+        perturbation={"start_step": 400, "end_step": 800, "bc_model_path": ""},
+        rollout={"total_steps": 900, "window_start_step": 400, "window_end_step": 800, "backend": "twin"},
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # no BC model, on purpose
+        recs = simulate_batch(cfg, "fs", 0.2, [0, 1])
+    return digest(*(a for r in recs for a in (r.travelled, r.speed, r.fuel_mg_per_s)))
 
 
 if __name__ == "__main__":

@@ -28,7 +28,12 @@ OTHER_CPUS = {
         "MKL_NUM_THREADS": "2",
     },
     "an older machine": {"OPENBLAS_CORETYPE": "Sandybridge", "ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "AUTO"},
-    "an AVX-512 machine": {"OPENBLAS_CORETYPE": "SkylakeX", "ATEN_CPU_CAPABILITY": "avx512", "MKL_CBWR": "AVX512"},
+    "an AVX-512 machine": {
+        "OPENBLAS_CORETYPE": "SkylakeX",
+        "ATEN_CPU_CAPABILITY": "avx512",
+        "MKL_CBWR": "AVX512",
+        "NUMBA_CPU_NAME": "skylake-avx512",
+    },
 }
 
 
@@ -68,6 +73,18 @@ def test_the_opt_out_really_selects_other_kernels(default_run):
     assert old_cpu["platform"] == avx512["platform"] and old_cpu["platform"].startswith("x86_64/native/")
     assert old_cpu["filter"] == avx512["filter"] == default_run["filter"]
     assert old_cpu["ppo"] != default_run["ppo"] and old_cpu["bc_model"] != default_run["bc_model"]
+
+
+@needs_pin
+def test_the_twin_kernel_gives_the_same_bytes_compiled_for_this_very_cpu(default_run, tmp_path):
+    """numba's code for this machine's own CPU (AVX-512 and FMA where it has them, SVML allowed) gives the twin
+    kernel's bytes of the pinned generic code: the kernel's arithmetic leaves nothing to the CPU's choice."""
+    host = probe(
+        ("twin_kernel",),
+        CARL_NUMERIC_PLATFORM="native",  # numba's CPU name unset: the host's, with all its features
+        NUMBA_CACHE_DIR=str(tmp_path),  # compiled afresh, not loaded from the generic cache
+    )
+    assert host["twin_kernel"] == default_run["twin_kernel"]
 
 
 @needs_pin

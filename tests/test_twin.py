@@ -242,24 +242,32 @@ def test_grids_in_one_pool_need_folders_of_their_own(cfg, tmp_path):
     assert not (tmp_path / "g" / "fs").exists()  # refused before anything ran
 
 
-def test_a_twin_that_drifts_from_sumo_stops_the_grid_and_names_the_rollout(cfg, tmp_path):
-    """A twin whose fuel runs 1 % high (``tests/broken_twin.py``, imported by the workers as a method's module)."""
+@pytest.mark.parametrize(
+    "module, method, metric",
+    [
+        ("broken_twin", "fs_on_a_broken_twin", "fuel_economy_mpg"),  # fuel 1 % high, on both loops
+        ("late_twin", "fs_one_step_late", "ttc_s"),  # the kernel's controller one step late
+    ],
+)
+def test_a_twin_that_drifts_from_sumo_stops_the_grid_and_names_the_rollout(cfg, tmp_path, module, method, metric):
+    """A twin broken on purpose (``tests/broken_twin.py``, ``tests/late_twin.py``, imported by the workers as a
+    method's module): the standing check stops the grid and names the rollout and the metric."""
     import importlib
     import sys
 
     from carl_lib.controllers import CONTROLLERS
     from carl_lib.evaluation.grid import Task, TwinDriftError, run_grid, twin_differences
 
-    sys.modules.pop("broken_twin", None)
-    broken = importlib.import_module("broken_twin")
+    sys.modules.pop(module, None)
+    broken = importlib.import_module(module)
     try:
-        tasks = [Task("fs_on_a_broken_twin", 0.2, s) for s in (0, 1)]
-        with pytest.raises(TwinDriftError, match=r"fs_on_a_broken_twin 0.2 seed 0: fuel_economy_mpg: twin"):
+        tasks = [Task(method, 0.2, s) for s in (0, 1)]
+        with pytest.raises(TwinDriftError, match=rf"{method} 0.2 seed 0: (.*; )?{metric}: twin"):
             run_grid(short_twin(cfg), tasks, tmp_path / "grid", workers=2, progress=False)
     finally:
         broken.mend()
-        CONTROLLERS.pop("fs_on_a_broken_twin")
-        sys.modules.pop("broken_twin", None)
+        CONTROLLERS.pop(method)
+        sys.modules.pop(module, None)
     from carl_lib.evaluation.metric_registry import METRICS
 
     same = {**{name: 1.0 for name in METRICS}, "ttc_s": 2.0, "fuel_economy_mpg": 10.0, "collisions": 0}

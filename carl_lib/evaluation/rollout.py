@@ -20,13 +20,14 @@ import numpy as np
 from carl_lib import numeric_platform
 from carl_lib.artifacts import file_digest, provenance, publish_dir, relative_paths, write_json
 from carl_lib.config import REPO_ROOT, ROLLOUT_READS, Config, RolloutConfig, choices
+from carl_lib.evaluation.kernel_rollout import compiled_wanted, empty_arrays, kernel_loop, kernel_runs, reference_loop
 from carl_lib.evaluation.methods import get_method
 from carl_lib.evaluation.metric_registry import MetricWindow, compute_all
 from carl_lib.evaluation.metric_registry import versions as metric_versions
 from carl_lib.parallel import deferred_stop
 from carl_lib.perturbation.sampler import CloseHeadwayModel, PerturbationSchedule, for_family, sample_schedule
 from carl_lib.sim.control import FleetController
-from carl_lib.sim.ring import Fleet, RingState, make_fleet, neighbourhood, rv_count, starting_ring
+from carl_lib.sim.ring import Fleet, RingState, make_fleet, rv_count, starting_ring
 from carl_lib.sim.sumo_ring import SumoRing
 from carl_lib.sim.twin_ring import stack_fleets
 
@@ -174,34 +175,16 @@ def simulate_batch(
     if not record_from <= first <= last <= total:
         raise ValueError(f"detail {detail} must lie within the recorded steps [{record_from}, {total}]")
     shape = (last + 1 - first, n_rings * n)
-    rec = {k: np.zeros(shape) for k in ("travelled", "speed", "gap", "leader_speed", "fuel_mg_per_s")}
-    perturbed = np.zeros(shape, dtype=bool)
     summary_steps = np.arange(record_from, total + 1, SUMMARY_EVERY)
-    summary_speed = np.zeros((len(summary_steps), n_rings * n))
-    collisions = np.zeros(n_rings, dtype=int)
+    out = empty_arrays(shape, len(summary_steps), n_rings)
+    steps = (total, record_from, first, SUMMARY_EVERY)
     with make_backend(ring, fleets[0], backend, total + 1, n_rings) as sim:
-        state = sim.reset()
-        for step in range(total + 1):
-            nb = neighbourhood(state, ring, n_rings)
-            collisions += (nb.gap.reshape(n_rings, n) < 0).sum(axis=1)
-            if step < total:
-                rv_accel = _driver_accel(drivers, state, n_rings) if drivers and step >= ring.warmup_steps else None
-                accel, active = controller.accelerations(step, nb, rv_accel=rv_accel)
-            if step == record_from:
-                start_travelled = state.travelled.copy()
-            if step >= record_from and (step - record_from) % SUMMARY_EVERY == 0:
-                summary_speed[(step - record_from) // SUMMARY_EVERY] = state.speed
-            r = step - first
-            if 0 <= r < shape[0]:
-                rec["travelled"][r] = state.travelled
-                rec["speed"][r] = state.speed
-                rec["gap"][r] = nb.gap
-                rec["leader_speed"][r] = nb.leader_speed
-                rec["fuel_mg_per_s"][r] = state.fuel_mg_per_s
-                if step < total:
-                    perturbed[r] = active
-            if step < total:
-                state = sim.step(accel)
+        if compiled_wanted() and kernel_runs(controller, sim, bool(drivers)):
+            kernel_loop(sim, controller, NOISE_BLOCK_STEPS, steps, out)
+        else:
+            reference_loop(sim, controller, drivers, _driver_accel, ring, steps, out)
+    rec, collisions, start_travelled = out.rec, out.collisions, out.start_travelled
+    perturbed, summary_speed = out.perturbed, out.summary_speed
     ring_slice = [slice(b * n, (b + 1) * n) for b in range(n_rings)]
     return [
         Recording(

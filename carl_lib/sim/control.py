@@ -101,9 +101,9 @@ class FleetController:
 
     def _noise(self, n: int) -> np.ndarray:
         if self.noise_block == 1:
-            return self._draw_noise(n, None)
+            return self.draw_noise(n, None)
         if self._noise_rows is None or self._noise_next == len(self._noise_rows):
-            self._noise_rows, self._noise_next = self._draw_noise(n, self.noise_block), 0
+            self._noise_rows, self._noise_next = self.draw_noise(n, self.noise_block), 0
             self._noise_rows.flags.writeable = False  # rows are views: a caller must not change later steps' noise
         row = self._noise_rows[self._noise_next]
         if len(row) != n:
@@ -111,7 +111,7 @@ class FleetController:
         self._noise_next += 1
         return row
 
-    def _draw_noise(self, n: int, steps: int | None) -> np.ndarray:
+    def draw_noise(self, n: int, steps: int | None) -> np.ndarray:
         """Noise of every vehicle for one step (``steps`` None) or for ``steps`` steps (one row each)."""
         idm, dt = self.cfg.idm, self.cfg.ring.step_s
         size = lambda k: k if steps is None else (steps, k)  # noqa: E731
@@ -181,15 +181,19 @@ class FleetController:
             cap = np.where(self.fleet.is_rv, np.inf, cap)
         return np.minimum(accel, cap)
 
+    def warn_no_bc_model(self) -> None:
+        """Say once per rollout that perturbed HVs at close headway drive their sampled intensity."""
+        if not self._warned_no_bc:
+            warnings.warn(
+                "no behavioural-cloning model given: perturbed HVs at close headway use the sampled intensity "
+                "(run notebook 03 to train the model)",
+                stacklevel=4,
+            )
+            self._warned_no_bc = True
+
     def _close_headway(self, close: np.ndarray, nb: Neighbourhood, accel: np.ndarray, noise: np.ndarray) -> None:
         if self.bc_model is None:
-            if not self._warned_no_bc:
-                warnings.warn(
-                    "no behavioural-cloning model given: perturbed HVs at close headway use the sampled intensity "
-                    "(run notebook 03 to train the model)",
-                    stacklevel=3,
-                )
-                self._warned_no_bc = True
+            self.warn_no_bc_model()
             return
         per_ring = close.reshape(self.n_rings, -1)
         self.bc_calls_per_ring += per_ring.sum(axis=1)
