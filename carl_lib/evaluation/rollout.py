@@ -286,6 +286,19 @@ def speed_series(rec: Recording) -> dict:
     }
 
 
+def arrow_column(values: np.ndarray):
+    """A NumPy array (float64, int32, int8 or bool) as an Arrow array of the same values, built from its buffer:
+    ``pa.array`` asks pandas whether its input is a pandas object and so loads pandas (0.2 s a process)."""
+    import pyarrow as pa
+
+    values = np.ascontiguousarray(values).ravel()
+    if values.dtype == bool:
+        data = pa.py_buffer(np.packbits(values, bitorder="little"))  # Arrow's booleans: bits, least significant first
+        return pa.Array.from_buffers(pa.bool_(), len(values), [None, data])
+    kinds = {np.dtype(np.float64): pa.float64(), np.dtype(np.int32): pa.int32(), np.dtype(np.int8): pa.int8()}
+    return pa.Array.from_buffers(kinds[values.dtype], len(values), [None, pa.py_buffer(values)])
+
+
 def dictionary_column(codes: np.ndarray, labels: list[str]):
     """The strings ``labels[codes]`` dictionary-encoded as arrow's ``dictionary_encode`` would give them (each
     distinct string once, in order of first appearance), without a Python string per row."""
@@ -299,7 +312,12 @@ def dictionary_column(codes: np.ndarray, labels: list[str]):
     order = sorted(first, key=first.get)
     position = np.empty(len(distinct), dtype=np.int32)
     position[order] = np.arange(len(order), dtype=np.int32)
-    return pa.DictionaryArray.from_arrays(position[canonical], pa.array([distinct[i] for i in order], pa.string()))
+    texts = [distinct[i].encode() for i in order]  # Arrow's strings: UTF-8 bytes and their 32-bit offsets
+    offsets = np.cumsum([0, *map(len, texts)]).astype(np.int32)
+    strings = pa.Array.from_buffers(
+        pa.string(), len(texts), [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(texts))]
+    )
+    return pa.DictionaryArray.from_arrays(arrow_column(position[canonical]), strings)
 
 
 def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
@@ -327,24 +345,24 @@ def trajectory_table(cfg: Config, rec: Recording, rows: slice | None = None):
     is_rv = np.broadcast_to(rec.fleet.is_rv, (n_t, n_v))
     rv_on = (steps[:, None] >= ring.warmup_steps) & is_rv
     leader = np.roll(np.arange(n_v), -1)
-    return pa.table(
-        {
-            "step": pa.array(np.repeat(steps, n_v).astype(np.int32)),
-            "time_s": pa.array(np.repeat(steps * ring.step_s, n_v)),
-            "vehicle_id": dictionary_column(vehicle, ids),
-            "kind": dictionary_column(is_rv.astype(np.int8), ["hv", "rv"]),
-            "controller": dictionary_column(rv_on.astype(np.int8), ["idm", rec.fleet.method]),
-            "ring_pos_m": pa.array(np.mod(rec.travelled[rows], ring.length_m).ravel()),
-            "odometer_m": pa.array((rec.travelled[rows] - start).ravel()),
-            "speed_mps": pa.array(speed.ravel()),
-            "accel_mps2": pa.array(accel.ravel()),
-            "gap_m": pa.array(rec.gap[rows].ravel()),
-            "leader_id": dictionary_column(leader[vehicle], ids),
-            "leader_speed_mps": pa.array(rec.leader_speed[rows].ravel()),
-            "fuel_mg_per_s": pa.array(rec.fuel_mg_per_s[rows].ravel()),
-            "perturbed": pa.array(into_perturbed.ravel()),
-        }
-    )
+    columns = {
+        "step": arrow_column(np.repeat(steps, n_v).astype(np.int32)),
+        "time_s": arrow_column(np.repeat(steps * ring.step_s, n_v)),
+        "vehicle_id": dictionary_column(vehicle, ids),
+        "kind": dictionary_column(is_rv.astype(np.int8), ["hv", "rv"]),
+        "controller": dictionary_column(rv_on.astype(np.int8), ["idm", rec.fleet.method]),
+        "ring_pos_m": arrow_column(np.mod(rec.travelled[rows], ring.length_m).ravel()),
+        "odometer_m": arrow_column((rec.travelled[rows] - start).ravel()),
+        "speed_mps": arrow_column(speed.ravel()),
+        "accel_mps2": arrow_column(accel.ravel()),
+        "gap_m": arrow_column(rec.gap[rows].ravel()),
+        "leader_id": dictionary_column(leader[vehicle], ids),
+        "leader_speed_mps": arrow_column(rec.leader_speed[rows].ravel()),
+        "fuel_mg_per_s": arrow_column(rec.fuel_mg_per_s[rows].ravel()),
+        "perturbed": arrow_column(into_perturbed.ravel()),
+    }
+    # from arrays, not from a dict: pa.table(dict) asks pandas whether the dict is a frame, loading it
+    return pa.Table.from_arrays(list(columns.values()), names=list(columns))
 
 
 def bc_model_file(cfg: Config) -> Path:
@@ -444,7 +462,7 @@ def write_rollout(
             rows = rec.rows(cfg.rollout.window_start_step, cfg.rollout.window_end_step) if in_window else None
             table = trajectory_table(cfg, rec, rows)
             if scope == "rv_window":  # the driving checks' rows only
-                table = table.filter(pa.array(np.tile(rec.fleet.is_rv, table.num_rows // len(rec.fleet.ids))))
+                table = table.filter(arrow_column(np.tile(rec.fleet.is_rv, table.num_rows // len(rec.fleet.ids))))
             # dictionaries for the string columns only (the numbers' cost time and space); the floats' bytes split
             # by significance, which LZ4 packs smaller than zstd packs them whole and in four fifths of its time
             strings = [f.name for f in table.schema if pa.types.is_dictionary(f.type)]

@@ -9,13 +9,15 @@ most 1.1 times theirs.
 from __future__ import annotations
 
 from pathlib import Path
-
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from carl_lib.config import Config
 from carl_lib.evaluation.metric_registry import table_metrics
 from carl_lib.rl.policies import follower_name, leader_name, wu_name
 from carl_lib.rl.training import PolicySpec, train_all
+
+if TYPE_CHECKING:  # pandas loads with the tables, not with every command that registers the RL methods
+    import pandas as pd
 
 PARITY_POLICIES = (PolicySpec("wu_p05", "wu", 0.05), PolicySpec("efficiency_leader", "efficiency", 0.05))
 """Ours, each beside the authors' policy of the same role."""
@@ -49,6 +51,8 @@ def train_parity(cfg: Config, out: Path, classifier_path: str, workers: int = 2,
 def parity_table(table: pd.DataFrame, penetration: float = 0.05, pairs: dict[str, str] = AUTHORS_OF) -> pd.DataFrame:
     """Ours beside the authors' policy per metric at ``penetration``, from a Table II frame (:mod:`tables`) that
     holds both: the ratio ours / theirs and whether it meets the goal; ``pairs``: our method -> theirs."""
+    import pandas as pd
+
     t = table.set_index(["method", "penetration"])
     rows = []
     for ours, theirs in pairs.items():
@@ -72,6 +76,8 @@ def policy_parity(table: pd.DataFrame, flags: dict | None = None) -> pd.DataFram
     holds, with the penetration, the policies that drove each row (our names) and whose RVs drove implausibly
     (``flags`` of :func:`~carl_lib.evaluation.driving_checks.driving_flags`, keyed by method and penetration):
     "ours", "authors", "both" or "". A ratio against a ring held still says nothing about the policy."""
+    import pandas as pd
+
     flags = flags or {}
     frames = []
     for p in sorted(table.penetration.unique()):

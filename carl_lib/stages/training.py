@@ -7,17 +7,18 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
-
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from carl_lib import products
 from carl_lib.artifacts import PRETRAINED_DIR
 from carl_lib.config import REPO_ROOT, Config
 from carl_lib.evaluation import grid
-from carl_lib.reporting import tables
 from carl_lib.rl.parity import AUTHORS_OF, PARITY_POLICIES, parity_budgets, parity_table, train_parity
 from carl_lib.rl.policies import all_policy_names, follower_name, leader_name, shipped
 from carl_lib.stages.stage import Stage
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
@@ -79,6 +80,8 @@ def run_parity(cfg: Config, profile: str, classifier_path: str, workers: int = 2
     authors' at 5 % on the profile's rollout backend (``cfg`` as evaluated: perturbations, BC model), and write
     ``parity.{csv,md}`` to the training notebook's folders. Returns the training records and the parity table."""
     policy_dir = products.path(profile, "parity_policies")
+    from carl_lib.reporting import tables  # pandas: loaded by the parity run, not by every profile's reader
+
     records = train_parity(cfg, policy_dir, classifier_path, workers=workers, seed=cfg.seed)
     eval_cfg = cfg.replace(rl={"policy_dir": str(policy_dir), "classifier_path": str(classifier_path)})
     tasks = grid.grid_tasks([*AUTHORS_OF, *AUTHORS_OF.values()], [0.05], range(cfg.parity.n_seeds))
