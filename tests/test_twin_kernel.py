@@ -1,6 +1,7 @@
 """The compiled twin kernel equals the NumPy reference bit for bit: each formula on hand-picked and random inputs,
 each controller over many calls, and whole rollouts of every controller, failsafe and perturbation path."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -203,7 +204,7 @@ def test_rollouts_without_a_bc_model_warn_on_both_paths(monkeypatch):
     assert_same_rollouts(reference, compiled)
 
 
-def test_the_kernel_runs_classical_methods_only_and_its_switch_is_checked(monkeypatch):
+def test_the_kernel_runs_on_the_arc_keeping_twin_with_controllers_it_knows_and_its_switch_is_checked(monkeypatch):
     from carl_lib.evaluation.kernel_rollout import kernel_runs
     from carl_lib.evaluation.methods import get_method
     from carl_lib.sim.control import FleetController
@@ -217,10 +218,25 @@ def test_the_kernel_runs_classical_methods_only_and_its_switch_is_checked(monkey
     assert kernel_runs(controller, twin, has_driver=False)
     assert not kernel_runs(controller, TwinRing(cfg.ring), has_driver=False)  # training's unwrapped positions
     assert not kernel_runs(controller, object(), has_driver=False)  # SUMO
-    assert not kernel_runs(controller, twin, has_driver=True)  # a policy drives the RVs
+    assert kernel_runs(controller, twin, has_driver=True)  # a policy drives the RVs
+    controller.spec = dataclasses.replace(controller.spec, accel=lambda nb, p, memory, dt: (nb.speed * 0.0, memory))
+    assert not kernel_runs(controller, twin, has_driver=False)  # a controller of its own: the NumPy loop
     assert get_method("fs").driver is None
     monkeypatch.setenv(KERNELS_SWITCH, "fast")
     with pytest.raises(ValueError, match="CARL_KERNELS='fast'"):
         compiled_wanted()
     monkeypatch.setenv(KERNELS_SWITCH, "numpy")
     assert not compiled_wanted()
+
+
+@pytest.mark.parametrize("method, penetration", [("wu", 0.2), ("ours_efficiency", 0.2), ("ours_authors_safety", 0.05)])
+def test_rollouts_driven_by_policies_equal_the_numpy_loop(monkeypatch, method, penetration):
+    """The kernel asks for the policies' accelerations at every step after warm-up (and lets SUMO's IDM drive the
+    RL RVs in warm-up, as the original profile has it): the same rollouts as the NumPy loop."""
+    import carl_lib.rl  # noqa: F401  (registers the RL methods)
+
+    cfg = load_profile("original").replace(**SHORT)
+    assert cfg.rv.warmup_driver == "sumo_idm"
+    reference, compiled = both_ways(monkeypatch, cfg, method, penetration, [0, 1])
+    assert_same_rollouts(reference, compiled)
+    assert reference[0].speed.std() > 0.1

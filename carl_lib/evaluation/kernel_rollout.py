@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from carl_lib.sim.control import FleetController
-from carl_lib.sim.ring import neighbourhood
+from carl_lib.sim.ring import RingState, neighbourhood
 
 KERNELS_SWITCH = "CARL_KERNELS"
 """``numpy`` runs the NumPy reference instead of the compiled kernels (same bytes, slower)."""
@@ -40,21 +40,24 @@ def compiled_wanted() -> bool:
     return value == "compiled"
 
 
-def kernel_code(controller: FleetController) -> int | None:
-    """The kernel's code for the RVs' controller (0: no RVs), by its function: a controller registered under
-    another name with a library function runs on the kernel too; None: one the kernel does not know."""
+def kernel_code(controller: FleetController, has_driver: bool = False) -> int | None:
+    """The kernel's code for the RVs' controller (0: no RVs; ``GIVEN``: a driver's, e.g. a policy's), by its
+    function: a controller registered under another name with a library function runs on the kernel too; None:
+    one the kernel does not know."""
     from carl_lib.controllers import bcm, follower_stopper, lacc, piws
     from carl_lib.sim import twin_kernel as k
 
     if not len(controller.rv_index):
         return 0
+    if has_driver:
+        return k.GIVEN
     codes = {follower_stopper: k.FOLLOWER_STOPPER, piws: k.PI_WITH_SATURATION, bcm: k.BCM, lacc: k.LACC}
     return codes.get(controller.spec.accel) if controller.spec else None
 
 
 def kernel_runs(controller: FleetController, sim, has_driver: bool) -> bool:
-    """Whether the kernel can run this rollout on ``sim``: the twin keeping SUMO's arc positions, RVs (if any) of
-    a controller it knows, no policy driving them and none that SUMO's IDM drives in warm-up."""
+    """Whether the kernel can run this rollout on ``sim``: the twin keeping SUMO's arc positions, RVs (if any)
+    driven by a controller it knows or by a driver (a policy)."""
     from carl_lib.sim.twin_kernel import MODELS, SCOPES
     from carl_lib.sim.twin_ring import TwinRing
 
@@ -62,9 +65,7 @@ def kernel_runs(controller: FleetController, sim, has_driver: bool) -> bool:
     return (
         isinstance(sim, TwinRing)
         and sim.sumo_positions
-        and not has_driver
-        and kernel_code(controller) is not None
-        and len(controller.sumo_warmup_index) == 0
+        and kernel_code(controller, has_driver) is not None
         and fs.scope in SCOPES
         and fs.model in MODELS
     )
@@ -112,9 +113,18 @@ def reference_loop(sim, controller, drivers, driver_accel, ring, steps: tuple[in
             state = sim.step(accel)
 
 
-def kernel_loop(twin, controller: FleetController, noise_block: int, steps: tuple[int, int, int, int], out: StepArrays):
+def kernel_loop(
+    twin,
+    controller: FleetController,
+    noise_block: int,
+    steps: tuple[int, int, int, int],
+    out: StepArrays,
+    drivers=None,
+    driver_accel=None,
+):
     """The same rollout through :func:`carl_lib.sim.twin_kernel.advance`, ``noise_block`` steps of noise at a time
-    (the reference's blocks, so the same numbers); fills ``out``."""
+    (the reference's blocks, so the same numbers), ``drivers`` (policies, one per ring) asked for the RVs'
+    accelerations at every step after warm-up as the reference asks them (``driver_accel``); fills ``out``."""
     from carl_lib.sim.twin_kernel import MODELS, SCOPES, advance
 
     total, record_from, first, every = steps
@@ -150,13 +160,15 @@ def kernel_loop(twin, controller: FleetController, noise_block: int, steps: tupl
     fs = cfg.failsafe
     v = controller.vtype
     failsafe = np.array([SCOPES[fs.scope], MODELS[fs.model], v.accel_mps2, v.decel_mps2, v.tau_s, v.delta], float)
-    code = kernel_code(controller)
+    code = kernel_code(controller, bool(drivers))
     ctrl_p, history_steps = controller_parameters(code, controller.params)
     n_rv = len(controller.rv_index)
     memory, history = np.zeros((n_rv, 2)), np.zeros((n_rv, history_steps))
     table = controller._table if controller._table is not None else np.empty((0, n_all))
     table_start = controller._window_start
-    bc_accel, close = np.zeros(n_all), np.zeros(n_all, dtype=bool)
+    bc_accel, close, rv_given = np.zeros(n_all), np.zeros(n_all, dtype=bool), np.zeros(n_rv)
+    sumo_warmup = np.zeros(n_all, dtype=bool)
+    sumo_warmup[controller.sumo_warmup_index] = True
     bc_calls, flags = np.zeros(n_rings, dtype=np.int64), np.zeros(3, dtype=np.int64)
     collisions = np.zeros(n_rings, dtype=np.int64)
     gap, v_lead = np.empty(n_all), np.empty(n_all)
@@ -164,7 +176,7 @@ def kernel_loop(twin, controller: FleetController, noise_block: int, steps: tupl
     for lo in range(0, total + 1, noise_block):
         hi = min(lo + noise_block, total + 1)
         noise = controller.draw_noise(n_all, noise_block) if lo < total else dummy_noise
-        at, bc_step = lo, -1
+        at, ready = lo, -1
         while at < hi:
             stop = advance(
                 at,
@@ -176,10 +188,12 @@ def kernel_loop(twin, controller: FleetController, noise_block: int, steps: tupl
                 table,
                 table_start,
                 bc_accel,
-                bc_step,
+                rv_given,
+                ready,
                 controller.bc_model is not None,
                 controller.fleet.is_rv,
                 controller.min_gap.astype(float),
+                sumo_warmup,
                 controller.rv_index.astype(np.int64),
                 code,
                 ctrl_p,
@@ -200,9 +214,13 @@ def kernel_loop(twin, controller: FleetController, noise_block: int, steps: tupl
                 v_lead,
                 close,
             )
-            if stop < hi:  # the BC model's accelerations for this step, ring by ring as the reference calls it
-                _bc_accelerations(controller.bc_model, close, gap, state[1], v_lead, n, bc_accel)
-                bc_step = stop
+            if stop < hi:  # what the kernel asks for at this step: the BC model's and the policies' accelerations
+                if close.any():  # ring by ring, as the reference calls the model
+                    _bc_accelerations(controller.bc_model, close, gap, state[1], v_lead, n, bc_accel)
+                if drivers and stop >= ring.warmup_steps:
+                    now = RingState(stop, state[0].copy(), state[1].copy(), state[2].copy())
+                    rv_given[:] = driver_accel(drivers, now, n_rings)
+                ready = stop
             at = stop
     out.collisions += collisions
     controller.bc_calls_per_ring += bc_calls

@@ -180,7 +180,7 @@ def simulate_batch(
     steps = (total, record_from, first, SUMMARY_EVERY)
     with make_backend(ring, fleets[0], backend, total + 1, n_rings) as sim:
         if compiled_wanted() and kernel_runs(controller, sim, bool(drivers)):
-            kernel_loop(sim, controller, NOISE_BLOCK_STEPS, steps, out)
+            kernel_loop(sim, controller, NOISE_BLOCK_STEPS, steps, out, drivers, _driver_accel)
         else:
             reference_loop(sim, controller, drivers, _driver_accel, ring, steps, out)
     rec, collisions, start_travelled = out.rec, out.collisions, out.start_travelled

@@ -30,8 +30,9 @@ from carl_lib.sim.fuel import (
     PC_G_EU4_FUEL,
 )
 
-FOLLOWER_STOPPER, PI_WITH_SATURATION, BCM, LACC = 1, 2, 3, 4
-"""The RV controllers the kernel drives, by code (0: none, a ring without RVs)."""
+FOLLOWER_STOPPER, PI_WITH_SATURATION, BCM, LACC, GIVEN = 1, 2, 3, 4, 5
+"""The RV controllers the kernel drives, by code (0: none, a ring without RVs); ``GIVEN``: the caller gives the RVs'
+accelerations at every step after warm-up (a policy's), as :func:`advance` asks for them."""
 SCOPES = {"all": 0, "hv": 1, "none": 2}
 MODELS = {"krauss": 0, "sumo_idm": 1}
 
@@ -244,10 +245,12 @@ def advance(
     table,
     table_start,
     bc_accel,
-    bc_step,
+    rv_given,
+    ready_step,
     has_bc,
     is_rv,
     min_gap,
+    sumo_warmup,
     rv_index,
     controller,
     ctrl_p,
@@ -273,15 +276,17 @@ def advance(
     close_out,
 ):
     """Run steps ``lo`` .. ``hi - 1`` of the rollout (noise row k is step noise_base + k's); returns the step it
-    stopped at: ``hi``, or a step whose close-headway perturbed vehicles need the BC model (``close_out`` marks
-    them, ``gap`` and ``v_lead`` hold the step's neighbourhood; call again from it with their model accelerations
-    in ``bc_accel`` and ``bc_step`` set to it).
+    stopped at: ``hi``, or a step that needs what only the caller computes: the BC model's accelerations of the
+    close-headway perturbed vehicles (``close_out`` marks them, ``gap`` and ``v_lead`` hold the step's
+    neighbourhood) into ``bc_accel``, and with controller ``GIVEN`` after warm-up the RVs' accelerations into
+    ``rv_given``; the caller fills them and calls again from that step with ``ready_step`` set to it.
 
     ``geometry``: rings, vehicles per ring, L, vehicle length, dt, speed limit, arc length, warm-up steps, total
     steps, record_from, first and last detail steps, the close headway, the RV bound, summary every. ``state``
     rows: travelled, speed, fuel, lane position, and ``edge`` each vehicle's arc (updated in place); ``flags``:
     controller active, its calls so far, a close-headway perturbation met without a BC model; ``rec_*`` the recorded
-    rows of travelled, speed, gap, leader speed and fuel.
+    rows of travelled, speed, gap, leader speed and fuel; ``sumo_warmup`` marks the RVs SUMO's IDM drives in
+    warm-up (with the failsafe's vType).
     """
     n_rings = int(geometry[0])
     n = int(geometry[1])
@@ -322,10 +327,11 @@ def advance(
                     v_lead[i] = v[o]
         row = step - table_start
         perturbing = step < total and 0 <= row < table.shape[0]
-        if perturbing and has_bc and bc_step != step:
-            needs = False
+        wants_driver = controller == GIVEN and n_rv > 0 and warmup <= step < total
+        if (wants_driver or (perturbing and has_bc)) and ready_step != step:
+            needs = wants_driver
             for i in range(n_all):
-                close_out[i] = table[row, i] == table[row, i] and gap[i] <= close_headway
+                close_out[i] = perturbing and has_bc and table[row, i] == table[row, i] and gap[i] <= close_headway
                 needs = needs or close_out[i]
             if needs:
                 return step
@@ -353,7 +359,10 @@ def advance(
                                 bc_calls[i // n] += 1
                             else:
                                 flags[2] = 1
-            if n_rv and step >= warmup and controller != 0:
+            if n_rv and step >= warmup and controller == GIVEN:
+                for r in range(n_rv):
+                    accel[rv_index[r]] = np_min(np_max(rv_given[r], -bound), bound)
+            elif n_rv and step >= warmup and controller != 0:
                 if flags[0] == 0:
                     flags[0] = 1
                     memory[:, :] = 0.0
@@ -380,6 +389,22 @@ def advance(
                         a_rv, memory[r, 1] = lacc(v[i], gap[i], v_lead[i], ctrl_p, memory[r, 0], memory[r, 1], dt)
                         memory[r, 0] = a_rv
                     accel[i] = np_min(np_max(a_rv, -bound), bound)
+            if step < warmup:
+                for i in range(n_all):
+                    if sumo_warmup[i]:
+                        speed = sumo_idm_speed(
+                            gap[i],
+                            v[i],
+                            v_lead[i],
+                            failsafe[2],
+                            failsafe[3],
+                            failsafe[4],
+                            min_gap[i],
+                            failsafe[5],
+                            v_max,
+                            dt,
+                        )
+                        accel[i] = (speed - v[i]) / dt
             if scope != 2:
                 for i in range(n_all):
                     if scope == 1 and is_rv[i]:
