@@ -5,7 +5,9 @@
    Where the loop's microseconds go: reading the state, the fleet's control, setting speeds, SUMO's step; and the
    floor of the libsumo calls themselves (set the speeds, step, fetch the subscriptions) with no control.
 3. The classical Table II grid of the paper profile on the twin backend (all its seeds) and on SUMO (one and two seeds,
-   extrapolated): wall time, the ratio, and how far the twin's metrics lie from SUMO's, rollout by rollout.
+   extrapolated): wall time, the ratio, and how far the twin's metrics lie from SUMO's, rollout by rollout; what
+   SUMO's standing check adds to the twin's grid. One 10-seed cell in one process (the compiled twin kernel cold
+   and warm against SUMO's rollouts one after another), through the grid, and through the command line.
 4. RL environment throughput: the twin VecEnv against SUMO environments in SubprocVecEnv, random actions and PPO;
    PPO training steps/s per core of each setting on the twin, and what the original budgets take on 2 cores.
 5. The I-24 reader and car-following filter on generated days of three sizes: against ijson's parse alone, and
@@ -31,10 +33,17 @@ from carl_lib.sim.control import FleetController
 from carl_lib.sim.ring import make_fleet, neighbourhood
 from carl_lib.sim.sumo_ring import SumoRing
 
-GOALS = {"paper_min": 45.0, "smoke_min": 3.0, "twin_grid": 30.0, "twin_cell": 30.0, "paper_artifacts_gb": 2.0}
+GOALS = {
+    "paper_min": 20.0,
+    "smoke_min": 1.5,
+    "twin_grid": 100.0,
+    "twin_cell": 100.0,
+    "twin_cell_cli": 30.0,
+    "paper_artifacts_gb": 2.0,
+}
 """The whole paper's goals on 2 cores: the paper and smoke profiles end to end (minutes, at most; install aside),
-the twin against SUMO on the classical Table II grid and on one 10-seed cell (at least), the paper profile's
-artifacts (GB, at most); the I-24 filter's are :data:`I24_GOALS`."""
+the twin against SUMO on the classical Table II grid, on one 10-seed cell in one process and through the command
+line (at least), the paper profile's artifacts (GB, at most); the I-24 filter's are :data:`I24_GOALS`."""
 
 
 def run_minutes(profile: str) -> tuple[float | None, str]:
@@ -80,7 +89,11 @@ def goals_table(measured: dict) -> list[str]:
     lines.append(
         line("twin / SUMO, classical Table II grid", measured.get("twin_grid"), GOALS["twin_grid"], "x", False)
     )
-    lines.append(line("twin / SUMO, one 10-seed cell", measured.get("twin_cell"), GOALS["twin_cell"], "x", False))
+    lines.append(
+        line("twin / SUMO, one 10-seed cell in one process", measured.get("twin_cell"), GOALS["twin_cell"], "x", False)
+    )
+    cli = measured.get("twin_cell_cli")
+    lines.append(line("twin / SUMO, one 10-seed cell, command line", cli, GOALS["twin_cell_cli"], "x", False))
     i24 = measured.get("i24") or {"ratios": {}, "peaks": {}}
     for (n, mb), ratio in i24["ratios"].items():
         goal = I24_GOALS["throughput_1gb" if mb >= 1000 else "throughput_small"]
@@ -182,7 +195,9 @@ def grid_timing(cfg: Config, n_seeds: int) -> dict:
     classical = [m for m in cfg.rollout.methods if m in CONTROLLERS]
     tasks = grid_tasks(classical, cfg.rollout.penetrations, range(n_seeds))
     with tempfile.TemporaryDirectory(prefix="carl_bench_") as out:
+        start = time.perf_counter()
         timing = run_grid(cfg, tasks, Path(out), progress=False)
+        timing["pool_wall_s"] = time.perf_counter() - start  # the standing check included
         timing["metrics"] = load_metrics(tasks, Path(out))
     timing["n_rollouts"] = len(tasks)
     return timing
@@ -236,9 +251,38 @@ def grid_comparison(cfg: Config, sumo_seeds: int) -> float:
     return sumo_full_s / twin["wall_s"]
 
 
+def cell_in_process(cfg: Config, profile: str, method: str = "fs", penetration: float = 0.05) -> float:
+    """One Table II cell as notebook 07 runs it (the profile's BC model where notebook 03 made it), the profile's
+    seeds, in this process: the compiled twin kernel stepping them side by side, cold (numba's cache loaded, or
+    compiled where there is none) and warm, against SUMO's rollouts one after another. Returns SUMO / warm twin."""
+    from carl_lib.evaluation.rollout import simulate, simulate_batch
+    from carl_lib.stages.results import evaluation_config
+
+    cfg, note = evaluation_config(cfg, profile, rl=False)
+    seeds = list(range(cfg.rollout.n_seeds))
+    r = cfg.rollout
+    detail = (r.window_start_step - 1, r.window_end_step)  # what a grid records
+    times = []
+    for _ in range(2):
+        start = time.perf_counter()
+        simulate_batch(cfg, method, penetration, seeds, backend="twin", detail=detail)
+        times.append(time.perf_counter() - start)
+    start = time.perf_counter()
+    for seed in seeds:
+        simulate(cfg, method, penetration, seed, backend="libsumo")
+    sumo_s = time.perf_counter() - start
+    bc = "with" if note["perturbations"]["bc_model"] else "without (notebook 03 not run)"
+    print(
+        f"one Table II cell in one process ({method} {penetration:g}, {len(seeds)} seeds, {bc} the BC model): "
+        f"twin kernel {times[0]:.2f} s cold, {times[1]:.2f} s warm; SUMO {sumo_s:.1f} s: {sumo_s / times[1]:.1f}x "
+        f"warm, {sumo_s / times[0]:.1f}x cold (goal: >= {GOALS['twin_cell']:.0f}x)"
+    )
+    return sumo_s / times[1]
+
+
 def cell_comparison(cfg: Config, method: str = "fs", penetration: float = 0.05) -> float:
-    """One Table II cell, the profile's seeds, on the twin (the seeds as rings of one process per worker) and in
-    SUMO (a rollout per process): SUMO's wall time over the twin's."""
+    """One Table II cell, the profile's seeds, through the grid: on the twin (the seeds as rings of one process
+    per worker) and in SUMO (a rollout per process), SUMO's standing check off: SUMO's wall time over the twin's."""
     from carl_lib.evaluation.grid import grid_tasks, run_grid
 
     tasks = grid_tasks([method], [penetration], range(cfg.rollout.n_seeds))
@@ -249,10 +293,48 @@ def cell_comparison(cfg: Config, method: str = "fs", penetration: float = 0.05) 
             walls[backend] = run_grid(on, tasks, Path(out), progress=False)["wall_s"]
     ratio = walls["libsumo"] / walls["twin"]
     print(
-        f"one Table II cell ({method} {penetration:g}, {len(tasks)} seeds): twin {walls['twin']:.1f} s, SUMO "
-        f"{walls['libsumo']:.1f} s: {ratio:.1f}x (goal: >= {GOALS['twin_cell']:.0f}x)"
+        f"one Table II cell through the grid ({method} {penetration:g}, {len(tasks)} seeds): twin "
+        f"{walls['twin']:.1f} s, SUMO {walls['libsumo']:.1f} s: {ratio:.1f}x"
     )
     return ratio
+
+
+def cell_command_line(profile: str, method: str = "fs", penetration: float = 0.05) -> float:
+    """One Table II cell, the profile's seeds, through ``python -m carl_lib rollout`` as a user types it (start-up,
+    worker processes and writing counted; the standing check off, a profile of its own): SUMO's wall time over the
+    twin's."""
+    import subprocess
+    import sys
+
+    walls = {}
+    with tempfile.TemporaryDirectory(prefix="carl_bench_") as tmp:
+        yaml = Path(tmp) / "bench_cell.yaml"
+        yaml.write_text(f"profile: bench_cell\nconfig:\n  base: {profile}\n  rollout:\n    sumo_check_seeds: 0\n")
+        for backend in ("twin", "libsumo"):
+            command = [sys.executable, "-m", "carl_lib", "rollout", "--profile", str(yaml), "--method", method]
+            command += ["--penetration", str(penetration), "--backend", backend, "--out", str(Path(tmp) / backend)]
+            start = time.perf_counter()
+            subprocess.run(command, capture_output=True, check=True)
+            walls[backend] = time.perf_counter() - start
+    ratio = walls["libsumo"] / walls["twin"]
+    print(
+        f"one Table II cell through the command line ({method} {penetration:g}, standing check off): twin "
+        f"{walls['twin']:.1f} s, SUMO {walls['libsumo']:.1f} s: {ratio:.1f}x (goal: >= {GOALS['twin_cell_cli']:.0f}x)"
+    )
+    return ratio
+
+
+def standing_check_share(cfg: Config) -> None:
+    """What SUMO's standing check (a seed of every cell also in SUMO) adds to the classical grid on the twin."""
+    walls = {}
+    for seeds in (0, cfg.rollout.sumo_check_seeds or 1):
+        on = cfg.replace(rollout={"backend": "twin", "sumo_check_seeds": seeds})
+        walls[seeds] = grid_timing(on, cfg.rollout.n_seeds)["pool_wall_s"]
+    with_check = max(walls)
+    print(
+        f"SUMO's standing check on the classical grid: {walls[0]:.1f} s without, {walls[with_check]:.1f} s with "
+        f"{with_check} seed a cell: {1 - walls[0] / walls[with_check]:.0%} of the grid's time"
+    )
 
 
 I24_DAY_MINUTES = (1, 4, 70)
@@ -512,7 +594,10 @@ def main(
     measured = {}
     if sumo_seeds:
         measured["twin_grid"] = grid_comparison(cfg, sumo_seeds)
-        measured["twin_cell"] = cell_comparison(cfg)
+        standing_check_share(cfg)
+        measured["twin_cell"] = cell_in_process(cfg, profile)
+        cell_comparison(cfg)
+        measured["twin_cell_cli"] = cell_command_line(profile)
     print(f"congestion classifier: {classifier_call_us(cfg):.1f} us per call (one RV, one step)")
     rl_throughput(cfg)
     training_throughput(profile="original" if profile == "paper" else profile)  # the original's budgets

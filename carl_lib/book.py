@@ -10,6 +10,7 @@ exist, and a provenance page (commit, package versions, wall time per notebook).
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -80,17 +81,56 @@ def executed_notebooks(profile: str, runs: Path = RUNS_DIR) -> list[Path]:
     return found
 
 
-def prepare_notebook(source: Path, target: Path) -> float | None:
-    """Copy an executed notebook with the bookkeeping cells tagged away; returns papermill's run time (s)."""
+ACTIVE = re.compile(r"<\s*/?\s*(script|iframe|object|embed|link|meta|style|base|form)\b|\son\w+\s*=|javascript:", re.I)
+"""What makes an HTML or Markdown output more than data: tags that run or load something, event handlers."""
+CODE_MIMES = ("application/javascript", "text/javascript", "application/x-javascript")
+
+
+def outputs_as_data(cell: dict) -> int:
+    """Neutralise the cell's outputs that would run in a reader's browser: script outputs go, an HTML or Markdown
+    output with active content is shown as its text instead (the suite's own outputs, tables and figures, have
+    none). Returns how many outputs it changed."""
+    changed = 0
+    for output in cell.get("outputs", []):
+        data = output.get("data") if isinstance(output, dict) else None
+        if not isinstance(data, dict):
+            continue
+        before = set(data)
+        for mime in CODE_MIMES:
+            data.pop(mime, None)
+        for mime in ("text/html", "text/markdown"):
+            text = data.get(mime)
+            text = "".join(text) if isinstance(text, list) else text
+            if isinstance(text, str) and ACTIVE.search(text):
+                del data[mime]
+                data.setdefault("text/plain", text)  # plain text: shown escaped, never rendered
+        changed += set(data) != before
+    return changed
+
+
+def read_notebook(source: Path) -> dict:
+    """An executed notebook's JSON, checked to be one: a mapping whose ``cells`` are mappings (one-line error)."""
     try:
         nb = json.loads(source.read_text())
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise BookInputError(f"{source} is not a readable notebook ({err}): run it again with make reproduce") from None
+    cells = nb.get("cells") if isinstance(nb, dict) else None
+    if not isinstance(cells, list) or not all(isinstance(c, dict) for c in cells):
+        raise BookInputError(f"{source} is not a notebook (no list of cells): run it again with make reproduce")
+    return nb
+
+
+def prepare_notebook(source: Path, target: Path) -> float | None:
+    """Copy an executed notebook with the bookkeeping cells tagged away and its outputs as data
+    (:func:`outputs_as_data`); returns papermill's run time (s)."""
+    nb = read_notebook(source)
     for cell in nb["cells"]:
         tags = cell.setdefault("metadata", {}).setdefault("tags", [])
         tags.extend(HIDDEN[t] for t in list(tags) if t in HIDDEN)
+        outputs_as_data(cell)
     target.write_text(json.dumps(nb, ensure_ascii=False))
-    return nb.get("metadata", {}).get("papermill", {}).get("duration")
+    duration = nb.get("metadata", {}).get("papermill", {}).get("duration")
+    return duration if isinstance(duration, (int, float)) else None
 
 
 def provenance_page(profile: str, walls: dict[str, float | None]) -> str:
@@ -117,8 +157,8 @@ def tables_page(profile: str) -> str | None:
 
     parts = [f"# Tables ({profile})", ""]
     for title, (notebook, name) in TABLES.items():
-        path = products.folder(profile, notebook) / name
-        if not path.is_file():
+        path = products.as_made(profile, notebook, name)  # refused where it is not the run's
+        if path is None:
             continue
         text = path.read_text() if path.suffix == ".md" else pd.read_csv(path).round(3).to_markdown(index=False)
         parts += [f"## {title}", "", text, ""]
@@ -130,9 +170,26 @@ def tables_page(profile: str) -> str | None:
     for title, name in shared.items():
         path = REPO_ROOT / "figures" / name
         if profile in PUBLISHED and path.is_file():
+            committed(path)
             text = path.read_text().replace("\n## ", "\n### ")  # its own headings below the page's
             parts += [f"## {title}", "", text, ""]
     return "\n".join(parts) if len(parts) > 2 else None
+
+
+def committed(path: Path) -> None:
+    """Refuse a shared table of ``figures/`` whose bytes are not the ones the paper profile's manifest records."""
+    from carl_lib.artifacts import file_digest
+    from carl_lib.verify import manifest_path
+
+    manifest = manifest_path("paper")
+    recorded = json.loads(manifest.read_text()).get("products", {}) if manifest.is_file() else {}
+    key = path.relative_to(REPO_ROOT).as_posix()
+    entry = recorded.get(key)
+    if not isinstance(entry, dict) or entry.get("sha256") != file_digest(path):
+        raise BookInputError(
+            f"{key} is not the file {manifest.relative_to(REPO_ROOT)} records (edited since?): regenerate it with "
+            "python -m carl_lib compare, or restore it"
+        )
 
 
 def build_book(profile: str, out: Path | None = None, runs: Path = RUNS_DIR, strict: bool = True) -> Path:

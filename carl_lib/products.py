@@ -113,6 +113,22 @@ def require(profile: str, product: str) -> Path:
     return found
 
 
+def as_made(profile: str, notebook: str, name: str) -> Path | None:
+    """``name`` in ``notebook``'s folder as its last complete run made it (its digest the one ``summary.json``
+    records); None where the run made no such file; an error where the file differs from the record (edited by
+    hand, or left by a later run that stopped half-way)."""
+    found = folder(profile, notebook) / name
+    if not found.is_file():
+        return None
+    recorded = summary(profile, notebook).get("products") or {}
+    if recorded.get(name) != file_digest(found):
+        raise IncompleteRunError(
+            f"{found} is not what notebook {notebook}'s last complete run made (its digest differs from that run's "
+            f"{SUMMARY}): rerun notebook {notebook} (profile {profile}), or restore the file"
+        )
+    return found
+
+
 def complete(profile: str, product: str) -> Path | None:
     """The product of its notebook's last complete run, or None if the notebook never made it (optional inputs);
     a product that a later, unfinished run left behind is an error, not silently skipped."""

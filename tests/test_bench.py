@@ -55,9 +55,12 @@ def test_the_goals_table_says_which_goal_is_met(tmp_path, monkeypatch):
         timings.record(tmp_path / "paper", run, name, 60.0)  # 1 min each
     partial = timings.start_run(tmp_path / "smoke")
     timings.record(tmp_path / "smoke", partial, every[0], 1.0)  # a run of one notebook is no end-to-end time
-    lines = goals_table({"twin_grid": 31.0, "twin_cell": 12.0})
+    lines = goals_table({"twin_grid": 101.0, "twin_cell": 12.0})
     text = "\n".join(lines)
     assert f"paper profile end to end (the run of every notebook at {run['started']}): {len(every):.2f} min" in text
     assert "smoke profile end to end (no run of every notebook recorded): not measured" in text
-    assert "classical Table II grid: 31.00x (goal: >= 30x) met" in text
-    assert "one 10-seed cell: 12.00x (goal: >= 30x) NOT MET" in text
+    assert "classical Table II grid: 101.00x (goal: >= 100x) met" in text
+    assert "one 10-seed cell in one process: 12.00x (goal: >= 100x) NOT MET" in text
+    assert "one 10-seed cell, command line: not measured (goal: >= 30x)" in text
+    assert f"paper profile end to end (the run of every notebook at {run['started']}): {len(every):.2f} min " in text
+    assert "(goal: <= 20 min) met" in text  # eight notebooks of a minute each

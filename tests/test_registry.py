@@ -170,8 +170,34 @@ def test_the_profiles_that_ship_policies_ship_them_where_notebook_07_looks(tmp_p
     monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path))  # no local notebook 06 run: the shipped ones
     _, note = with_trained_policies(resolve("original"), "original")
     assert note["policies"] == str(products.PRETRAINED_DIR / "original")
-    _, note = with_trained_policies(resolve("smoke"), "smoke")
+    with pytest.warns(UserWarning, match="profile smoke has no trained policies of its own .it trains with other"):
+        _, note = with_trained_policies(resolve("smoke"), "smoke")  # never the paper's in its name: it trains otherwise
+    assert note["policies"] == str(products.path("smoke", "policies")) and "untrained" in note
+
+
+def test_a_profile_derived_from_another_uses_the_policies_its_training_values_made(tmp_path, monkeypatch):
+    """``base: original`` with one evaluation key changed rolls out the original profile's policies (the same
+    training digests); a training key changed leaves it without policies until it trains them, and says so."""
+    from carl_lib.artifacts import MissingArtifactError
+    from carl_lib.config import load_profile
+    from carl_lib.evaluation.rollout import simulate
+    from carl_lib.stages.training import with_trained_policies
+
+    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path / "artifacts"))  # no notebook 06 run of its own
+    variant = tmp_path / "variant.yaml"
+    variant.write_text("profile: variant\nconfig:\n  base: original\n  rollout:\n    n_seeds: 3\n")
+    cfg, note = with_trained_policies(load_profile(str(variant)), "variant")
+    assert note["policies"] == str(products.PRETRAINED_DIR / "original") and note["paper_profile_policies"] == []
+    assert cfg.rl.classifier_path == str(products.PRETRAINED_DIR / "original" / "classifier.npz")
+    paperlike = tmp_path / "paperlike.yaml"
+    paperlike.write_text("profile: paperlike\nconfig:\n  base: paper\n  rollout:\n    n_seeds: 3\n")
+    _, note = with_trained_policies(load_profile(str(paperlike)), "paperlike")
     assert note["policies"] == str(products.PRETRAINED_DIR)
+    variant.write_text("profile: variant\nconfig:\n  base: original\n  ring:\n    warmup_steps: 2000\n")
+    with pytest.warns(UserWarning, match=r"other ring.warmup_steps than original\): its CARL and Wu methods need"):
+        cfg, note = with_trained_policies(load_profile(str(variant)), "variant")
+    with pytest.raises(MissingArtifactError, match="notebook 0[56]"):  # said again where a policy is needed
+        simulate(cfg, "ours_efficiency", 0.2, 0, backend="twin")
 
 
 def test_a_rerun_that_stops_half_way_passes_nothing_on(tmp_path, monkeypatch):

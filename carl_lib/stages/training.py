@@ -49,7 +49,14 @@ def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
         use_policies, use_classifier = policies, products.require(profile, "classifier")
     else:
         own = products.pretrained_dir(profile)  # where notebook 06 of the profile ships them
-        use_policies = own if own is not None and any(own.glob("*.zip")) else PRETRAINED_DIR
+        use_policies = own if own is not None and any(own.glob("*.zip")) else trained_alike(cfg, profile)
+        if use_policies is None:  # none until it trains them: its own folders, where notebooks 06 and 05 put them
+            reason = untrained_reason(cfg, profile)
+            warnings.warn(reason, stacklevel=2)
+            use_policies, use_classifier = products.path(profile, "policies"), products.path(profile, "classifier")
+            note = {"policies": str(use_policies), "classifier": str(use_classifier), "pretrained": False}
+            note |= {"paper_profile_policies": [], "untrained": reason}
+            return cfg.replace(rl={"policy_dir": str(use_policies), "classifier_path": str(use_classifier)}), note
         use_classifier = shipped(use_policies, "classifier.npz")
         borrowed = [n for n in all_policy_names() if shipped(use_policies, f"{n}.zip").parent != use_policies]
         # a leader of its own still gives way to the paper's above 5 % when the followers are the paper's
@@ -65,6 +72,60 @@ def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
         "paper_profile_policies": borrowed,  # shipped for this profile by the paper profile's training
     }
     return cfg.replace(rl={"policy_dir": str(use_policies), "classifier_path": str(use_classifier)}), note
+
+
+def training_values(cfg: Config) -> dict:
+    """Every value a policy's training reads (:func:`carl_lib.rl.training.training_digest`), by dotted key."""
+    from carl_lib.config import TRAINING_READS, TRAINING_STAGE_READS, TRAINING_WU_PPO_READS
+
+    plain = cfg.identity()
+    values = TRAINING_READS.of(plain) | TRAINING_STAGE_READS.of(plain)
+    if cfg.wu_ppo.own_values:
+        values |= TRAINING_WU_PPO_READS.of(plain)
+
+    def flat(tree: dict, prefix: str = ""):
+        for key, value in tree.items():
+            yield from flat(value, f"{prefix}{key}.") if isinstance(value, dict) else [(f"{prefix}{key}", value)]
+
+    return dict(flat(values))
+
+
+def _shipped_sets():
+    """(profile, folder, its config, its classifier) of every shipped set of policies."""
+    from carl_lib.config import load_profile
+    from carl_lib.congestion.classifier import StageClassifier
+
+    for name in products.SHIPS_POLICIES:
+        folder = products.pretrained_dir(name)
+        if folder is not None and any(folder.glob("*.zip")):
+            yield name, folder, load_profile(name), StageClassifier.load(shipped(folder, "classifier.npz"))
+
+
+def trained_alike(cfg: Config, profile: str) -> Path | None:
+    """The shipped policies that trained exactly as ``profile`` would train them (every policy's training digest
+    the same: a profile derived from ``original`` that changes evaluation keys only gets ``original``'s); None
+    where none did: policies trained otherwise are never used in its name."""
+    from carl_lib.rl.training import paper_policies, training_digest
+
+    for _, folder, theirs, classifier in _shipped_sets():
+        if all(training_digest(cfg, s, classifier) == training_digest(theirs, s, classifier) for s in paper_policies()):
+            return folder
+    return None
+
+
+def untrained_reason(cfg: Config, profile: str) -> str:
+    """Why ``profile`` has no policies: the training values it changes against the closest shipped set."""
+    mine, closest = training_values(cfg), None
+    for name, _, theirs, _ in _shipped_sets():
+        other = training_values(theirs)
+        differ = sorted(k for k in mine.keys() | other.keys() if mine.get(k) != other.get(k))
+        if closest is None or len(differ) < len(closest[1]):
+            closest = (name, differ)
+    shown = f" (it trains with other {', '.join(closest[1][:6])} than {closest[0]})" if closest else ""
+    return (
+        f"profile {profile} has no trained policies of its own{shown}: its CARL and Wu methods need notebook 06 "
+        f"(make reproduce PROFILE={profile} ONLY=06), or a set named on purpose (rl.policy_dir)"
+    )
 
 
 def parity_runs(cfg: Config, profile: str) -> dict[str, tuple[int, Path]]:
