@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -250,6 +251,66 @@ class ProductFileError(ValueError):
     """A product file that cannot be read as what it claims to be; the message names the file."""
 
 
+SHIPPED_SWITCH = "CARL_SHIPPED"
+"""``as_is`` uses a shipped model whose bytes are not the recorded ones, with a warning; the default refuses it."""
+MANIFESTS_DIR = REPO_ROOT / "figures" / "manifests"
+PUBLISHED_RECORD = "published.json"
+"""In a notebook-06 folder of the artifacts: the digest of every file that run published to ``carl_lib/pretrained``."""
+
+
+def recorded_shipped_digests(relative: str) -> set[str]:
+    """The digests a shipped file may have: the committed manifests' and those this machine's notebook-06 runs
+    recorded when they published it."""
+    found = set()
+    for manifest in sorted(MANIFESTS_DIR.glob("*.json")):
+        found |= _manifest_digests(manifest, manifest.stat().st_mtime_ns).get(relative, set())
+    root = artifacts_root()
+    for record in sorted(root.glob(f"*/06_rv_training/{PUBLISHED_RECORD}")) if root.is_dir() else []:
+        digest = json.loads(record.read_text()).get(relative)
+        if isinstance(digest, str):
+            found.add(digest)
+    return found
+
+
+@functools.lru_cache(maxsize=16)
+def _manifest_digests(manifest: Path, mtime_ns: int) -> dict[str, set[str]]:
+    """A manifest's digest of each shipped file (read once per version of the file: every policy load asks)."""
+    products = json.loads(manifest.read_text()).get("products", {})
+    return {
+        k: {v["sha256"]}
+        for k, v in products.items()
+        if k.startswith("carl_lib/pretrained/") and isinstance(v, dict) and isinstance(v.get("sha256"), str)
+    }
+
+
+def check_shipped(path: Path) -> None:
+    """Refuse a shipped model (under ``carl_lib/pretrained``) whose bytes are none that a manifest or a local
+    notebook-06 run recorded for it (replaced by hand, or corrupted); ``CARL_SHIPPED=as_is`` uses it with a
+    warning. Files no record names (a profile's new ones, a test's) are not judged here."""
+    import warnings
+
+    path = Path(path).resolve()
+    if not path.is_relative_to(PRETRAINED_DIR.resolve()):
+        return
+    relative = path.relative_to(REPO_ROOT.resolve()).as_posix()
+    switch = os.environ.get(SHIPPED_SWITCH, "checked")
+    if switch not in ("checked", "as_is"):
+        raise ValueError(f"{SHIPPED_SWITCH}={switch!r}: use 'checked' (the default) or 'as_is'")
+    recorded = recorded_shipped_digests(relative)
+    if not recorded or file_digest(path) in recorded:
+        return
+    message = (
+        f"{relative} is not the file the manifests or this machine's notebook-06 runs recorded (replaced or "
+        "corrupted): restore it (git checkout -- " + relative + "), or rerun notebook 06"
+    )
+    if switch == "checked":
+        raise ProductFileError(message + f"; {SHIPPED_SWITCH}=as_is uses it anyway")
+    warnings.warn(
+        message + ": used as it is (" + SHIPPED_SWITCH + "=as_is); results made with it are not the committed ones",
+        stacklevel=3,
+    )
+
+
 def read_npz(path: Path, made_by: str = "the notebook that makes it") -> dict:
     """Every array of an ``.npz`` file (no pickles), each number finite; else one line that names the file and
     what is wrong, and what to run to make it again."""
@@ -261,6 +322,7 @@ def read_npz(path: Path, made_by: str = "the notebook that makes it") -> dict:
     from carl_lib.limits import read_npz as read_bounded
 
     path = require(Path(path), made_by)
+    check_shipped(path)
     try:
         arrays = read_bounded(path)  # each entry's size and array header checked before its array is allocated
     except LimitError as err:

@@ -1,5 +1,7 @@
 """Bad files and values get one line that names the file or key and what to do."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -96,3 +98,38 @@ def test_a_ring_too_short_is_refused_before_any_worker_starts(tmp_path, monkeypa
     with pytest.raises(RingSetupError) as err:
         run_grid(short, grid_tasks(["fs"], [0.2], [0, 1]), tmp_path, progress=False)
     assert "too short for 22 vehicles" in one_line(err)
+
+
+def test_a_shipped_policy_whose_bytes_are_not_the_recorded_ones_is_refused_unless_asked_for(tmp_path, monkeypatch):
+    """A shipped model is used only as a manifest or this machine's notebook-06 run recorded it; CARL_SHIPPED=as_is
+    uses another with a warning that says so."""
+    import shutil
+
+    from carl_lib import artifacts
+    from carl_lib.artifacts import ProductFileError, file_digest
+    from carl_lib.rl.policy_file import load_actor_critic
+
+    real = artifacts.PRETRAINED_DIR
+    shipped = tmp_path / "carl_lib" / "pretrained"
+    shipped.mkdir(parents=True)
+    policy = shipped / "wu_p05.zip"
+    shutil.copy(real / "wu_p05.zip", policy)
+    (tmp_path / "figures" / "manifests").mkdir(parents=True)
+    manifest = {"products": {"carl_lib/pretrained/wu_p05.zip": {"sha256": file_digest(policy)}}}
+    (tmp_path / "figures" / "manifests" / "paper.json").write_text(json.dumps(manifest))
+    for name, value in {"REPO_ROOT": tmp_path, "PRETRAINED_DIR": shipped}.items():
+        monkeypatch.setattr(artifacts, name, value)
+    monkeypatch.setattr(artifacts, "MANIFESTS_DIR", tmp_path / "figures" / "manifests")
+    monkeypatch.setenv("CARL_ARTIFACTS", str(tmp_path / "artifacts"))
+    load_actor_critic(policy, 0.75)  # as recorded
+    shutil.copy(real / "wu_p20.zip", policy)  # another policy's bytes under its name
+    with pytest.raises(ProductFileError, match=r"carl_lib/pretrained/wu_p05.zip is not the file the manifests"):
+        load_actor_critic(policy, 0.75)
+    monkeypatch.setenv("CARL_SHIPPED", "as_is")
+    with pytest.warns(UserWarning, match="used as it is"):
+        load_actor_critic(policy, 0.75)
+    monkeypatch.delenv("CARL_SHIPPED")
+    record = tmp_path / "artifacts" / "paper" / "06_rv_training" / "published.json"
+    record.parent.mkdir(parents=True)
+    record.write_text(json.dumps({"carl_lib/pretrained/wu_p05.zip": file_digest(policy)}))
+    load_actor_critic(policy, 0.75)  # republished by a notebook-06 run here: accepted

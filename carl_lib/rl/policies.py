@@ -7,6 +7,7 @@ RL methods of the rollout engine (:mod:`carl_lib.rl.methods`) all load and name 
 
 from __future__ import annotations
 
+import json
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -154,7 +155,26 @@ def publish_pretrained(
         shutil.copy(Path(policy_dir) / f"{name}.zip", out / f"{name}.zip")
     shutil.copy(classifier_path, out / "classifier.npz")
     stable = {name: {k: v for k, v in r.items() if k not in VOLATILE_RECORD_KEYS} for name, r in records.items()}
-    return write_json(out / "provenance.json", {"profile": profile, "policies": stable, **stable_provenance()})
+    provenance_file = write_json(
+        out / "provenance.json", {"profile": profile, "policies": stable, **stable_provenance()}
+    )
+    record_published(profile, [out / f"{name}.zip" for name in names] + [out / "classifier.npz", provenance_file])
+    return provenance_file
+
+
+def record_published(profile: str, files: list[Path]) -> None:
+    """Record on this machine (``artifacts/<profile>/06_rv_training/published.json``) the digest of each file a
+    notebook-06 run published under ``carl_lib/pretrained``: the shipped-file check accepts them as made here."""
+    from carl_lib.artifacts import PUBLISHED_RECORD, file_digest, notebook_dir
+
+    record = notebook_dir(profile, "06_rv_training") / PUBLISHED_RECORD
+    known = json.loads(record.read_text()) if record.is_file() else {}
+    for f in files:
+        resolved = Path(f).resolve()
+        if resolved.is_relative_to(REPO_ROOT.resolve()):
+            known[resolved.relative_to(REPO_ROOT.resolve()).as_posix()] = file_digest(resolved)
+    record.parent.mkdir(parents=True, exist_ok=True)
+    write_json(record, dict(sorted(known.items())))
 
 
 VOLATILE_RECORD_KEYS = ("wall_s", "loaded", "restarted_after", "curve")

@@ -25,6 +25,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from carl_lib.artifacts import check_shipped
 from carl_lib.limits import MAX_ACTION_BOUND, LimitError, check_file_size, checked_zip, loads_json, read_member
 
 ALLOWED_GLOBALS = {
@@ -238,6 +239,7 @@ def load_actor_critic(path: Path, profile_bound: float, obs_dim: int | None = No
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     path = Path(path)
+    check_shipped(path)
     data = read_data(path)
     state = _weights(path)
     needed = ("mlp_extractor.policy_net.0.weight", "action_net.weight")
