@@ -7,6 +7,7 @@ import json
 import struct
 import time
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -410,3 +411,51 @@ def test_carl_artifacts_naming_a_file_is_one_line(tmp_path, monkeypatch, capsys)
     err = capsys.readouterr().err.strip()
     afile = tmp_path / "afile"
     assert err == f"error: CARL_ARTIFACTS={afile} is not a folder: point it at a folder, or unset it for artifacts/"
+
+
+def test_a_penetration_finer_than_its_folder_name_is_refused_never_written_over_another():
+    from carl_lib.evaluation.grid import Task, penetration_tag
+
+    assert [penetration_tag(p) for p in (0.0, 0.05, 0.2, 0.205, 1.0)] == ["p00", "p05", "p20", "p20.5", "p100"]
+    for bad in (0.2000000001, float("nan")):
+        with pytest.raises(ValueError, match="more digits than a rollout folder's name keeps"):
+            Task("fs", bad, 0).folder(Path("out"))
+
+
+@pytest.mark.sumo
+@pytest.mark.parametrize("always", [False, True])
+def test_a_killed_local_worker_is_retried_once_then_its_rollouts_named(tmp_path, monkeypatch, always):
+    import importlib
+    import sys
+
+    from carl_lib.config import load_profile
+    from carl_lib.controllers import CONTROLLERS
+    from carl_lib.evaluation.grid import Task, run_grid
+
+    cfg = load_profile("smoke").replace(
+        ring={"warmup_steps": 300},
+        perturbation={"start_step": 400, "end_step": 800},
+        rollout={"total_steps": 900, "window_start_step": 400, "window_end_step": 800, "backend": "twin"},
+    )
+    monkeypatch.setenv("CARL_TEST_DIE_MARKER", str(tmp_path / "died"))
+    if always:
+        monkeypatch.setenv("CARL_TEST_DIE_ALWAYS", "1")
+    sys.modules.pop("dying_worker", None)
+    importlib.import_module("dying_worker")
+    tasks = [Task("fs_dies_once", 0.2, 0)]
+    try:
+        if always:
+            with pytest.raises(RuntimeError, match="a worker process died twice, running fs_dies_once 0.2 seed 0"):
+                run_grid(cfg.replace(rollout={"sumo_check_seeds": 0}), tasks, tmp_path / "g", workers=1, progress=False)
+        else:
+            with pytest.warns(UserWarning, match="a worker process died; .* run once more: fs_dies_once 0.2 seed 0"):
+                timing = run_grid(
+                    cfg.replace(rollout={"sumo_check_seeds": 0}), tasks, tmp_path / "g", workers=1, progress=False
+                )
+            assert (
+                timing["rollouts_run"] == 1
+                and (tmp_path / "g" / "fs_dies_once" / "p20" / "seed_0" / "metrics.json").is_file()
+            )
+    finally:
+        CONTROLLERS.pop("fs_dies_once")
+        sys.modules.pop("dying_worker", None)

@@ -11,10 +11,12 @@ parameters, or with a model or policy since retrained, or a twin rollout of anot
 from __future__ import annotations
 
 import json
+import math
 import time
 import warnings
 from collections.abc import Iterable
 from concurrent.futures import as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,7 +41,13 @@ class Task:
 def penetration_tag(penetration: float) -> str:
     """A rollout folder's name for its exact penetration: 0.05 -> ``p05``, 0.2 -> ``p20``, 0.205 -> ``p20.5``, so
     that two penetrations (and so two RV counts) never share a folder."""
-    percent = f"{round(penetration * 100, 6):.6f}".rstrip("0").rstrip(".")
+    kept = round(penetration * 100, 6)
+    if not math.isfinite(penetration) or abs(kept - penetration * 100) > 1e-9:
+        raise ValueError(
+            f"penetration {penetration!r} has more digits than a rollout folder's name keeps (a millionth of a "
+            f"percent): give it as {kept / 100:g}, so that it never lands in that penetration's folder"
+        )
+    percent = f"{kept:.6f}".rstrip("0").rstrip(".")
     whole, _, fraction = percent.partition(".")
     return f"p{int(whole):02d}" + (f".{fraction}" if fraction else "")
 
@@ -277,15 +285,30 @@ def run_grids(
         # and the metrics they record
         methods = {t.method for ts in todo for t in ts}
         modules = sorted(set(registering_modules(methods)) | set(metric_modules()))
-        with worker_pool(engines.pop(), workers, modules, address) as pool:
-            dicts = [g.cfg.to_dict() for g in every]
-            futures = {pool.submit(_run_tasks, dicts[k], job, str(every[k].out)): k for k, job in jobs}
-            for fut in as_completed(futures):
-                done, seconds = fut.result()
-                k = futures[fut]
-                durations[k].extend([seconds / len(done)] * len(done))
-                finished[k] = time.perf_counter()
-                bar.update(len(done))
+        engine, dicts = engines.pop(), [g.cfg.to_dict() for g in every]
+        remaining = list(jobs)
+        for attempt in (1, 2):  # a local worker that dies (killed, out of memory) breaks the pool: once more
+            try:
+                with worker_pool(engine, workers, modules, address) as pool:
+                    futures = {
+                        pool.submit(_run_tasks, dicts[k], job, str(every[k].out)): (k, job) for k, job in remaining
+                    }
+                    for fut in as_completed(futures):
+                        done, seconds = fut.result()
+                        k, job = futures[fut]
+                        remaining.remove((k, job))
+                        durations[k].extend([seconds / len(done)] * len(done))
+                        finished[k] = time.perf_counter()
+                        bar.update(len(done))
+                break
+            except BrokenProcessPool:
+                named = ", ".join(f"{t.method} {t.penetration:g} seed {t.seed}" for _, job in remaining for t in job)
+                if attempt == 2:
+                    raise RuntimeError(
+                        f"a worker process died twice, running {named[:400]}: see its log above, or run these "
+                        "rollouts alone (python -m carl_lib rollout --workers 1) to find the one that fails"
+                    ) from None
+                warnings.warn(f"a worker process died; its pool's unfinished rollouts run once more: {named[:400]}")
         bar.close()
     timings = []
     for k, g in enumerate(grids):
