@@ -15,4 +15,27 @@ from carl_lib import numeric_platform
 
 numeric_platform.pin()
 
+
+def _check_checkout() -> None:
+    """Warn when this Python's virtual environment sits in another checkout than the carl_lib it imported (a copied
+    tree's venv, run from outside the copy, imports the original's through its editable install): every product
+    would go to the original checkout."""
+    import sys
+    import warnings
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parents[1]
+    venv_home = Path(sys.prefix).resolve().parent
+    if sys.prefix != sys.base_prefix and (venv_home / "carl_lib" / "__init__.py").is_file() and venv_home != here:
+        warnings.warn(
+            f"this Python's virtual environment belongs to the checkout {venv_home}, but carl_lib was imported from "
+            f"{here}, where its products go: run it from inside {venv_home}, or give the copy its own environment "
+            "(make setup there)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+
+
+_check_checkout()
+
 __version__ = "0.1.0"

@@ -459,3 +459,23 @@ def test_a_killed_local_worker_is_retried_once_then_its_rollouts_named(tmp_path,
     finally:
         CONTROLLERS.pop("fs_dies_once")
         sys.modules.pop("dying_worker", None)
+
+
+def test_a_copied_trees_environment_importing_another_checkouts_library_is_warned_about(tmp_path):
+    import subprocess
+    import sys
+
+    from carl_lib.config import REPO_ROOT
+
+    copy = tmp_path / "copy"
+    (copy / "carl_lib").mkdir(parents=True)
+    (copy / "carl_lib" / "__init__.py").write_text("")  # the copied checkout's own library
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(copy / ".venv")], check=True)
+    code = f"import sys; sys.path.insert(0, {str(REPO_ROOT)!r}); import carl_lib"  # as its editable install finds it
+    out = subprocess.run(
+        [str(copy / ".venv" / "bin" / "python"), "-c", code], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert f"belongs to the checkout {copy.resolve()}, but carl_lib was imported from {REPO_ROOT}" in out.stderr
+    mine = subprocess.run([sys.executable, "-c", "import carl_lib"], cwd=tmp_path, capture_output=True, text=True)
+    assert "belongs to the checkout" not in mine.stderr  # this checkout's own environment: nothing to say
