@@ -251,22 +251,41 @@ class ProductFileError(ValueError):
     """A product file that cannot be read as what it claims to be; the message names the file."""
 
 
+MAX_PRODUCT_JSON_BYTES = 256 << 20
+"""The largest JSON file of the suite's own it reads (an executed notebook with its figures is some megabytes)."""
+
+
+def read_json(path: Path, limit: int = MAX_PRODUCT_JSON_BYTES) -> Any:
+    """A JSON file of the suite's own (a rollout's metrics, a summary, a manifest, an executed notebook), its size
+    and nesting bounded before it is parsed; else one line that names the file."""
+    from carl_lib.limits import LimitError, check_file_size, loads_json
+
+    path = Path(path)
+    try:
+        check_file_size(path, limit)
+        return loads_json(path.read_bytes(), str(path))
+    except LimitError as err:
+        raise ProductFileError(f"{err}: not a file the suite wrote; remake it (or delete it)") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ProductFileError(f"{path}: not readable JSON ({str(err)[:120]}); remake it (or delete it)") from None
+
+
 SHIPPED_SWITCH = "CARL_SHIPPED"
 """``as_is`` uses a shipped model whose bytes are not the recorded ones, with a warning; the default refuses it."""
 MANIFESTS_DIR = REPO_ROOT / "figures" / "manifests"
 PUBLISHED_RECORD = "published.json"
-"""In a notebook-06 folder of the artifacts: the digest of every file that run published to ``carl_lib/pretrained``."""
+"""In a profile's artifacts: the digest of every file its runs published to ``carl_lib/pretrained``."""
 
 
 def recorded_shipped_digests(relative: str) -> set[str]:
-    """The digests a shipped file may have: the committed manifests' and those this machine's notebook-06 runs
-    recorded when they published it."""
+    """The digests a shipped file may have: the committed manifests' and those this machine's runs recorded when
+    they published it (:func:`carl_lib.rl.policies.record_published`)."""
     found = set()
     for manifest in sorted(MANIFESTS_DIR.glob("*.json")):
         found |= _manifest_digests(manifest, manifest.stat().st_mtime_ns).get(relative, set())
     root = artifacts_root()
-    for record in sorted(root.glob(f"*/06_rv_training/{PUBLISHED_RECORD}")) if root.is_dir() else []:
-        digest = json.loads(record.read_text()).get(relative)
+    for record in sorted(root.glob(f"*/{PUBLISHED_RECORD}")) if root.is_dir() else []:
+        digest = read_json(record).get(relative)
         if isinstance(digest, str):
             found.add(digest)
     return found
@@ -275,7 +294,7 @@ def recorded_shipped_digests(relative: str) -> set[str]:
 @functools.lru_cache(maxsize=16)
 def _manifest_digests(manifest: Path, mtime_ns: int) -> dict[str, set[str]]:
     """A manifest's digest of each shipped file (read once per version of the file: every policy load asks)."""
-    products = json.loads(manifest.read_text()).get("products", {})
+    products = read_json(manifest).get("products", {})
     return {
         k: {v["sha256"]}
         for k, v in products.items()

@@ -16,6 +16,7 @@ import tempfile
 from pathlib import Path
 
 from carl_lib import products
+from carl_lib.artifacts import ProductFileError, read_json
 from carl_lib.config import REPO_ROOT
 from carl_lib.notebooks import PARTIAL_DIR, RUNS_DIR
 from carl_lib.products import PUBLISHED
@@ -111,9 +112,10 @@ def outputs_as_data(cell: dict) -> int:
 def read_notebook(source: Path) -> dict:
     """An executed notebook's JSON, checked to be one: a mapping whose ``cells`` are mappings (one-line error)."""
     try:
-        nb = json.loads(source.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise BookInputError(f"{source} is not a readable notebook ({err}): run it again with make reproduce") from None
+        nb = read_json(source)
+    except ProductFileError as err:
+        why = str(err).split(": ", 1)[-1].split("; remake it")[0]
+        raise BookInputError(f"{source} is not a readable notebook ({why}): run it again with make reproduce") from None
     cells = nb.get("cells") if isinstance(nb, dict) else None
     if not isinstance(cells, list) or not all(isinstance(c, dict) for c in cells):
         raise BookInputError(f"{source} is not a notebook (no list of cells): run it again with make reproduce")
@@ -140,7 +142,7 @@ def provenance_page(profile: str, walls: dict[str, float | None]) -> str:
     python = ""
     for name, wall in walls.items():
         meta_path = products.folder(profile, name) / "meta.json"
-        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        meta = read_json(meta_path) if meta_path.is_file() else {}
         packages.update(meta.get("packages", {}))
         python = meta.get("python", python)
         commit = (meta.get("git_commit") or "unknown")[:12]
@@ -182,7 +184,7 @@ def committed(path: Path) -> None:
     from carl_lib.verify import manifest_path
 
     manifest = manifest_path("paper")
-    recorded = json.loads(manifest.read_text()).get("products", {}) if manifest.is_file() else {}
+    recorded = read_json(manifest).get("products", {}) if manifest.is_file() else {}
     key = path.relative_to(REPO_ROOT).as_posix()
     entry = recorded.get(key)
     if not isinstance(entry, dict) or entry.get("sha256") != file_digest(path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from carl_lib.artifacts import read_json
 from carl_lib.config import REPO_ROOT, check_profile_name, profile_name, profile_parameters
 
 NOTEBOOKS_DIR = REPO_ROOT / "notebooks"
@@ -164,11 +165,10 @@ def banner(profile: str) -> None:
 
 def provenance_note(profile: str, notebook: str) -> None:
     """The last cell's record of this run: profile, commit, Python and the key packages (from ``meta.json``)."""
-    import json
 
     from carl_lib.products import folder
 
-    meta = json.loads((folder(profile, notebook) / "meta.json").read_text())
+    meta = read_json(folder(profile, notebook) / "meta.json")
     packages = ", ".join(f"{k} {v}" for k, v in sorted(meta["packages"].items()))
     commit = (meta.get("git_commit") or "unknown")[:12]
     _show_markdown(

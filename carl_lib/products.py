@@ -10,10 +10,16 @@ tables to ``figures/`` (:func:`published_dirs`).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from carl_lib.artifacts import PRETRAINED_DIR, MissingArtifactError, artifacts_root, file_digest, notebook_dir
+from carl_lib.artifacts import (
+    PRETRAINED_DIR,
+    MissingArtifactError,
+    artifacts_root,
+    file_digest,
+    notebook_dir,
+    read_json,
+)
 from carl_lib.artifacts import require as require_file
 from carl_lib.config import REPO_ROOT, check_profile_name
 
@@ -76,7 +82,7 @@ def summary(profile: str, notebook: str) -> dict:
     path = summary_path(profile, notebook)
     if not path.is_file():
         raise IncompleteRunError(f"notebook {notebook} (profile {profile}) has no complete run: run it first")
-    return json.loads(path.read_text())
+    return read_json(path)
 
 
 def path(profile: str, product: str) -> Path:

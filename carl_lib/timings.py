@@ -3,11 +3,10 @@ it lands (``make bench`` prints the latest run beside the one before)."""
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
-from carl_lib.artifacts import git_commit, write_json
+from carl_lib.artifacts import git_commit, read_json, write_json
 
 KEPT_RUNS = 20
 """Runs a timings file remembers (the oldest go first)."""
@@ -44,7 +43,7 @@ def record(out_dir: Path, run: dict, notebook: str, seconds: float) -> None:
 def read_runs(path: Path) -> list[dict]:
     """The recorded runs, oldest first; an unreadable file counts as none (timings are advice, not results)."""
     try:
-        runs = json.loads(Path(path).read_text())["runs"]
+        runs = read_json(Path(path))["runs"]
         return [r for r in runs if isinstance(r, dict) and isinstance(r.get("notebooks"), dict)]
     except (OSError, ValueError, KeyError, TypeError):
         return []

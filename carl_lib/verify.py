@@ -31,6 +31,7 @@ from carl_lib.artifacts import (
     artifacts_root,
     file_digest,
     product_files,
+    read_json,
     regular_inside,
     stable_provenance,
     write_json,
@@ -142,7 +143,7 @@ def make_manifest(profile: str, root: Path | None = None) -> dict:
     if made_on and made_on != {"unrecorded"}:
         manifest["numeric_platform"] = _recorded_platform(profile, root)
     elif manifest_path(profile).is_file():
-        previous = json.loads(manifest_path(profile).read_text())
+        previous = read_json(manifest_path(profile))
         if "numeric_platform" in previous:
             manifest["numeric_platform"] = previous["numeric_platform"]
     return manifest
@@ -151,7 +152,7 @@ def make_manifest(profile: str, root: Path | None = None) -> dict:
 def _recorded_platform(profile: str, root: Path | None = None) -> dict:
     """The numeric platform a run's notebooks recorded (one of their ``meta.json``)."""
     meta = sorted(((root or artifacts_root()) / profile).glob("*/meta.json"))[0]
-    return json.loads(meta.read_text())["numeric_platform"]
+    return read_json(meta)["numeric_platform"]
 
 
 def write_manifest(profile: str, root: Path | None = None) -> Path:
@@ -320,7 +321,7 @@ def run_platforms(profile: str, root: Path | None = None) -> set[str]:
     """The numeric platforms the run's notebooks recorded (their ``meta.json``); empty where none ran here."""
     found = set()
     for meta in sorted(((root or artifacts_root()) / profile).glob("*/meta.json")):
-        recorded = json.loads(meta.read_text()).get("numeric_platform")
+        recorded = read_json(meta).get("numeric_platform")
         found.add(recorded["id"] if recorded else "unrecorded")
     return found
 

@@ -129,7 +129,7 @@ def test_a_shipped_policy_whose_bytes_are_not_the_recorded_ones_is_refused_unles
     with pytest.warns(UserWarning, match="used as it is"):
         load_actor_critic(policy, 0.75)
     monkeypatch.delenv("CARL_SHIPPED")
-    record = tmp_path / "artifacts" / "paper" / "06_rv_training" / "published.json"
+    record = tmp_path / "artifacts" / "paper" / "published.json"
     record.parent.mkdir(parents=True)
     record.write_text(json.dumps({"carl_lib/pretrained/wu_p05.zip": file_digest(policy)}))
     load_actor_critic(policy, 0.75)  # republished by a notebook-06 run here: accepted

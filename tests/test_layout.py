@@ -131,7 +131,16 @@ PACKAGE_ARROWS = {
     "reporting": {"controllers", "evaluation", "sim"},  # sim: HBEFA3's fuel formula, for FLOW's speeds
     "authors": {"congestion", "models", "sim"},  # models: the MLP files' checks, for their converted networks
     "rl": {"authors", "congestion", "controllers", "evaluation", "sim"},
-    "stages": {"authors", "controllers", "evaluation", "perturbation", "reporting", "rl"},  # authors: FLOW windows
+    "stages": {
+        "authors",
+        "congestion",
+        "controllers",
+        "evaluation",
+        "perturbation",
+        "reporting",
+        "rl",
+    },  # authors: FLOW
+    # windows; congestion: the classifier a shipped set of policies trained with
 }
 """The packages' order: each imports exactly these packages of the library (and its top-level modules). A new
 arrow is a decision: name it here."""

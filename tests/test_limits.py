@@ -479,3 +479,21 @@ def test_a_copied_trees_environment_importing_another_checkouts_library_is_warne
     assert f"belongs to the checkout {copy.resolve()}, but carl_lib was imported from {REPO_ROOT}" in out.stderr
     mine = subprocess.run([sys.executable, "-c", "import carl_lib"], cwd=tmp_path, capture_output=True, text=True)
     assert "belongs to the checkout" not in mine.stderr  # this checkout's own environment: nothing to say
+
+
+def test_the_suites_own_json_files_are_read_bounded_with_one_line_errors(tmp_path):
+    from carl_lib.artifacts import ProductFileError, read_json
+
+    deep = tmp_path / "metrics.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ProductFileError, match=r"metrics.json: JSON nested more than 64 levels deep \(at byte 64"):
+        read_json(deep)
+    big = tmp_path / "summary.json"
+    big.write_text('{"a": "' + "x" * 2000 + '"}')
+    with pytest.raises(ProductFileError, match="summary.json"):
+        read_json(big, limit=1000)
+    broken = tmp_path / "digests.json"
+    broken.write_text('{"metrics.json": ')
+    with pytest.raises(ProductFileError, match="digests.json: not readable JSON"):
+        read_json(broken)
+    assert read_json(tmp_path / "summary.json")["a"] == "x" * 2000

@@ -268,10 +268,11 @@ def test_twin_grid_batches_seeds_and_keeps_them_apart_from_sumo_rollouts(tiny, t
 
 
 def test_two_tasks_sharing_a_folder_are_refused(tiny, tmp_path):
-    from carl_lib.evaluation.grid import TaskCollisionError
-
-    with pytest.raises(TaskCollisionError, match="would both write"):
+    """A penetration finer than its folder's name is refused before anything runs (it would share 0.2's folder,
+    in this grid or a later one)."""
+    with pytest.raises(ValueError, match="more digits than a rollout folder's name keeps"):
         run_grid(tiny, grid_tasks(["bcm"], [0.2, 0.2 + 1e-10], [0]), tmp_path, workers=1, progress=False)
+    assert not (tmp_path / "bcm").exists()
 
 
 def test_a_truncated_metrics_file_is_redone_with_a_warning(tiny, tmp_path):

@@ -10,7 +10,6 @@ parameters, or with a model or policy since retrained, or a twin rollout of anot
 
 from __future__ import annotations
 
-import json
 import math
 import time
 import warnings
@@ -20,6 +19,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
+from carl_lib.artifacts import read_json
 from carl_lib.config import Config
 from carl_lib.evaluation.methods import get_method, registering_modules
 from carl_lib.evaluation.metric_registry import modules as metric_modules
@@ -113,7 +113,7 @@ def is_done(task: Task, out: Path, identity: dict | None = None) -> bool:
         warnings.warn(f"{folder} has no {DIGESTS} (written before rollouts recorded them); redone", stacklevel=2)
         return False
     try:
-        recorded = json.loads((folder / DIGESTS).read_text())
+        recorded = read_json(folder / DIGESTS)
         if not (isinstance(recorded, dict) and all(isinstance(v, str) for v in recorded.values())):
             raise ValueError("not a mapping of file names to digests")
     except (OSError, ValueError) as err:
@@ -125,7 +125,7 @@ def is_done(task: Task, out: Path, identity: dict | None = None) -> bool:
                 f"{folder / name} is missing or changed since it was written; the rollout is redone", stacklevel=2
             )
             return False
-    return identity is None or json.loads(path.read_text()).get("identity") == relative_paths(identity)
+    return identity is None or read_json(path).get("identity") == relative_paths(identity)
 
 
 class TaskCollisionError(ValueError):
@@ -383,4 +383,4 @@ def compare_with_sumo(sample: list[Task], twin_out: Path, sumo_out: Path) -> lis
 
 def load_metrics(tasks: list[Task], out: Path) -> list[dict]:
     """metrics.json of every task, in task order."""
-    return [json.loads((t.folder(out) / "metrics.json").read_text()) for t in tasks]
+    return [read_json(t.folder(out) / "metrics.json") for t in tasks]

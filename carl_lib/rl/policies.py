@@ -7,7 +7,6 @@ RL methods of the rollout engine (:mod:`carl_lib.rl.methods`) all load and name 
 
 from __future__ import annotations
 
-import json
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -15,8 +14,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from carl_lib.artifacts import PRETRAINED_DIR, pct, require, stable_provenance, write_json
-from carl_lib.config import REPO_ROOT, Config
+from carl_lib.artifacts import PRETRAINED_DIR, pct, read_json, require, stable_provenance, write_json
+from carl_lib.config import REPO_ROOT, Config, check_profile_name
 from carl_lib.rl.policy_file import load_actor_critic
 from carl_lib.sim.ring import rv_count
 
@@ -163,12 +162,13 @@ def publish_pretrained(
 
 
 def record_published(profile: str, files: list[Path]) -> None:
-    """Record on this machine (``artifacts/<profile>/06_rv_training/published.json``) the digest of each file a
-    notebook-06 run published under ``carl_lib/pretrained``: the shipped-file check accepts them as made here."""
-    from carl_lib.artifacts import PUBLISHED_RECORD, file_digest, notebook_dir
+    """Record on this machine (``artifacts/<profile>/published.json``) the digest of each file a run published
+    under ``carl_lib/pretrained``: the shipped-file check (:func:`carl_lib.artifacts.check_shipped`) accepts them
+    as made here."""
+    from carl_lib.artifacts import PUBLISHED_RECORD, artifacts_root, file_digest
 
-    record = notebook_dir(profile, "06_rv_training") / PUBLISHED_RECORD
-    known = json.loads(record.read_text()) if record.is_file() else {}
+    record = artifacts_root() / check_profile_name(profile) / PUBLISHED_RECORD
+    known = read_json(record) if record.is_file() else {}
     for f in files:
         resolved = Path(f).resolve()
         if resolved.is_relative_to(REPO_ROOT.resolve()):

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from carl_lib.artifacts import read_json
 from carl_lib.config import TRAINING_READS, TRAINING_STAGE_READS, TRAINING_WU_PPO_READS, Config
 from carl_lib.rl.policies import follower_name, leader_name, load_policy, wu_name
 from carl_lib.rl.settings import SETTINGS, get_setting
@@ -267,9 +268,7 @@ def train(
     # uninterrupted one. Checkpoints are snapshots to look at, never read back.
     run = {"timesteps": timesteps, "seed": seed, "leader_sha256": leader_digest, "config_sha256": digest}
     run_path = folder / "run.json"
-    interrupted_at = (
-        latest_checkpoint(folder) if run_path.is_file() and json.loads(run_path.read_text()) == run else None
-    )
+    interrupted_at = latest_checkpoint(folder) if run_path.is_file() and read_json(run_path) == run else None
     if interrupted_at is not None:
         warnings.warn(
             f"{spec.name}: its interrupted run (checkpoint {interrupted_at.name}) starts over, so that it ends in the "
@@ -337,7 +336,7 @@ def _trained_record(out: Path, name: str, timesteps: int, seed: int, leader_dige
     record_path = Path(out) / name / "record.json"
     if not (record_path.is_file() and (Path(out) / f"{name}.zip").is_file()):
         return None
-    record = json.loads(record_path.read_text())
+    record = read_json(record_path)
     same = (
         record.get("leader_sha256") == leader_digest
         and record.get("config_sha256") == digest

@@ -6,9 +6,8 @@ says what was used.
 
 from __future__ import annotations
 
-import json
-
 from carl_lib import products
+from carl_lib.artifacts import read_json
 from carl_lib.config import Config
 from carl_lib.perturbation.hybrid import data_ranges, ranges_apply
 from carl_lib.stages.stage import Stage
@@ -37,7 +36,7 @@ def with_hybrid_perturbations(cfg: Config, profile: str, perturbation_model: dic
         else products.complete(profile, "perturbation_model")
     )
     if model_path is not None:
-        m = perturbation_model if perturbation_model is not None else json.loads(model_path.read_text())
+        m = perturbation_model if perturbation_model is not None else read_json(model_path)
         used = data_ranges(m) if ranges_apply(rule, m) else {}
         updates.update(used)
         note["perturbation_model"] = {
