@@ -4,6 +4,7 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 PROFILE ?= paper
+TORCH_INDEX ?=  # where pip finds torch's CPU wheel, if not on this machine (CI: https://download.pytorch.org/whl/cpu)
 ONLY ?=
 STAMP := $(VENV)/.installed
 
@@ -13,7 +14,7 @@ $(STAMP): environment.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	# torch first, pinned, so that pip takes its CPU wheel and nothing pulls a CUDA build
-	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet torch==2.13.0 $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX),)
 	$(PY) -m pip install --quiet -r environment.lock
 	$(PY) -m pip install --quiet --no-deps -e .
 	$(PY) -m carl_lib.kernel --install > /dev/null  # the kernel pins the numeric platform first
