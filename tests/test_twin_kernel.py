@@ -20,6 +20,7 @@ from carl_lib.sim.fuel import COASTING_FULL_SPEED_MPS, coasting_threshold, hbefa
 from carl_lib.sim.sumo_idm import SumoIDMType, sumo_idm_speed
 
 RNG = np.random.default_rng(2024)
+C = k.constants()
 
 
 def same_bits(a, b) -> bool:
@@ -61,29 +62,34 @@ def test_fuel_equals_the_numpy_hbefa3_model_around_every_branch():
     a = RNG.uniform(-3.0, 3.0, len(v))
     edge = coasting_threshold(v[:5000])  # within a hair of the coasting cut-off, both sides
     a[:5000] = edge + RNG.choice([-1e-12, 0.0, 1e-12], 5000)
-    ours = each(k.fuel_mg_per_s, v, a)
+    ours = each(lambda speed, accel: k.fuel_mg_per_s(speed, accel, C), v, a)
     assert same_bits(ours, hbefa3_fuel_mg_per_s(v, a))
     assert (ours == 0.0).sum() > 1000 and (ours > 0.0).sum() > 1000  # both branches covered
 
 
-def test_idm_safe_speeds_and_sumos_idm_equal_numpys():
+@pytest.mark.parametrize("delta", [4.0, 4, 3.0, 2.0, 0.5, 1.0, -1.0, 0.0, 1.7])
+def test_idm_safe_speeds_and_sumos_idm_equal_numpys(delta):
+    """Every exponent NumPy computes otherwise than pow (2 as a square, 0.5 as a root, ...) and some it does not."""
     nb = neighbourhoods()
-    p = load_profile("paper").idm
+    p = dataclasses.replace(load_profile("paper").idm, delta=delta)
     ours = each(
-        lambda v, g, vl: k.idm_accel(v, g, vl, p.a, p.b, p.T, p.delta, p.s0, p.v0), nb.speed, nb.gap, nb.leader_speed
+        lambda v, g, vl: k.idm_accel(v, g, vl, p.a, p.b, p.T, float(p.delta), p.s0, p.v0, C),
+        nb.speed,
+        nb.gap,
+        nb.leader_speed,
     )
     assert same_bits(ours, idm(nb, p)[0])
     assert same_bits(
         each(lambda g, vl: k.krauss_safe_speed(g, vl, 4.5, 0.1), nb.gap - 0.1, nb.leader_speed),
         safe_speed(nb.gap - 0.1, nb.leader_speed, 4.5, 0.1),
     )
-    vt = SumoIDMType()
+    vt = SumoIDMType(delta=delta)
     min_gap = RNG.choice([0.0, 0.1, 2.5], len(nb.speed))
     for dt in (0.1, 0.5, 1.0):  # one, two and four sub-steps
         theirs = sumo_idm_speed(nb.gap, nb.speed, nb.leader_speed, vt, 10.0, dt, min_gap)
         ours = each(
             lambda g, v, vl, mg: k.sumo_idm_speed(
-                g, v, vl, vt.accel_mps2, vt.decel_mps2, vt.tau_s, mg, vt.delta, 10.0, dt
+                g, v, vl, vt.accel_mps2, vt.decel_mps2, vt.tau_s, mg, float(vt.delta), 10.0, dt, C
             ),
             nb.gap,
             nb.speed,
@@ -91,6 +97,18 @@ def test_idm_safe_speeds_and_sumos_idm_equal_numpys():
             min_gap,
         )
         assert same_bits(ours, theirs), dt
+
+
+def test_the_models_constants_are_read_at_each_call_never_frozen_into_the_compiled_code(monkeypatch):
+    """numba caches a compiled function by its own file: a constant of fuel.py frozen into it would outlive an
+    edit of fuel.py. The kernel takes them as an argument, read from their modules at every call."""
+    from carl_lib.sim import fuel
+
+    assert C[k.C0] == fuel.PC_G_EU4_FUEL[0] and C[k.IDM_MIN_GAP] == 1e-3
+    monkeypatch.setattr(fuel, "PC_G_EU4_FUEL", (6028.0, *fuel.PC_G_EU4_FUEL[1:]))
+    edited = k.constants()
+    assert edited[k.C0] == 6028.0
+    assert k.fuel_mg_per_s(5.0, 0.0, edited) > k.fuel_mg_per_s(5.0, 0.0, C)
 
 
 @pytest.mark.parametrize("third_branch_uses_ego_speed", [False, True])

@@ -44,15 +44,20 @@ def kernel_code(controller: FleetController, has_driver: bool = False) -> int | 
     """The kernel's code for the RVs' controller (0: no RVs; ``GIVEN``: a driver's, e.g. a policy's), by its
     function: a controller registered under another name with a library function runs on the kernel too; None:
     one the kernel does not know."""
-    from carl_lib.controllers import bcm, follower_stopper, lacc, piws
+    from carl_lib.controllers import CONTROLLERS, bcm, follower_stopper, lacc, piws
     from carl_lib.sim import twin_kernel as k
 
     if not len(controller.rv_index):
         return 0
     if has_driver:
         return k.GIVEN
-    codes = {follower_stopper: k.FOLLOWER_STOPPER, piws: k.PI_WITH_SATURATION, bcm: k.BCM, lacc: k.LACC}
-    return codes.get(controller.spec.accel) if controller.spec else None
+    library = {follower_stopper: "fs", piws: "piws", bcm: "bcm", lacc: "lacc"}
+    codes = {"fs": k.FOLLOWER_STOPPER, "piws": k.PI_WITH_SATURATION, "bcm": k.BCM, "lacc": k.LACC}
+    spec = controller.spec
+    name = library.get(spec.accel) if spec else None
+    if name is None or spec.init_memory is not CONTROLLERS[name].init_memory:  # memory the kernel does not know
+        return None
+    return codes[name]
 
 
 def kernel_runs(controller: FleetController, sim, has_driver: bool) -> bool:
@@ -65,6 +70,7 @@ def kernel_runs(controller: FleetController, sim, has_driver: bool) -> bool:
     return (
         isinstance(sim, TwinRing)
         and sim.sumo_positions
+        and sim.fuel  # the kernel always computes it
         and kernel_code(controller, has_driver) is not None
         and fs.scope in SCOPES
         and fs.model in MODELS
@@ -125,7 +131,7 @@ def kernel_loop(
     """The same rollout through :func:`carl_lib.sim.twin_kernel.advance`, ``noise_block`` steps of noise at a time
     (the reference's blocks, so the same numbers), ``drivers`` (policies, one per ring) asked for the RVs'
     accelerations at every step after warm-up as the reference asks them (``driver_accel``); fills ``out``."""
-    from carl_lib.sim.twin_kernel import MODELS, SCOPES, advance
+    from carl_lib.sim.twin_kernel import MODELS, SCOPES, advance, constants
 
     total, record_from, first, every = steps
     cfg, ring = controller.cfg, twin.ring
@@ -173,6 +179,7 @@ def kernel_loop(
     collisions = np.zeros(n_rings, dtype=np.int64)
     gap, v_lead = np.empty(n_all), np.empty(n_all)
     dummy_noise = np.zeros((1, n_all))
+    models, bound = constants(), cfg.rv.accel_bound_mps2
     for lo in range(0, total + 1, noise_block):
         hi = min(lo + noise_block, total + 1)
         noise = controller.draw_noise(n_all, noise_block) if lo < total else dummy_noise
@@ -182,6 +189,7 @@ def kernel_loop(
                 at,
                 hi,
                 lo,
+                models,
                 geometry,
                 idm_p,
                 noise,
@@ -219,7 +227,8 @@ def kernel_loop(
                     _bc_accelerations(controller.bc_model, close, gap, state[1], v_lead, n, bc_accel)
                 if drivers and stop >= ring.warmup_steps:
                     now = RingState(stop, state[0].copy(), state[1].copy(), state[2].copy())
-                    rv_given[:] = driver_accel(drivers, now, n_rings)
+                    # clipped here as the reference clips it: in the policy's precision (float32 for one ring)
+                    rv_given[:] = np.clip(driver_accel(drivers, now, n_rings), -bound, bound)
                 ready = stop
             at = stop
     out.collisions += collisions

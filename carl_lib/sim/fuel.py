@@ -29,11 +29,17 @@ PASSENGER_MASS_KG = 1500.0
 PASSENGER_FRONT_M2 = 1.8 * 1.5 * math.pi / 4.0
 """SUMO's default front surface: the passenger car's width x height as an ellipse."""
 _SLOPE = PASSENGER_FRONT_M2 / PASSENGER_MASS_KG * -9.05337017 + -0.00017774
+_MASS_TERM = 0.00001066 * PASSENGER_MASS_KG
+"""The fit's mass term."""
+_OFFSET = -0.38347107
+"""The fit's constant."""
+_SPEED_TERM = 20.0 * _SLOPE
+"""The fit's term of its reference speed."""
 
 
 def _coasting_decel(v: np.ndarray) -> np.ndarray:
     # the fit's terms in SUMO's order, so that a threshold is SUMO's to the last bit
-    return np.minimum(0.0, _SLOPE * v + 0.00001066 * PASSENGER_MASS_KG + -0.38347107 - 20.0 * _SLOPE)
+    return np.minimum(0.0, _SLOPE * v + _MASS_TERM + _OFFSET - _SPEED_TERM)
 
 
 _AT_FULL_SPEED = _coasting_decel(np.float64(COASTING_FULL_SPEED_MPS))

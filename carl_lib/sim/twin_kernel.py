@@ -4,7 +4,8 @@ controller, the failsafe cap, SUMO's arc positions, HBEFA3 fuel and the recordin
 It computes exactly what the NumPy reference computes (:class:`~carl_lib.sim.control.FleetController` driving a
 :class:`~carl_lib.sim.twin_ring.TwinRing` with ``sumo_positions``, as :func:`~carl_lib.evaluation.rollout.
 simulate_batch` records it), bit for bit: every formula is the reference's, term by term in its order, no
-``fastmath`` (no FMA contraction, no reassociation), NumPy's own rules for ``maximum``, ``minimum`` and ``mod``,
+``fastmath`` (no FMA contraction, no reassociation), NumPy's own rules for ``maximum``, ``minimum``, ``mod`` and
+``power`` and its error model (a division by zero gives inf or NaN, as in NumPy, not an exception),
 NumPy's pairwise summation where the reference takes a mean. ``tests/test_twin_kernel.py`` holds them equal on
 every controller, the fuel model and whole rollouts. The code is compiled for numba's ``generic`` CPU without
 Intel's SVML (:mod:`carl_lib.numeric_platform` pins both), so it does not depend on the CPU either.
@@ -21,41 +22,58 @@ import math
 import numpy as np
 from numba import njit
 
-from carl_lib.sim.fuel import (
-    _AT_FULL_SPEED,
-    _SLOPE,
-    COASTING_FULL_SPEED_MPS,
-    COASTING_MIN_SPEED_MPS,
-    PASSENGER_MASS_KG,
-    PC_G_EU4_FUEL,
-)
-
 FOLLOWER_STOPPER, PI_WITH_SATURATION, BCM, LACC, GIVEN = 1, 2, 3, 4, 5
 """The RV controllers the kernel drives, by code (0: none, a ring without RVs); ``GIVEN``: the caller gives the RVs'
 accelerations at every step after warm-up (a policy's), as :func:`advance` asks for them."""
 SCOPES = {"all": 0, "hv": 1, "none": 2}
 MODELS = {"krauss": 0, "sumo_idm": 1}
 
-C0, C1, C2, C3, C4, C5 = PC_G_EU4_FUEL
-_COAST_K1 = 0.00001066 * PASSENGER_MASS_KG
-_COAST_K2 = 20.0 * _SLOPE
-SUMO_NUMERICAL_EPS = 0.001
-IDM_MIN_GAP_M = 1e-3
+C0, C1, C2, C3, C4, C5, SLOPE, AT_FULL, COAST_MIN, COAST_FULL, MASS_TERM, OFFSET, SPEED_TERM = range(13)
+SUMO_EPS, SUMO_STEPPING, IDM_MIN_GAP = 13, 14, 15
+"""Places in :func:`constants`' vector."""
 
 
-@njit(cache=True)
+def constants() -> np.ndarray:
+    """The models' constants, read from the modules that define them at every call: numba caches a compiled
+    function by its own file, so a constant it took from another module would outlive an edit of that module."""
+    from carl_lib.controllers.idm import MIN_GAP_M
+    from carl_lib.sim import fuel
+    from carl_lib.sim.sumo_idm import IDM_STEPPING_S, SUMO_NUMERICAL_EPS
+
+    values = [*fuel.PC_G_EU4_FUEL, fuel._SLOPE, fuel._AT_FULL_SPEED, fuel.COASTING_MIN_SPEED_MPS]
+    values += [fuel.COASTING_FULL_SPEED_MPS, fuel._MASS_TERM, fuel._OFFSET, fuel._SPEED_TERM]
+    return np.array([*values, SUMO_NUMERICAL_EPS, IDM_STEPPING_S, MIN_GAP_M], dtype=float)
+
+
+@njit(cache=True, error_model="numpy")
 def np_max(a, b):
     """NumPy's maximum of two floats: NaN propagates, a tie keeps the first."""
     return a if (a >= b or a != a) else b
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def np_min(a, b):
     """NumPy's minimum of two floats: NaN propagates, a tie keeps the first."""
     return a if (a <= b or a != a) else b
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def np_power(x, e):
+    """NumPy's ``array ** e`` for a scalar ``e``: its fast paths (a square, a square root, ...), else libm's pow."""
+    if e == 2.0:
+        return x * x
+    if e == 0.5:
+        return math.sqrt(x)
+    if e == 1.0:
+        return x
+    if e == -1.0:
+        return 1.0 / x
+    if e == 0.0:
+        return 1.0
+    return x**e
+
+
+@njit(cache=True, error_model="numpy")
 def np_mod(a, b):
     """NumPy's floating remainder: the sign of the divisor, a zero remainder signed as it."""
     m = np.fmod(a, b)
@@ -69,7 +87,7 @@ def np_mod(a, b):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _block_sum(a, lo, n):
     """NumPy's sum of up to 128 numbers: in order below 8, else 8 accumulators added as a tree, then the rest."""
     if n < 8:
@@ -97,7 +115,7 @@ def _block_sum(a, lo, n):
     return res
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pairwise_sum(a, lo, n):
     """NumPy's pairwise summation of ``a[lo:lo + n]``: blocks of up to 128 (:func:`_block_sum`), longer runs split
     in halves (the first a multiple of 8) and their sums added. NumPy recurses; this walks the same tree with a
@@ -130,52 +148,55 @@ def pairwise_sum(a, lo, n):
         starts[top], sizes[top], has_left[top] = starts[top - 1] + half, sizes[top - 1] - half, False
 
 
-@njit(cache=True)
-def fuel_mg_per_s(v, a):
-    """:func:`carl_lib.sim.fuel.hbefa3_fuel_mg_per_s` of one vehicle."""
-    rate = np_max((C0 + C1 * a * v + C2 * a * a * v + C3 * v + C4 * v * v + C5 * v * v * v) / 3.6, 0.0)
-    if v < COASTING_FULL_SPEED_MPS:
-        threshold = v / COASTING_FULL_SPEED_MPS * _AT_FULL_SPEED
+@njit(cache=True, error_model="numpy")
+def fuel_mg_per_s(v, a, c):
+    """:func:`carl_lib.sim.fuel.hbefa3_fuel_mg_per_s` of one vehicle; ``c``: :func:`constants`."""
+    rate = np_max(
+        (c[C0] + c[C1] * a * v + c[C2] * a * a * v + c[C3] * v + c[C4] * v * v + c[C5] * v * v * v) / 3.6, 0.0
+    )
+    if v < c[COAST_FULL]:
+        threshold = v / c[COAST_FULL] * c[AT_FULL]
     else:
-        threshold = np_min(0.0, _SLOPE * v + _COAST_K1 + -0.38347107 - _COAST_K2)
-    if v > COASTING_MIN_SPEED_MPS and a < threshold:
+        threshold = np_min(0.0, c[SLOPE] * v + c[MASS_TERM] + c[OFFSET] - c[SPEED_TERM])
+    if v > c[COAST_MIN] and a < threshold:
         return 0.0
     return rate
 
 
-@njit(cache=True)
-def idm_accel(v, gap, v_lead, a, b, T, delta, s0, v0):
+@njit(cache=True, error_model="numpy")
+def idm_accel(v, gap, v_lead, a, b, T, delta, s0, v0, c):
     """:func:`carl_lib.controllers.idm.idm` of one vehicle, noise-free."""
-    s = np_max(gap, IDM_MIN_GAP_M)
+    s = np_max(gap, c[IDM_MIN_GAP])
     s_star = s0 + np_max(0.0, v * T + v * (v - v_lead) / (2.0 * math.sqrt(a * b)))
     q = s_star / s
-    return a * (1.0 - (v / v0) ** delta - q * q)
+    return a * (1.0 - np_power(v / v0, delta) - q * q)
 
 
-@njit(cache=True)
-def sumo_idm_speed(gap, v, v_lead, accel, decel, tau, min_gap, delta, desired_speed, dt):
+@njit(cache=True, error_model="numpy")
+def sumo_idm_speed(gap, v, v_lead, accel, decel, tau, min_gap, delta, desired_speed, dt, c):
     """:func:`carl_lib.sim.sumo_idm.sumo_idm_speed` of one vehicle."""
-    iterations = max(1, int(dt / 0.25 + 0.5))
+    eps = c[SUMO_EPS]
+    iterations = max(1, int(dt / c[SUMO_STEPPING] + 0.5))
     two_sqrt_ab = 2.0 * math.sqrt(accel * decel)
     g = gap
     for _ in range(iterations):
         desired_gap = np_max(0.0, v * tau + v * (v - v_lead) / two_sqrt_ab) + min_gap
-        g = np_max(SUMO_NUMERICAL_EPS, g)
-        free = (v / np_max(SUMO_NUMERICAL_EPS, desired_speed)) ** delta
+        g = np_max(eps, g)
+        free = np_power(v / np_max(eps, desired_speed), delta)
         acc = accel * (1.0 - free - (desired_gap * desired_gap) / (g * g))
         v = np_max(0.0, v + acc * dt / iterations)
         g = g - np_max(0.0, (v - v_lead) * dt / iterations)
     return np_max(0.0, v)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def krauss_safe_speed(gap, v_lead, decel, reaction_s):
     """:func:`carl_lib.sim.control.safe_speed` of one vehicle."""
     bt = decel * reaction_s
     return -bt + math.sqrt(bt * bt + v_lead * v_lead + 2.0 * decel * np_max(gap, 0.0))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def follower_stopper(v, gap, v_lead, p, dt):
     """:func:`carl_lib.controllers.follower_stopper.follower_stopper` of one RV; ``p`` = dx0 (3), d (3), U, third
     branch on the ego speed (1/0)."""
@@ -198,19 +219,19 @@ def follower_stopper(v, gap, v_lead, p, dt):
     return (v_cmd - v) / dt
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def bcm(v, gap, v_lead, follower_gap, v_follow, p):
     """:func:`carl_lib.controllers.bcm.bcm` of one RV; ``p`` = k_d, k_v, k_c, desired speed."""
     return p[0] * (gap - follower_gap) + p[1] * ((v_lead - v) - (v - v_follow)) + p[2] * (p[3] - v)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def clip01(x):
     """np.clip(x, 0, 1)."""
     return np_min(np_max(x, 0.0), 1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def piws(j, v, gap, v_lead, p, history, count, command, dt):
     """:func:`carl_lib.controllers.piws.piws` of RV ``j`` at call ``count`` (its history row already holds this
     step's speed); ``p`` = history steps, v_catch, g_lower, g_upper, gamma, max accel. Returns (accel, command)."""
@@ -225,7 +246,7 @@ def piws(j, v, gap, v_lead, p, history, count, command, dt):
     return np_min((new_command - v) / dt, p[5]), new_command
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lacc(v, gap, v_lead, p, last_accel, last_command, dt):
     """:func:`carl_lib.controllers.lacc.lacc` of one RV; ``p`` = k1, k2, h, tau, command delay steps. Returns
     (accel, command)."""
@@ -234,11 +255,12 @@ def lacc(v, gap, v_lead, p, last_accel, last_command, dt):
     return (1.0 - dt / p[3]) * last_accel + (dt / p[3]) * driving, command
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(
     lo,
     hi,
     noise_base,
+    c,
     geometry,
     idm_p,
     noise,
@@ -278,15 +300,16 @@ def advance(
     """Run steps ``lo`` .. ``hi - 1`` of the rollout (noise row k is step noise_base + k's); returns the step it
     stopped at: ``hi``, or a step that needs what only the caller computes: the BC model's accelerations of the
     close-headway perturbed vehicles (``close_out`` marks them, ``gap`` and ``v_lead`` hold the step's
-    neighbourhood) into ``bc_accel``, and with controller ``GIVEN`` after warm-up the RVs' accelerations into
-    ``rv_given``; the caller fills them and calls again from that step with ``ready_step`` set to it.
+    neighbourhood) into ``bc_accel``, and with controller ``GIVEN`` after warm-up the RVs' accelerations, clipped
+    to the RV bound, into ``rv_given``; the caller fills them and calls again from that step with ``ready_step``
+    set to it.
 
-    ``geometry``: rings, vehicles per ring, L, vehicle length, dt, speed limit, arc length, warm-up steps, total
-    steps, record_from, first and last detail steps, the close headway, the RV bound, summary every. ``state``
-    rows: travelled, speed, fuel, lane position, and ``edge`` each vehicle's arc (updated in place); ``flags``:
-    controller active, its calls so far, a close-headway perturbation met without a BC model; ``rec_*`` the recorded
-    rows of travelled, speed, gap, leader speed and fuel; ``sumo_warmup`` marks the RVs SUMO's IDM drives in
-    warm-up (with the failsafe's vType).
+    ``c``: the models' constants (:func:`constants`); ``geometry``: rings, vehicles per ring, L, vehicle length,
+    dt, speed limit, arc length, warm-up steps, total steps, record_from, first and last detail steps, the close
+    headway, the RV bound, summary every. ``state`` rows: travelled, speed, fuel, lane position, and ``edge`` each
+    vehicle's arc (updated in place); ``flags``: controller active, its calls so far, a close-headway perturbation
+    met without a BC model; ``rec_*`` the recorded rows of travelled, speed, gap, leader speed and fuel;
+    ``sumo_warmup`` marks the RVs SUMO's IDM drives in warm-up (with the failsafe's vType).
     """
     n_rings = int(geometry[0])
     n = int(geometry[1])
@@ -343,7 +366,7 @@ def advance(
             k = step - noise_base
             for i in range(n_all):
                 accel[i] = idm_accel(
-                    v[i], gap[i], v_lead[i], idm_p[0], idm_p[1], idm_p[2], idm_p[3], idm_p[4], idm_p[5]
+                    v[i], gap[i], v_lead[i], idm_p[0], idm_p[1], idm_p[2], idm_p[3], idm_p[4], idm_p[5], c
                 )
                 accel[i] = accel[i] + noise[k, i]
                 active[i] = False
@@ -361,7 +384,7 @@ def advance(
                                 flags[2] = 1
             if n_rv and step >= warmup and controller == GIVEN:
                 for r in range(n_rv):
-                    accel[rv_index[r]] = np_min(np_max(rv_given[r], -bound), bound)
+                    accel[rv_index[r]] = rv_given[r]  # clipped by the caller, in the policy's own precision
             elif n_rv and step >= warmup and controller != 0:
                 if flags[0] == 0:
                     flags[0] = 1
@@ -403,6 +426,7 @@ def advance(
                             failsafe[5],
                             v_max,
                             dt,
+                            c,
                         )
                         accel[i] = (speed - v[i]) / dt
             if scope != 2:
@@ -421,6 +445,7 @@ def advance(
                             failsafe[5],
                             v_max,
                             dt,
+                            c,
                         )
                     else:
                         cap_v = krauss_safe_speed(gap[i] - min_gap[i], v_lead[i], failsafe[3], dt)
@@ -450,6 +475,6 @@ def advance(
                 ring_pos = offsets[edge[i]] + lane_pos[i]
                 before = np_mod(x[i], length)
                 x[i] = x[i] + (half - np_mod(half - (ring_pos - before), length))
-                fuel[i] = fuel_mg_per_s(v_next, (v_next - v[i]) / dt)
+                fuel[i] = fuel_mg_per_s(v_next, (v_next - v[i]) / dt, c)
                 v[i] = v_next
     return hi
