@@ -370,29 +370,3 @@ def save_npz_stable(path: Path, arrays: dict) -> Path:
         np.lib.format.write_array(member, np.asarray(array, order="C"), allow_pickle=False)
         members[f"{name}.npy"] = member.getvalue()
     return write_bytes_atomic(Path(path), zip_bytes_stable(members))
-
-
-VOLATILE_SB3_DATA = ("start_time", "tensorboard_log", "lr_schedule")
-"""Fields of a saved SB3 model's ``data`` member that name the run, not the model: wall clock, log folder, and
-the learning-rate schedule (a pickled function, with its source path; SB3 rebuilds it from ``learning_rate``)."""
-
-
-def make_sb3_zip_stable(path: Path, action_bound: float) -> Path:
-    """Rewrite a saved stable-baselines3 model so that equal weights give equal bytes: fixed entry dates, no
-    wall-clock fields in ``data``, no ``system_info.txt`` (host and versions; provenance records the versions);
-    and record in plain JSON the action bound it trained with (``carl_action_bound``), which the suite's loader
-    reads instead of the pickled action space. Applied twice, the same bytes."""
-    import zipfile
-
-    with zipfile.ZipFile(path) as zf:
-        members = {name: zf.read(name) for name in zf.namelist() if name != "system_info.txt"}
-    if "data" in members:
-        data = json.loads(members["data"])
-        for key in VOLATILE_SB3_DATA:
-            data.pop(key, None)
-        for key, value in data.items():  # pickled objects: SB3 reads ":serialized:" only; the rest is a description
-            if isinstance(value, dict) and ":serialized:" in value:  # whose reprs hold memory addresses
-                data[key] = {k: value[k] for k in (":type:", ":serialized:") if k in value}
-        data["carl_action_bound"] = float(action_bound)
-        members["data"] = json.dumps(data, indent=4, sort_keys=True).encode()
-    return write_bytes_atomic(Path(path), zip_bytes_stable(members))

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from carl_lib.config import Config, load_profile
-from carl_lib.reporting.tables import METRICS
+from carl_lib.reporting.tables import PAPER_METRICS
 from carl_lib.sim.control import FleetController
 from carl_lib.sim.ring import make_fleet, neighbourhood
 from carl_lib.sim.sumo_ring import SumoRing
@@ -232,9 +232,9 @@ def grid_comparison(cfg: Config, sumo_seeds: int) -> float:
         sumo_full_s, how = sumo["wall_s"] + per_seed * (n_seeds - sumo_seeds), f"{per_seed:.0f} s a further seed"
     common = {(m["method"], m["penetration"], m["seed"]): m for m in twin["metrics"]}
     pairs = [(s, common[(s["method"], s["penetration"], s["seed"])]) for s in sumo["metrics"]]
-    worst = {k: max(relative_difference(t[k], s[k]) for s, t in pairs) for k in METRICS}
-    within = sum(all(relative_difference(t[k], s[k]) <= 5e-3 for k in METRICS) for s, t in pairs)
-    dynamics = [k for k in METRICS if k != "fuel_economy_mpg"]  # positions and speeds alone decide these
+    worst = {k: max(relative_difference(t[k], s[k]) for s, t in pairs) for k in PAPER_METRICS}
+    within = sum(all(relative_difference(t[k], s[k]) <= 5e-3 for k in PAPER_METRICS) for s, t in pairs)
+    dynamics = [k for k in PAPER_METRICS if k != "fuel_economy_mpg"]  # positions and speeds alone decide these
     equal = sum(all(t[k] == s[k] for k in dynamics) for s, t in pairs)
     measured = "measured" if sumo_seeds == n_seeds else f"extrapolated ({how})"
     print(

@@ -4,12 +4,15 @@ import numpy as np
 import pandas as pd
 
 from carl_lib.reporting.compare import compare, export
-from carl_lib.reporting.tables import METRICS
+from carl_lib.reporting.tables import PAPER_METRICS
 
 
 def _table(rows):
     return pd.DataFrame(
-        [{"method": m, "penetration": p, **{f"{k}_mean": v for k, v in zip(METRICS, values)}} for m, p, values in rows]
+        [
+            {"method": m, "penetration": p, **{f"{k}_mean": v for k, v in zip(PAPER_METRICS, values)}}
+            for m, p, values in rows
+        ]
     )
 
 
@@ -108,5 +111,5 @@ def test_the_policy_free_cells_are_idm_and_the_classical_controllers_68_in_all()
     from carl_lib.reporting.identification import policy_free_cells
 
     cells = policy_free_cells()
-    assert cells[0] == ("idm", 0.0) and len(cells) == 17 and len(cells) * len(METRICS) == 68
+    assert cells[0] == ("idm", 0.0) and len(cells) == 17 and len(cells) * len(PAPER_METRICS) == 68
     assert {m for m, _ in cells} == {"idm", "fs", "piws", "bcm", "lacc"}

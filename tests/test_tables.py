@@ -11,7 +11,7 @@ def small_table() -> pd.DataFrame:
     rows = []
     for method, p in [("idm", 0.0), ("fs", 0.05), ("wu", 0.05), ("fs", 0.2)]:
         row = {"method": method, "penetration": p}
-        for m in tables.METRICS:
+        for m in tables.PAPER_METRICS:
             row[f"{m}_mean"], row[f"{m}_std"] = 1.5, 0.25
         rows.append(row)
     return tables.with_paper(pd.DataFrame(rows))
@@ -45,7 +45,7 @@ def merged_table() -> pd.DataFrame:
     rows = []
     for method in ("idm", "ours_safety", "ours_efficiency"):
         row = {"method": method, "penetration": 0.0 if method == "idm" else 0.2, "n_rollouts": 2, "collisions": 0}
-        for m in tables.METRICS:
+        for m in tables.PAPER_METRICS:
             row[f"{m}_mean"], row[f"{m}_std"], row[f"{m}_n_finite"] = 1.5, 0.25, 2
         rows.append(row)
     return tables.with_paper(tables.merge_ours(pd.DataFrame(rows)))

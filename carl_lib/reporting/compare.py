@@ -27,7 +27,7 @@ from carl_lib.reporting.tables import (
     FLAG_NOTE,
     LABELS,
     METHOD_NAMES,
-    METRICS,
+    PAPER_METRICS,
     flagged,
     paper_table,
     rounded,
@@ -61,7 +61,7 @@ def compare(tables: dict[str, pd.DataFrame], flow: pd.DataFrame | None = None) -
     for method, by_pen in paper.items():
         for pen, cells in by_pen.items():
             row = {"method": method, "penetration": float(pen)}
-            for metric in METRICS:
+            for metric in PAPER_METRICS:
                 row[f"{metric}_paper"] = cells[metric][0]
                 for name, t in indexed.items():
                     row[f"{metric}_{name}_profile"] = _mean(t, method, pen, metric)
@@ -87,7 +87,7 @@ def _cell(value: float, metric: str) -> str:
 
 def _profiles(frame: pd.DataFrame) -> list[str]:
     """The profiles of a :func:`compare` frame, in its column order."""
-    metric = METRICS[0]
+    metric = PAPER_METRICS[0]
     prefix, suffix = f"{metric}_", "_profile"
     return [
         c[len(prefix) : -len(suffix)]
@@ -121,7 +121,7 @@ def display(frame: pd.DataFrame, flags: dict[str, dict] | None = None) -> pd.Dat
             "RV%": "0" if r.method == "idm" else f"{round(r.penetration * 100)}",
             "RV type": METHOD_NAMES.get(r.method, r.method),
         }
-        for metric in METRICS:
+        for metric in PAPER_METRICS:
             for column, head in heads:
                 cell = _cell(r[f"{metric}_{column}"], metric)
                 mark = _flag_of(column, r.method, r.penetration, flags or {}, metric) if cell != "–" else ""
@@ -148,17 +148,17 @@ def to_latex(frame: pd.DataFrame, flags: dict[str, dict] | None = None) -> str:
     heads = columns(profiles)
     n = len(heads)
     lines = [
-        r"\begin{tabular}{ll" + "c" * n * len(METRICS) + "}",
+        r"\begin{tabular}{ll" + "c" * n * len(PAPER_METRICS) + "}",
         r"\toprule",
-        "& & " + " & ".join(rf"\multicolumn{{{n}}}{{c}}{{{LABELS[m]}}}" for m in METRICS) + r" \\",
-        "RV\\% & RV type & " + " & ".join([" & ".join(keys)] * len(METRICS)) + r" \\",
+        "& & " + " & ".join(rf"\multicolumn{{{n}}}{{c}}{{{LABELS[m]}}}" for m in PAPER_METRICS) + r" \\",
+        "RV\\% & RV type & " + " & ".join([" & ".join(keys)] * len(PAPER_METRICS)) + r" \\",
         r"\midrule",
     ]
     for _, r in frame.iterrows():
         pct = "0" if r.method == "idm" else f"{round(r.penetration * 100)}"
         cells = [
             _cell(r[f"{m}_{c}"], m).replace("–", "--") + _latex_mark(r, m, c, flags or {})
-            for m in METRICS
+            for m in PAPER_METRICS
             for c, _ in heads
         ]
         lines.append(f"{pct} & {METHOD_NAMES.get(r.method, r.method)} & " + " & ".join(cells) + r" \\")

@@ -14,7 +14,7 @@ import pandas as pd
 
 from carl_lib.controllers import classic_controllers
 from carl_lib.reporting import intervals
-from carl_lib.reporting.tables import LABELS, METRICS, paper_table, to_markdown
+from carl_lib.reporting.tables import LABELS, PAPER_METRICS, paper_table, to_markdown
 
 NEAR = 0.20
 """A cell's mean within 20 % of the paper's counts as near it."""
@@ -37,7 +37,7 @@ def cell_rows(source: str, seeds: pd.DataFrame) -> list[dict]:
         picked = seeds[(seeds.method == method) & np.isclose(seeds.penetration, pen)]
         if picked.empty:
             continue
-        for metric in METRICS:
+        for metric in PAPER_METRICS:
             values = intervals.finite(picked[metric].to_numpy(dtype=float))
             ref = float(paper[method][pen][metric][0])
             mean = float(values.mean()) if values.size else float("nan")
@@ -67,7 +67,7 @@ def identification(seeds_by_source: dict[str, pd.DataFrame]) -> pd.DataFrame:
     rows = []
     for source in seeds_by_source:
         mine = cells[cells.source == source] if len(cells) else cells
-        for metric in [*METRICS, "all"]:
+        for metric in [*PAPER_METRICS, "all"]:
             part = mine if metric == "all" else mine[mine.metric == metric]
             rows.append(
                 {

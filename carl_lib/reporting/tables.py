@@ -20,7 +20,7 @@ from carl_lib.evaluation.metric_registry import MetricField, get_metric, table_m
 from carl_lib.evaluation.metrics import summarise
 from carl_lib.reporting.intervals import mean_interval
 
-METRICS = ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph")
+PAPER_METRICS = ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph")
 """The paper's Table II metrics: what its numbers compare with. Table II itself has a column group for every
 registered metric with a group (:func:`~carl_lib.evaluation.metric_registry.table_metrics`)."""
 LABELS = MetricField("label")

@@ -5,7 +5,7 @@ passes some plain entries on (an ``env`` id reaches ``gym.make``, which imports 
 handed to a user could run code on load. Here SB3's loader is never called: the suite builds the policy itself (an
 ``ActorCriticPolicy`` with tanh MLPs, the layer sizes read from the weights, the observation size from the first
 layer, the action bound the file records in plain JSON, ``carl_action_bound``, written by
-:func:`carl_lib.artifacts.make_sb3_zip_stable`) and loads ``policy.pth`` into it with
+:func:`make_sb3_zip_stable`, this module's writer) and loads ``policy.pth`` into it with
 ``torch.load(weights_only=True)``. Of ``data`` only that number is read. A zip whose pickled entries would import
 anything the suite's own policy files never import (an ``os.system`` payload) is refused all the same, with one
 line naming the file and the entry, so that a tampered file is not used as if nothing were wrong.
@@ -25,7 +25,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from carl_lib.artifacts import check_shipped
+from carl_lib.artifacts import check_shipped, write_bytes_atomic, zip_bytes_stable
 from carl_lib.limits import MAX_ACTION_BOUND, LimitError, check_file_size, checked_zip, loads_json, read_member
 
 ALLOWED_GLOBALS = {
@@ -258,3 +258,31 @@ def load_actor_critic(path: Path, profile_bound: float, obs_dim: int | None = No
         raise PolicyFileError(f"{path}: its weights do not fit an MLP actor-critic ({str(err)[:200]})") from None
     policy.set_training_mode(False)
     return policy
+
+
+# The writer: what training saves, in the form the reader above takes.
+
+VOLATILE_SB3_DATA = ("start_time", "tensorboard_log", "lr_schedule")
+"""Fields of a saved SB3 model's ``data`` member that name the run, not the model: wall clock, log folder, and
+the learning-rate schedule (a pickled function, with its source path; SB3 rebuilds it from ``learning_rate``)."""
+
+
+def make_sb3_zip_stable(path: Path, action_bound: float) -> Path:
+    """Rewrite a saved stable-baselines3 model so that equal weights give equal bytes: fixed entry dates, no
+    wall-clock fields in ``data``, no ``system_info.txt`` (host and versions; provenance records the versions);
+    and record in plain JSON the action bound it trained with (``carl_action_bound``), which the suite's loader
+    reads instead of the pickled action space. Applied twice, the same bytes."""
+    import zipfile
+
+    with zipfile.ZipFile(path) as zf:
+        members = {name: zf.read(name) for name in zf.namelist() if name != "system_info.txt"}
+    if "data" in members:
+        data = json.loads(members["data"])
+        for key in VOLATILE_SB3_DATA:
+            data.pop(key, None)
+        for key, value in data.items():  # pickled objects: SB3 reads ":serialized:" only; the rest is a description
+            if isinstance(value, dict) and ":serialized:" in value:  # whose reprs hold memory addresses
+                data[key] = {k: value[k] for k in (":type:", ":serialized:") if k in value}
+        data["carl_action_bound"] = float(action_bound)
+        members["data"] = json.dumps(data, indent=4, sort_keys=True).encode()
+    return write_bytes_atomic(Path(path), zip_bytes_stable(members))

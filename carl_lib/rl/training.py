@@ -348,7 +348,7 @@ def _trained_record(out: Path, name: str, timesteps: int, seed: int, leader_dige
 def _save_as_run(model, budget: int, path: Path, action_bound: float) -> None:
     """Save ``model`` as ``learn(total_timesteps=budget)`` leaves it: SB3 records the budget and the progress left
     (``1 - timesteps / budget``, as its learning loop last computed it) beside the weights."""
-    from carl_lib.artifacts import make_sb3_zip_stable
+    from carl_lib.rl.policy_file import make_sb3_zip_stable
 
     kept = model._total_timesteps, model._current_progress_remaining
     model._total_timesteps = budget

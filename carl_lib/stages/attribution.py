@@ -20,7 +20,7 @@ from carl_lib.config import FREE_FLOW_HOLD_KEYS, SUMO_CAP_KEYS, Config
 from carl_lib.controllers import classic_controllers
 from carl_lib.evaluation.grid import Grid, grid_tasks, load_metrics, run_grids
 from carl_lib.evaluation.rollout import RolloutConfigError, check_rollout
-from carl_lib.reporting.tables import METRICS, aggregate
+from carl_lib.reporting.tables import PAPER_METRICS, aggregate
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,7 @@ def attribute(
     for name, grid in grids.items():
         moved = _means(grid.tasks, grid.out)
         for key in moved.index:
-            for metric in METRICS:
+            for metric in PAPER_METRICS:
                 a, b = float(unswitched.loc[key, f"{metric}_mean"]), float(moved.loc[key, f"{metric}_mean"])
                 records.append(
                     {
