@@ -17,8 +17,8 @@ def _drifting_fuel(self, speed, accel):
     return _honest_fuel(self, speed, accel) * 1.01
 
 
-def _drifting_kernel_loop(twin, controller, noise_block, steps, out):
-    _honest_kernel_loop(twin, controller, noise_block, steps, out)
+def _drifting_kernel_loop(twin, controller, noise_block, steps, out, *drivers):
+    _honest_kernel_loop(twin, controller, noise_block, steps, out, *drivers)
     out.rec["fuel_mg_per_s"] *= 1.01
 
 

@@ -9,9 +9,9 @@ from carl_lib.evaluation import rollout
 _honest_kernel_loop = rollout.kernel_loop
 
 
-def _late_kernel_loop(twin, controller, noise_block, steps, out):
+def _late_kernel_loop(twin, controller, noise_block, steps, out, *drivers):
     twin.ring = dataclasses.replace(twin.ring, warmup_steps=twin.ring.warmup_steps + 1)
-    _honest_kernel_loop(twin, controller, noise_block, steps, out)
+    _honest_kernel_loop(twin, controller, noise_block, steps, out, *drivers)
 
 
 rollout.kernel_loop = _late_kernel_loop

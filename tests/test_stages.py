@@ -110,7 +110,7 @@ def test_an_optional_input_is_read_when_asked_and_recorded_then(artifacts):
     (folder / "classifier.npz").write_bytes(b"half written")  # no summary: not a complete run's
     run = results.STAGE.start("smoke", prepare=results.evaluation_config)  # the shipped policies and classifier
     assert "classifier" not in json.loads((run.out_dir / "meta.json").read_text()).get("inputs", {})
-    assert json.loads((run.out_dir / "meta.json").read_text())["set_up"]["policies"]["pretrained"] is True
+    assert "untrained" in json.loads((run.out_dir / "meta.json").read_text())["set_up"]["policies"]  # said so
     with pytest.raises(Exception, match="notebook 05_congestion_classifier \\(profile smoke\\) has no complete run"):
         run.input("classifier")
     write_summary(folder, {})
@@ -122,10 +122,13 @@ def test_an_optional_input_is_read_when_asked_and_recorded_then(artifacts):
 
 
 def test_meta_json_names_no_path_of_this_checkout(artifacts):
-    """Notebook 07's set-up points the profile at the shipped policies and classifier by absolute path; its
-    meta.json names them relative to the repository (the same record on every machine)."""
-    run = results.STAGE.start("smoke", prepare=results.evaluation_config)
+    """Notebook 07's set-up points the profile at its policies (smoke: its own notebook 06's, none trained yet)
+    and the shipped classifier by absolute path; its meta.json names them relative to the artifacts root and the
+    repository (the same record on every machine)."""
+    with pytest.warns(UserWarning, match="profile smoke has no trained policies of its own"):
+        run = results.STAGE.start("smoke", prepare=results.evaluation_config)
     text = (run.out_dir / "meta.json").read_text()
     meta = json.loads(text)
-    assert meta["parameters"]["rl"]["policy_dir"] == "carl_lib/pretrained"
-    assert str(REPO_ROOT) not in text
+    assert meta["parameters"]["rl"]["policy_dir"] == "artifacts/smoke/06_rv_training/policies"
+    assert meta["parameters"]["rl"]["classifier_path"] == "carl_lib/pretrained/classifier.npz"
+    assert str(REPO_ROOT) not in text and str(artifacts) not in text

@@ -53,7 +53,9 @@ def with_trained_policies(cfg: Config, profile: str) -> tuple[Config, dict]:
         if use_policies is None:  # none until it trains them: its own folders, where notebooks 06 and 05 put them
             reason = untrained_reason(cfg, profile)
             warnings.warn(reason, stacklevel=2)
-            use_policies, use_classifier = products.path(profile, "policies"), products.path(profile, "classifier")
+            # its own policies' folder; the shipped classifier, which a training run of it (python -m carl_lib train)
+            # observes as before: notebook 06 trains with notebook 05's, and the classifier is no policy
+            use_policies, use_classifier = products.path(profile, "policies"), PRETRAINED_DIR / "classifier.npz"
             note = {"policies": str(use_policies), "classifier": str(use_classifier), "pretrained": False}
             note |= {"paper_profile_policies": [], "untrained": reason}
             return cfg.replace(rl={"policy_dir": str(use_policies), "classifier_path": str(use_classifier)}), note
