@@ -190,6 +190,13 @@ def sumo_idm_speed(gap, v, v_lead, accel, decel, tau, min_gap, delta, desired_sp
 
 
 @njit(cache=True, error_model="numpy")
+def sumo_vtype_speed(gap, v, v_lead, min_gap, failsafe, v_max, dt, c):
+    """SUMO's IDM speed with the failsafe's vType (``failsafe``: scope, model, accel, decel, tau, delta), towards
+    the speed limit: the speed-mode-25 cap, and the RL RVs' driver in warm-up."""
+    return sumo_idm_speed(gap, v, v_lead, failsafe[2], failsafe[3], failsafe[4], min_gap, failsafe[5], v_max, dt, c)
+
+
+@njit(cache=True, error_model="numpy")
 def krauss_safe_speed(gap, v_lead, decel, reaction_s):
     """:func:`carl_lib.sim.control.safe_speed` of one vehicle."""
     bt = decel * reaction_s
@@ -415,38 +422,14 @@ def advance(
             if step < warmup:
                 for i in range(n_all):
                     if sumo_warmup[i]:
-                        speed = sumo_idm_speed(
-                            gap[i],
-                            v[i],
-                            v_lead[i],
-                            failsafe[2],
-                            failsafe[3],
-                            failsafe[4],
-                            min_gap[i],
-                            failsafe[5],
-                            v_max,
-                            dt,
-                            c,
-                        )
+                        speed = sumo_vtype_speed(gap[i], v[i], v_lead[i], min_gap[i], failsafe, v_max, dt, c)
                         accel[i] = (speed - v[i]) / dt
             if scope != 2:
                 for i in range(n_all):
                     if scope == 1 and is_rv[i]:
                         continue
                     if model == 1:
-                        cap_v = sumo_idm_speed(
-                            gap[i],
-                            v[i],
-                            v_lead[i],
-                            failsafe[2],
-                            failsafe[3],
-                            failsafe[4],
-                            min_gap[i],
-                            failsafe[5],
-                            v_max,
-                            dt,
-                            c,
-                        )
+                        cap_v = sumo_vtype_speed(gap[i], v[i], v_lead[i], min_gap[i], failsafe, v_max, dt, c)
                     else:
                         cap_v = krauss_safe_speed(gap[i] - min_gap[i], v_lead[i], failsafe[3], dt)
                     accel[i] = np_min(accel[i], (cap_v - v[i]) / dt)
