@@ -180,6 +180,7 @@ def kernel_loop(
     gap, v_lead = np.empty(n_all), np.empty(n_all)
     dummy_noise = np.zeros((1, n_all))
     models, bound = constants(), cfg.rv.accel_bound_mps2
+    min_gap, rv_index = controller.min_gap.astype(float), controller.rv_index.astype(np.int64)  # once, not per call
     for lo in range(0, total + 1, noise_block):
         hi = min(lo + noise_block, total + 1)
         noise = controller.draw_noise(n_all, noise_block) if lo < total else dummy_noise
@@ -200,9 +201,9 @@ def kernel_loop(
                 ready,
                 controller.bc_model is not None,
                 controller.fleet.is_rv,
-                controller.min_gap.astype(float),
+                min_gap,
                 sumo_warmup,
-                controller.rv_index.astype(np.int64),
+                rv_index,
                 code,
                 ctrl_p,
                 memory,
