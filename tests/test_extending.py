@@ -1,6 +1,7 @@
-"""The README's "Extending the suite" made true: a controller, a metric, an RL setting and a trajectory source, each
-one definition and one registration in ``tests/toy_plugins.py``, run through a rollout grid (in worker processes),
-Table II, a training run and the car-following filter with nothing else changed."""
+"""The README's "Extending the suite" made true: a controller, a metric, an RL setting, a trajectory source and a pair
+of RL methods merged into one row, each one definition and one registration in ``tests/toy_plugins.py``, run through
+a rollout grid (in worker processes), Table II, Fig. 4, the attribution, a training run and the car-following filter
+with nothing else changed."""
 
 import dataclasses
 import importlib
@@ -12,6 +13,7 @@ import pytest
 from carl_lib.config import load_profile
 from carl_lib.config.loader import PLUGIN_SECTIONS
 from carl_lib.controllers import CONTROLLERS
+from carl_lib.evaluation.methods import MERGED_ROWS, METHODS
 from carl_lib.evaluation.metric_registry import METRICS
 from carl_lib.i24.sources import SOURCES
 from carl_lib.rl.settings import SETTINGS
@@ -29,7 +31,7 @@ CFG = load_profile("smoke").replace(
 @pytest.fixture
 def toy():
     """The plugins registered for one test; every registry as it was afterwards."""
-    registries = (CONTROLLERS, METRICS, SETTINGS, SOURCES, PLUGIN_SECTIONS)
+    registries = (CONTROLLERS, METRICS, SETTINGS, SOURCES, PLUGIN_SECTIONS, METHODS, MERGED_ROWS)
     saved = [dict(r) for r in registries]
     sys.modules.pop("toy_plugins", None)
     yield importlib.import_module("toy_plugins")
@@ -68,6 +70,48 @@ def test_a_new_controller_and_metric_reach_a_rollout_grid_and_table_ii(toy, tmp_
     assert SWITCHES["RV acceleration bound"].moves("toy_hold")  # moved by the attribution's RV switches
     assert r"\begin{tabular}{llccccc}" in tex and r"\multicolumn{3}{c}{Efficiency}" in tex
     assert r"Top speed (m/s) $\downarrow$" in tex and r"\cmidrule(lr){5-7}" in tex
+
+
+def test_a_new_rl_method_pair_reaches_table_ii_its_merged_row_fig4_and_the_attribution(toy, tmp_path):
+    """Registered from a test module alone: each method its own Table II row and label, the pair's merged row
+    (Safety columns of the safety role, the rest of the efficiency role) right before them, drawn in Fig. 4 in its
+    colour and line style, moved and measured by the attribution's RL switches."""
+    import carl_lib.rl  # noqa: F401  (the library's RL methods beside the toy ones)
+    from carl_lib.evaluation.grid import grid_tasks, load_metrics, run_grid
+    from carl_lib.reporting import fig4, tables
+    from carl_lib.stages.attribution import SWITCHES, attribute
+
+    cfg = CFG.replace(rollout={"backend": "twin", "n_seeds": 2})
+    pair = ["toy_calm_safety", "toy_calm_efficiency"]
+    tasks = grid_tasks(["idm", *pair], [0.05], range(2))
+    run_grid(cfg, tasks, tmp_path / "grid", workers=2, progress=False)  # spawned workers import toy_plugins
+    results = [
+        {**m, "method": t.method, "penetration": t.penetration}
+        for t, m in zip(tasks, load_metrics(tasks, tmp_path / "grid"))
+    ]
+    table = tables.merge_ours(tables.aggregate(results)).set_index("method")
+    order = list(table.index)
+    assert order[-3:] == ["toy_calm", "toy_calm_safety", "toy_calm_efficiency"]
+    for metric in tables.columns():  # the merged row: the Safety group of one, the rest of the other
+        source = "toy_calm_safety" if metric in tables.safety_metrics() else "toy_calm_efficiency"
+        assert table.loc["toy_calm", f"{metric}_mean"] == table.loc[source, f"{metric}_mean"]
+    shown = tables.display_table(table.reset_index())
+    assert list(shown["RV type"])[-3:] == ["Calm pair", "Calm (safety)", "Calm (efficiency)"]
+
+    assert fig4.fig4_methods()[-2:] == pair  # after the library's, in registration order
+    short = cfg.replace(fig4={"warmup_steps": 300, "perturbation_start_step": 400, "perturbation_end_step": 600})
+    curves, runs = fig4.aggregate(results, short, methods=pair)
+    figure = fig4.draw(curves, runs, {}, short)
+    drawn = {line.get_label(): (line.get_color(), line.get_linestyle()) for line in figure.axes[0].get_lines()}
+    assert drawn["Calm (safety)"] == ("#999999", ":") and drawn["Calm (efficiency)"] == ("#555555", "--")
+
+    assert all(SWITCHES[name].moves(m) for name in ("RV acceleration bound", "bunched start") for m in pair)
+    assert not SWITCHES["Wu's RVs dispersed"].moves(pair[0]) and not SWITCHES["LACC gains and lag"].moves(pair[0])
+    other = cfg.replace(rv={"accel_bound_mps2": 0.5})
+    switches = {name: SWITCHES[name] for name in ("RV acceleration bound", "Wu's RVs dispersed")}
+    records = attribute(cfg, other, ["idm", *pair], [0.05], range(1), tmp_path / "attr", workers=1, switches=switches)
+    assert {(r["switch"], r["method"]) for r in records} == {("RV acceleration bound", m) for m in pair}
+    assert all(np.isfinite(r["base"]) and np.isfinite(r["switched"]) for r in records)
 
 
 def test_a_new_controllers_own_parameters_come_from_the_profile_checked_at_load(toy, tmp_path):

@@ -1,13 +1,18 @@
 """Extensions of the suite as a user would write them, each one definition and one registration (the README's
-"Extending the suite"); ``tests/test_extending.py`` imports this module and sees each of them work end to end.
-Worker processes import it by name, as they import any module that registers something."""
+"Extending the suite"; an RL method pair and the row merging them: three); ``tests/test_extending.py`` imports this
+module and sees each of them work end to end. Worker processes import it by name, as they import any module that
+registers something."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
 
+import numpy as np
+
 from carl_lib.controllers import ControllerSpec, register
+from carl_lib.evaluation.methods import MergedRow, MethodSpec, register_merged_row
+from carl_lib.evaluation.methods import register as register_method
 from carl_lib.evaluation.metric_registry import Metric, register_metric
 from carl_lib.i24.sources import I24FormatError, TrajectorySource, register_source, validate
 from carl_lib.rl.settings import get_setting, register_setting
@@ -76,3 +81,29 @@ def ndjson_split(path):
 
 
 register_source(TrajectorySource("toy_ndjson", ndjson_documents, ndjson_split, "one document per line"))
+
+
+def calm_driver(cfg, penetration, rng):
+    """An RL method's driver factory: RVs that keep their speed (no acceleration), whatever the ring does."""
+    from carl_lib.sim.ring import rv_count
+
+    n_rv = rv_count(cfg.ring.n_vehicles, penetration)
+    return lambda state: np.zeros(n_rv)
+
+
+# two RL methods merged into one row, as the paper's "Ours" merges its safety and efficiency RVs
+register_merged_row("toy_calm", MergedRow("Calm pair"))
+for role, colour, style in (("safety", "#999999", ":"), ("efficiency", "#555555", "--")):
+    register_method(
+        f"toy_calm_{role}",
+        MethodSpec(
+            f"keeps its speed ({role} role)",
+            driver=calm_driver,
+            family="rl",
+            label=f"Calm ({role})",
+            merged_row="toy_calm",
+            merged_role=role,
+            colour=colour,
+            line_style=style,
+        ),
+    )

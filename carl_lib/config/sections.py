@@ -522,8 +522,9 @@ class SweepConfig:
     """Densities, set by the ring's length with the profile's vehicle count."""
     methods: tuple[str, ...] = ("fs", "piws", "bcm", "lacc")
     """Classical RVs run at every positive penetration swept."""
-    rl_methods: tuple[str, ...] = ("wu", "ours_efficiency", "ours_safety")
-    """Policies run only at the penetrations they were trained for (``rollout.penetrations``)."""
+    rl_methods: tuple[str, ...] = ()
+    """RL methods (by their registered names; none unless the profile names them), run only at the penetrations
+    they were trained for (``rollout.penetrations``)."""
     n_seeds: int = 5
     """Rollouts per method, penetration and density."""
     backend: Literal["libsumo", "twin"] = "twin"
@@ -637,7 +638,7 @@ class I24Config:
 
 @dataclass(frozen=True)
 class AuthorsConfig:
-    """The original authors' trained models in our ring (methods ``wu_authors``, ``ours_authors_*``)."""
+    """The original authors' trained models in our ring (the RL methods registered with ``authors_of``)."""
 
     models_dir: str = ""
     """Their converted models; empty: the copies shipped in ``carl_lib/pretrained/authors``."""

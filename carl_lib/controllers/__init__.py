@@ -36,6 +36,10 @@ class ControllerSpec:
     description: str = ""
     label: str = ""
     """Its name in Table II and the figures (default: the registered name)."""
+    colour: str | None = None
+    """Its colour in every figure that draws methods apart (None: the figure's own cycle)."""
+    line_style: str | tuple = "-"
+    """Its line style there: the second cue beside the colour."""
     family: str = "classic"
     """"classic": an RV controller, a row of Table II ranked against CARL in the claims and moved by the
     attribution's RV switches; "baseline": the 100 % HV ring (IDM*)."""
@@ -51,16 +55,25 @@ CONTROLLERS: dict[str, ControllerSpec] = {
     "idm": ControllerSpec(
         idm, lambda cfg: cfg.idm, description="IDM, the 100 % HV baseline (IDM*)", label="IDM*", family="baseline"
     ),
-    "fs": ControllerSpec(follower_stopper, lambda cfg: cfg.follower_stopper, description="FollowerStopper", label="FS"),
-    "piws": ControllerSpec(
-        piws, lambda cfg: cfg.piws, lambda n, p: piws_memory(n, p), "PI with saturation", label="PIwS"
+    "fs": ControllerSpec(
+        follower_stopper, lambda cfg: cfg.follower_stopper, description="FollowerStopper", label="FS", colour="#0072B2"
     ),
-    "bcm": ControllerSpec(bcm, lambda cfg: cfg.bcm, description="bilateral control module", label="BCM"),
+    "piws": ControllerSpec(
+        piws, lambda cfg: cfg.piws, lambda n, p: piws_memory(n, p), "PI with saturation", label="PIwS", colour="#E69F00"
+    ),
+    "bcm": ControllerSpec(
+        bcm, lambda cfg: cfg.bcm, description="bilateral control module", label="BCM", colour="#009E73"
+    ),
     "lacc": ControllerSpec(
-        lacc, lambda cfg: cfg.lacc, lambda n, p: lacc_memory(n), "linear adaptive cruise control", label="LACC"
+        lacc,
+        lambda cfg: cfg.lacc,
+        lambda n, p: lacc_memory(n),
+        "linear adaptive cruise control",
+        label="LACC",
+        colour="#000000",
     ),
 }
-"""The registered controllers, in Table II's row order."""
+"""The registered controllers, in Table II's row order; the colours are Okabe and Ito's colour-blind-safe hues."""
 
 
 class UnknownControllerError(KeyError):

@@ -10,9 +10,11 @@ they run (:func:`registering_modules`).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -20,6 +22,9 @@ from carl_lib.config import Config
 from carl_lib.controllers import CONTROLLERS
 from carl_lib.registry import add, modules_of
 from carl_lib.sim.ring import RingState
+
+ROLES = ("safety", "efficiency")
+"""The roles in a merged row, in its members' order: the Safety columns' RV, then the rest's."""
 
 RVDriver = Callable[[RingState], np.ndarray]
 """Ring state -> one acceleration per RV (in fleet order), called every step after warm-up."""
@@ -45,10 +50,29 @@ class MethodSpec:
     """The RVs are Wu et al.'s (their own vType in the original: SUMO's default minGap)."""
     module: str = ""
     """Module that registered the method; the grid's worker processes import it."""
+    label: str = ""
+    """Its name in Table II and the figures (default: the registered name)."""
+    setting: str | None = None
+    """The RL setting whose trained policies drive it (:mod:`carl_lib.rl.settings`), None for a controller."""
+    merged_row: str | None = None
+    """The merged row it is part of (:func:`register_merged_row`), as the paper's "Ours" merges two RVs ..."""
+    merged_role: Literal["safety", "efficiency"] | None = None
+    """... in the role it plays there: "safety" gives the row its Safety columns, "efficiency" the rest."""
+    authors_of: str | None = None
+    """The method of this suite's it is the authors' own policies of: their row is set beside its paper numbers
+    and figures draw the two alike."""
+    colour: str | None = None
+    """Its colour in every figure that draws methods apart (None: the figure's own cycle) ..."""
+    line_style: str | tuple = "-"
+    """... and its line style, the second cue beside the colour."""
 
     def __post_init__(self) -> None:
         if (self.controller is None) == (self.driver is None):
             raise ValueError("a method needs exactly one of controller and driver")
+        if (self.merged_row is None) != (self.merged_role is None):
+            raise ValueError("a method in a merged row needs its role there (merged_role), and only then")
+        if self.merged_role not in (None, *ROLES):
+            raise ValueError(f"merged_role must be one of {ROLES}, not {self.merged_role!r}")
 
     def files(self, cfg: Config, penetration: float) -> dict[str, Path]:
         return self.input_files(cfg, penetration) if self.input_files else {}
@@ -80,7 +104,15 @@ def get_method(name: str) -> MethodSpec:
         return METHODS[name]
     if name in CONTROLLERS:
         spec = CONTROLLERS[name]
-        return MethodSpec(spec.description, controller=name, module=spec.module or spec.accel.__module__)
+        module = spec.module or spec.accel.__module__
+        return MethodSpec(
+            spec.description,
+            controller=name,
+            module=module,
+            label=spec.label,
+            colour=spec.colour,
+            line_style=spec.line_style,
+        )
     hint = "" if any(s.family == "rl" for s in METHODS.values()) else " (RL methods: import carl_lib.rl)"
     raise UnknownMethodError(
         f"unknown method {name!r}; registered: {available()}{hint} "
@@ -97,3 +129,122 @@ def available() -> list[str]:
 def registering_modules(names) -> list[str]:
     """The modules that registered ``names``, for worker processes to import before they run them."""
     return modules_of((get_method(n) for n in names), __name__, "carl_lib.controllers")
+
+
+@dataclass(frozen=True)
+class MergedRow:
+    """A row of Table II that merges two methods as the paper's "Ours" row does: the Safety columns of the member
+    in the "safety" role, the rest of the one in the "efficiency" role (its members name it: ``merged_row``)."""
+
+    label: str
+    authors_of: str | None = None
+    """The merged row of this suite's it is the authors' policies of (their row beside its paper numbers)."""
+    module: str = ""
+
+
+MERGED_ROWS: dict[str, MergedRow] = {}
+
+
+def register_merged_row(name: str, row: MergedRow, module: str | None = None) -> MergedRow:
+    """Add a merged row under ``name`` (its members are the methods registered with ``merged_row=name``)."""
+    if name in CONTROLLERS or name in METHODS:
+        raise ValueError(f"a merged row named {name!r} would hide the method of that name")
+    return add(MERGED_ROWS, name, row, module or sys._getframe(1).f_globals["__name__"], "a merged row")
+
+
+def driven_methods(family: str = "rl") -> list[str]:
+    """The registered methods driven by a factory of ``family``, in registration order."""
+    return [name for name, spec in METHODS.items() if spec.family == family]
+
+
+def own_methods() -> list[str]:
+    """The RL methods of this suite's own policies (not the authors'), in registration order."""
+    return [name for name in driven_methods() if METHODS[name].authors_of is None]
+
+
+def merged_rows() -> dict[str, tuple[str, str]]:
+    """Each merged row with its members (safety role, efficiency role), for the rows whose two members are both
+    registered; in registration order."""
+    out = {}
+    for row in MERGED_ROWS:
+        members = {spec.merged_role: name for name, spec in METHODS.items() if spec.merged_row == row}
+        if all(role in members for role in ROLES):
+            out[row] = tuple(members[role] for role in ROLES)
+    return out
+
+
+def member(row: str, role: str) -> str:
+    """The method in ``role`` ("safety" or "efficiency") of the merged row ``row``."""
+    return merged_rows()[row][ROLES.index(role)]
+
+
+def row_label(name: str) -> str:
+    """The name of a Table II row (a method or a merged row) in the tables and figures."""
+    if name in MERGED_ROWS:
+        return MERGED_ROWS[name].label
+    return get_method(name).label or name
+
+
+def row_order() -> list[str]:
+    """Table II's rows in order: the controllers, then the driven methods, each merged row just before its
+    members (safety role first)."""
+    rows = list(CONTROLLERS)
+    merged = merged_rows()
+    for name, spec in METHODS.items():
+        if spec.merged_row in merged:
+            if spec.merged_row not in rows:
+                rows += [spec.merged_row, *merged[spec.merged_row]]
+        elif name not in rows:
+            rows.append(name)
+    return rows
+
+
+def authors_of(name: str) -> str | None:
+    """The row of this suite's whose policies the row ``name`` (a method or a merged row) is the authors' of."""
+    if name in MERGED_ROWS:
+        return MERGED_ROWS[name].authors_of
+    spec = METHODS.get(name)
+    return spec.authors_of if spec else None
+
+
+def authors_row(name: str) -> str | None:
+    """The row of the authors' policies of this suite's row ``name``, if one is registered."""
+    for row in (*METHODS, *MERGED_ROWS):
+        if authors_of(row) == name:
+            return row
+    return None
+
+
+def paper_row(name: str) -> str:
+    """The row of the paper's table a row is compared with: its own, or for the authors' policies ours."""
+    return authors_of(name) or name
+
+
+def policy_sources() -> dict[str, tuple[str, str]]:
+    """Whose policies a paper claim is judged on: "ours" (this suite's) and "authors" (the authors' own, when
+    registered), each with its merged CARL row and the Wu method ranked beside it."""
+    out = {}
+    for row in merged_rows():
+        source = "ours" if authors_of(row) is None else "authors"
+        wu = [
+            m for m in driven_methods() if METHODS[m].wu_type and (METHODS[m].authors_of is None) == (source == "ours")
+        ]
+        if wu:
+            out[source] = (row, wu[0])
+    return out
+
+
+class LiveMapping(Mapping):
+    """A mapping made anew from the registries at each read: a method registered later is in it."""
+
+    def __init__(self, make: Callable[[], dict]) -> None:
+        self._make = make
+
+    def __getitem__(self, key):
+        return self._make()[key]
+
+    def __iter__(self) -> Iterator:
+        return iter(self._make())
+
+    def __len__(self) -> int:
+        return len(self._make())

@@ -26,14 +26,16 @@ import yaml
 
 from carl_lib.config import PARAMS_DIR
 from carl_lib.controllers import classic_controllers
+from carl_lib.evaluation.methods import LiveMapping, member, policy_sources
 from carl_lib.reporting import intervals
 
 UP_TO_TOLERANCE = 0.10
 """An "up to X %" claim reproduces when the best penetration's interval lies within 10 points of X, either side."""
 RANK_DECIDED = 0.95
 """A rank claim is decided when the bootstrap probability that it holds is at least this (or at most 1 - this)."""
-POLICIES = {"ours": ("ours", "wu"), "authors": ("ours_authors", "wu_authors")}
-"""Whose policies a claim is judged on: the prefix of the CARL methods and the Wu method ranked beside them."""
+POLICIES = LiveMapping(policy_sources)
+"""Whose policies a claim is judged on ("ours", "authors"): the merged CARL row and the Wu method ranked beside
+them (:func:`~carl_lib.evaluation.methods.policy_sources`)."""
 COLUMNS = [
     "claim",
     "profile",
@@ -126,9 +128,9 @@ def _interval_row(row: dict, deciding: tuple, base: str, notes: list[str], neede
     }
 
 
-def ttc_claim(seeds: pd.DataFrame, flags: dict, prefix: str) -> dict:
+def ttc_claim(seeds: pd.DataFrame, flags: dict, row: str) -> dict:
     threshold = float(paper_claims()["safety_ttc_threshold_s"])
-    method = f"{prefix}_safety"
+    method = member(row, "safety")
     cells = [cell(seeds, method, p, "ttc_s") for p in penetrations(seeds, method)]
     per = [(c, float(c.values.mean()), *intervals.mean_interval(c.values)) for c in cells]
     claim = f"safety RV TTC above {threshold:g} s at every penetration"
@@ -166,11 +168,11 @@ UP_TO = {
 TEXT_KEY = {"drac_mps2": "drac_reduction_vs_idm", "throughput_vph": "throughput_gain_vs_idm"}
 
 
-def up_to_claim(seeds: pd.DataFrame, flags: dict, prefix: str, metric: str) -> dict:
+def up_to_claim(seeds: pd.DataFrame, flags: dict, row: str, metric: str) -> dict:
     kind, wording, noun, quantity = UP_TO[metric]
     text_value = float(paper_claims()[TEXT_KEY[metric]])
     paper = paper_table_best(metric)
-    method = f"{prefix}_{kind}"
+    method = member(row, kind)
     idm = cell(seeds, "idm", 0.0, metric)
     low, high = paper - UP_TO_TOLERANCE, paper + UP_TO_TOLERANCE
     claim = wording.format(text=text_value)
@@ -210,9 +212,9 @@ def ranks(means: np.ndarray) -> np.ndarray:
     return 1 + (filled[:, 1:] > filled[:, :1]).sum(axis=1)
 
 
-def rank_claim(seeds: pd.DataFrame, flags: dict, prefix: str, wu: str) -> dict:
+def rank_claim(seeds: pd.DataFrame, flags: dict, row: str, wu: str) -> dict:
     rank = int(paper_claims()["fuel_economy_rank"])
-    method = f"{prefix}_efficiency"
+    method = member(row, "efficiency")
     rivals = [*classic_controllers(), wu]
     pens = penetrations(seeds, method)
     claim = "efficiency RV fuel economy second highest at every penetration"
@@ -282,12 +284,12 @@ def judge_claims(seeds: pd.DataFrame, flags: dict, policies: str = "ours") -> li
     """Each paper claim judged on ``seeds`` (``table2_seeds.csv`` of one profile) with ``policies``' CARL rows
     ("ours": this suite's; "authors": the authors' policies in the same ring), ``flags`` the profile's driving
     flags by (method, penetration)."""
-    prefix, wu = POLICIES[policies]
+    merged, wu = POLICIES[policies]
     rows = [
-        ttc_claim(seeds, flags, prefix),
-        up_to_claim(seeds, flags, prefix, "drac_mps2"),
-        up_to_claim(seeds, flags, prefix, "throughput_vph"),
-        rank_claim(seeds, flags, prefix, wu),
+        ttc_claim(seeds, flags, merged),
+        up_to_claim(seeds, flags, merged, "drac_mps2"),
+        up_to_claim(seeds, flags, merged, "throughput_vph"),
+        rank_claim(seeds, flags, merged, wu),
     ]
     return [{"policies": policies, **row} for row in rows]
 

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from carl_lib.artifacts import write_text_atomic
+from carl_lib.evaluation.methods import authors_row
 from carl_lib.evaluation.metric_registry import get_metric
 from carl_lib.reporting import identification
 from carl_lib.reporting.claims import claims_frame
@@ -34,8 +35,6 @@ from carl_lib.reporting.tables import (
     to_markdown,
 )
 
-AUTHORS_ROW = {"wu": "wu_authors", "ours": "ours_authors"}
-"""The row of the same method with the authors' policies."""
 PROFILES = {"paper": "paper prof.", "original": "original prof.", "original_head": "orig. head prof."}
 """The profiles compared, by their column heads."""
 FLOW = "flow"
@@ -67,7 +66,7 @@ def compare(tables: dict[str, pd.DataFrame], flow: pd.DataFrame | None = None) -
                     row[f"{metric}_{name}_profile"] = _mean(t, method, pen, metric)
                 row[f"{metric}_{FLOW}"] = _mean(flow_indexed, method, pen, metric) if flow is not None else np.nan
                 for name, t in indexed.items():
-                    authors = AUTHORS_ROW.get(method)
+                    authors = authors_row(method)
                     row[f"{metric}_authors_{name}_profile"] = _mean(t, authors, pen, metric) if authors else np.nan
             rows.append(row)
     return pd.DataFrame(rows)
@@ -102,7 +101,7 @@ def _flag_of(column: str, method: str, penetration: float, flags: dict[str, dict
     for name, profile_flags in flags.items():
         if column == f"{name}_profile" and flagged(profile_flags, method, penetration, metric):
             return " †"
-        authors = AUTHORS_ROW.get(method)
+        authors = authors_row(method)
         if authors and column == f"authors_{name}_profile" and flagged(profile_flags, authors, penetration, metric):
             return " †"
     return ""

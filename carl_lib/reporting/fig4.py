@@ -6,9 +6,13 @@ import numpy as np
 import pandas as pd
 
 from carl_lib.config import Config
+from carl_lib.evaluation.methods import driven_methods
 
-METHODS = ("wu", "ours_efficiency", "ours_safety", "wu_authors", "ours_authors_efficiency", "ours_authors_safety")
-"""This replication's RL RVs and the authors' own policies, at 5 %."""
+
+def fig4_methods() -> list[str]:
+    """Fig. 4's RVs: every registered RL method (this replication's policies and the authors' own), in
+    registration order."""
+    return driven_methods("rl")
 
 
 def fig4_config(cfg: Config) -> Config:
@@ -59,11 +63,12 @@ def summarise_run(result: dict, cfg: Config) -> dict:
     }
 
 
-def aggregate(results: list[dict], cfg: Config, methods=METHODS) -> tuple[dict[str, dict], pd.DataFrame]:
+def aggregate(results: list[dict], cfg: Config, methods=None) -> tuple[dict[str, dict], pd.DataFrame]:
     """Fig. 4 from the long rollouts' ``metrics.json``: per method the time axis (s) and the mean and std across
-    rollouts of the ring's mean speed, and a table of the per-run stabilisation numbers averaged over runs."""
+    rollouts of the ring's mean speed, and a table of the per-run stabilisation numbers averaged over runs;
+    ``methods``: :func:`fig4_methods` unless given."""
     curves, rows = {}, []
-    for method in methods:
+    for method in fig4_methods() if methods is None else methods:
         runs = [r for r in results if r["method"] == method]
         t = np.array(runs[0]["speed_series"]["step"]) * cfg.ring.step_s
         speeds = np.array([r["speed_series"]["mean_mps"] for r in runs])
@@ -71,3 +76,102 @@ def aggregate(results: list[dict], cfg: Config, methods=METHODS) -> tuple[dict[s
         per_run = pd.DataFrame([summarise_run(r, cfg) for r in runs])
         rows.append({"method": method, **per_run.mean().to_dict()})
     return curves, pd.DataFrame(rows).set_index("method")
+
+
+STABLE_MARK_PT = 7.0
+"""Stabilisation markers' size; one row of them per RV type, below the top edge."""
+
+
+def draw(curves: dict[str, dict], table: pd.DataFrame, paper: dict, cfg: Config):
+    """Fig. 4 as two panels (this suite's policies, the authors'), from :func:`aggregate` of the run of
+    :func:`fig4_config` (``cfg``) and the paper's numbers by method (``paper``): each RV type's mean ring speed in
+    its registered colour and line style (± 1 std across rollouts shaded); at the top edge, when it stabilised (the
+    paper hollow, here filled); beside each panel, the mean speed under perturbations, the paper's and here, one
+    column per RV type, so that two close values (the paper's Wu 3.35 and safety RV 3.31) stay apart."""
+    from carl_lib.evaluation.methods import authors_of, get_method, row_label
+    from carl_lib.reporting import figures
+
+    dt = cfg.ring.step_s
+    t_on, t_start, t_end = (
+        s * dt for s in (cfg.ring.warmup_steps, cfg.perturbation.start_step, cfg.perturbation.end_step)
+    )
+    panels = {"this suite's policies": [m for m in curves if authors_of(m) is None]}
+    panels["the authors' policies"] = [m for m in curves if authors_of(m) is not None]
+    panels = {name: methods for name, methods in panels.items() if methods}
+    fig, axes = figures.figure(
+        "double",
+        2.0 * len(panels) + 0.9,
+        nrows=len(panels),
+        ncols=2,
+        sharey=True,
+        squeeze=False,
+        gridspec_kw={"width_ratios": [9, 1]},
+    )
+    for (name, methods), (ax, strip) in zip(panels.items(), axes):
+        for i, method in enumerate(methods):
+            spec, kind = get_method(method), authors_of(method) or method
+            style = {"color": spec.colour, "ls": spec.line_style}
+            c = curves[method]
+            ax.plot(c["t_s"], c["mean_mps"], lw=0.9, label=row_label(kind), **style)
+            ax.fill_between(
+                c["t_s"],
+                c["mean_mps"] - c["std_mps"],
+                c["mean_mps"] + c["std_mps"],
+                color=spec.colour,
+                alpha=0.12,
+                lw=0,
+            )
+            stable_y = 1.0 - 0.07 * (i + 0.5)
+            marks = (
+                (paper.get(kind, {}).get("stabilised_s"), "none"),
+                (table.loc[method, "stabilised_s"], spec.colour),
+            )
+            for t, face in marks:
+                if t is not None and np.isfinite(t):
+                    ax.plot(
+                        t,
+                        stable_y,
+                        marker="v",
+                        ms=STABLE_MARK_PT * 0.6,
+                        mfc=face,
+                        mec=spec.colour,
+                        ls="none",
+                        transform=ax.get_xaxis_transform(),
+                        clip_on=False,
+                    )
+            for dx, value, face in (
+                (-0.18, paper.get(kind, {}).get("speed_perturbed_mps"), "none"),
+                (0.18, table.loc[method, "speed_perturbed_mps"], spec.colour),
+            ):
+                if value is not None and np.isfinite(value):
+                    strip.plot(i + dx, value, marker="o", ms=4, mfc=face, mec=spec.colour, ls="none")
+        for t in (t_on, t_start, t_end):
+            ax.axvline(t, c="grey", lw=0.6, ls="--")
+        top = max(float(np.max(curves[m]["mean_mps"] + curves[m]["std_mps"])) for m in methods)
+        ax.set_ylim(0, top / (1.0 - 0.07 * (len(methods) + 0.5)))  # the stabilisation rows above the data
+        ax.set_ylabel(f"{name}\nmean speed (m/s)")
+        strip.set_xlim(-0.6, len(methods) - 0.4)
+        strip.set_xticks([])
+        strip.tick_params(labelleft=False)
+        strip.set_title("under\nperturbations", fontsize=7)
+    for t, label, align in ((t_on, "RVs on", "left"), ((t_start + t_end) / 2, "perturbations", "center")):
+        axes[0, 0].annotate(
+            label,
+            (t, 1),
+            xycoords=("data", "axes fraction"),
+            xytext=(2, 2),
+            textcoords="offset points",
+            ha=align,
+            va="bottom",
+            fontsize=7,
+            color="grey",
+        )
+    axes[-1, 0].set_xlabel("time (s)")
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    from matplotlib.lines import Line2D
+
+    grey = {"ls": "none", "mec": "0.3"}
+    handles += [Line2D([], [], marker="o", mfc="none", **grey), Line2D([], [], marker="o", mfc="0.3", **grey)]
+    names += ["the paper (▽ stabilised, ○ speed)", "here (▼, ●)"]
+    fig.legend(handles, names, loc="outside lower center", ncols=5, frameon=False)
+    return fig

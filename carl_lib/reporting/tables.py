@@ -5,7 +5,6 @@ Exports CSV, Markdown and LaTeX (booktabs) with byte-stable formatting.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
 from decimal import ROUND_HALF_UP, Decimal
 from pathlib import Path
 
@@ -15,7 +14,7 @@ import yaml
 
 from carl_lib.artifacts import write_text_atomic
 from carl_lib.config import PARAMS_DIR
-from carl_lib.controllers import CONTROLLERS
+from carl_lib.evaluation.methods import LiveMapping, merged_rows, paper_row, row_label, row_order
 from carl_lib.evaluation.metric_registry import MetricField, get_metric, table_metrics
 from carl_lib.evaluation.metrics import summarise
 from carl_lib.reporting.intervals import mean_interval
@@ -25,45 +24,12 @@ PAPER_METRICS = ("ttc_s", "drac_mps2", "fuel_economy_mpg", "throughput_vph")
 registered metric with a group (:func:`~carl_lib.evaluation.metric_registry.table_metrics`)."""
 LABELS = MetricField("label")
 UNITS = MetricField("unit")
-RL_NAMES = {
-    "wu": "Wu",
-    "ours": "Ours",
-    "ours_safety": "Ours (safety RV)",
-    "ours_efficiency": "Ours (efficiency RV)",
-    "wu_authors": "Wu, authors' policy",
-    "ours_authors": "Ours, authors' policies",
-    "ours_authors_safety": "Ours, authors' safety RV",
-    "ours_authors_efficiency": "Ours, authors' efficiency RV",
-}
-"""The RL rows' names, after the controllers' in Table II's order."""
-
-
-class MethodNames(Mapping):
-    """Every Table II row's name, in the table's order: the registered controllers' labels (live: a controller
-    registered later is in it), then :data:`RL_NAMES`."""
-
-    def _names(self) -> dict[str, str]:
-        return {**{name: spec.label or name for name, spec in CONTROLLERS.items()}, **RL_NAMES}
-
-    def __getitem__(self, method: str) -> str:
-        return self._names()[method]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._names())
-
-    def __len__(self) -> int:
-        return len(self._names())
-
-
-METHOD_NAMES = MethodNames()
-MERGED = {
-    "ours": ("ours_safety", "ours_efficiency"),
-    "ours_authors": ("ours_authors_safety", "ours_authors_efficiency"),
-}
-"""Rows that merge two controllers as the paper's "Ours" row does: TTC and DRAC of the first, FE and throughput of
-the second."""
-PAPER_ROW = {"wu_authors": "wu", "ours_authors": "ours"}
-"""Rows compared with another row of the paper's table: the authors' policies with the paper's own numbers."""
+METHOD_NAMES = LiveMapping(lambda: {row: row_label(row) for row in row_order()})
+"""Every Table II row's name, in the table's order (:func:`~carl_lib.evaluation.methods.row_order`): the
+registered methods' labels and the merged rows', read from the registries at each use."""
+MERGED = LiveMapping(merged_rows)
+"""Rows that merge two methods as the paper's "Ours" row does, with their members: TTC and DRAC of the first (the
+safety RV), FE and throughput of the second (:func:`~carl_lib.evaluation.methods.merged_rows`)."""
 
 
 def columns() -> list[str]:
@@ -165,8 +131,7 @@ def with_paper(table: pd.DataFrame, paper: dict | None = None) -> pd.DataFrame:
     out = table.copy()
     for metric in columns():
         ref = [
-            paper.get(PAPER_ROW.get(m, m), {}).get(p, {}).get(metric, [np.nan])[0]
-            for m, p in zip(out.method, out.penetration)
+            paper.get(paper_row(m), {}).get(p, {}).get(metric, [np.nan])[0] for m, p in zip(out.method, out.penetration)
         ]
         out[f"{metric}_paper"] = ref
         out[f"{metric}_rel_diff"] = (out[f"{metric}_mean"] - out[f"{metric}_paper"]) / out[f"{metric}_paper"]

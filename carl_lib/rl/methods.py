@@ -18,7 +18,7 @@ from carl_lib.authors import drivers as authors
 from carl_lib.config import Config
 from carl_lib.congestion.classifier import StageClassifier
 from carl_lib.congestion.free_flow_hold import FreeFlowHold, zone_mean_speed
-from carl_lib.evaluation.methods import METHODS, MethodSpec, register
+from carl_lib.evaluation.methods import MERGED_ROWS, METHODS, MergedRow, MethodSpec, register, register_merged_row
 from carl_lib.rl import settings as S
 from carl_lib.rl.policies import load_policy, policy_files
 from carl_lib.sim.ring import RingState, rv_count
@@ -75,51 +75,80 @@ def _efficiency(cfg: Config, penetration: float, rng: np.random.Generator) -> Ca
     return CarlDriver(cfg, "efficiency", penetration)
 
 
+# Okabe and Ito's colour-blind-safe hues (the controllers' are the same palette's), a line style each; the authors'
+# policies drawn as the method they stand for. Registered in Fig. 4's order; Table II puts each merged row before
+# its members, the safety RV first.
+_WU = {"colour": "#CC79A7", "line_style": "--", "wu_type": True, "setting": "wu"}
+_EFFICIENCY = {"colour": "#D55E00", "line_style": "-.", "leads_followers": True, "setting": "efficiency"}
+_SAFETY = {"colour": "#56B4E9", "line_style": (0, (1, 1)), "leads_followers": True, "setting": "safety"}
 RL_METHODS = {
     "wu": MethodSpec(
         "Wu et al.'s RL policy",
         driver=WuDriver,
         family="rl",
-        wu_type=True,
+        label="Wu",
         input_files=lambda cfg, p: policy_files(cfg, "wu", p),
-    ),
-    "ours_safety": MethodSpec(
-        "CARL safety RV: leader and followers",
-        driver=_safety,
-        family="rl",
-        leads_followers=True,
-        input_files=lambda cfg, p: policy_files(cfg, "safety", p),
+        **_WU,
     ),
     "ours_efficiency": MethodSpec(
         "CARL efficiency RV: leader and followers",
         driver=_efficiency,
         family="rl",
-        leads_followers=True,
+        label="Ours (efficiency RV)",
+        merged_row="ours",
+        merged_role="efficiency",
         input_files=lambda cfg, p: policy_files(cfg, "efficiency", p),
+        **_EFFICIENCY,
+    ),
+    "ours_safety": MethodSpec(
+        "CARL safety RV: leader and followers",
+        driver=_safety,
+        family="rl",
+        label="Ours (safety RV)",
+        merged_row="ours",
+        merged_role="safety",
+        input_files=lambda cfg, p: policy_files(cfg, "safety", p),
+        **_SAFETY,
     ),
     "wu_authors": MethodSpec(
         "the authors' Wu et al. policy",
         driver=authors.wu,
         family="rl",
-        wu_type=True,
+        label="Wu, authors' policy",
+        authors_of="wu",
         input_files=lambda cfg, p: authors.policy_files(cfg, "wu", p),
-    ),
-    "ours_authors_safety": MethodSpec(
-        "the authors' CARL safety leader and followers",
-        driver=authors.safety,
-        family="rl",
-        leads_followers=True,
-        input_files=lambda cfg, p: authors.policy_files(cfg, "safety", p),
+        **_WU,
     ),
     "ours_authors_efficiency": MethodSpec(
         "the authors' CARL efficiency leader and followers",
         driver=authors.efficiency,
         family="rl",
-        leads_followers=True,
+        label="Ours, authors' efficiency RV",
+        merged_row="ours_authors",
+        merged_role="efficiency",
+        authors_of="ours_efficiency",
         input_files=lambda cfg, p: authors.policy_files(cfg, "efficiency", p),
+        **_EFFICIENCY,
+    ),
+    "ours_authors_safety": MethodSpec(
+        "the authors' CARL safety leader and followers",
+        driver=authors.safety,
+        family="rl",
+        label="Ours, authors' safety RV",
+        merged_row="ours_authors",
+        merged_role="safety",
+        authors_of="ours_safety",
+        input_files=lambda cfg, p: authors.policy_files(cfg, "safety", p),
+        **_SAFETY,
     ),
 }
+MERGED = {"ours": MergedRow("Ours"), "ours_authors": MergedRow("Ours, authors' policies", authors_of="ours")}
+"""The paper's "Ours" row (TTC and DRAC of the safety RV, fuel economy and throughput of the efficiency RV), and the
+same of the authors' policies."""
 
+for _name, _row in MERGED.items():
+    if _name not in MERGED_ROWS:
+        register_merged_row(_name, _row, module=__name__)
 for _name, _spec in RL_METHODS.items():
     if _name not in METHODS:  # importing twice (e.g. a reload) must not fail
         register(_name, _spec, module=__name__)

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from carl_lib.config import Config
+from carl_lib.evaluation.methods import METHODS, LiveMapping, driven_methods
 from carl_lib.evaluation.metric_registry import table_metrics
 from carl_lib.rl.policies import follower_name, leader_name, wu_name
 from carl_lib.rl.training import PolicySpec, train_all
@@ -22,15 +23,23 @@ if TYPE_CHECKING:  # pandas loads with the tables, not with every command that r
 PARITY_POLICIES = (PolicySpec("wu_p05", "wu", 0.05), PolicySpec("efficiency_leader", "efficiency", 0.05))
 """Ours, each beside the authors' policy of the same role."""
 
-AUTHORS_OF = {"wu": "wu_authors", "ours_efficiency": "ours_authors_efficiency"}
-"""Our method -> the same method with the authors' policies: the two notebook 06 trains at 5 % as the originals
-were (:data:`PARITY_POLICIES`)."""
 
-ALL_AUTHORS_OF = {**AUTHORS_OF, "ours_safety": "ours_authors_safety"}
-"""Every method with the authors' policies beside it: at 5, 20, 40 and 60 % they drive all twelve policies (Wu's
-four, each leader, and the leader with its followers above 5 %)."""
+def _all_authors_of() -> dict[str, str]:
+    return {METHODS[m].authors_of: m for m in driven_methods() if METHODS[m].authors_of is not None}
 
 
+ALL_AUTHORS_OF = LiveMapping(_all_authors_of)
+"""Our method -> the same method with the authors' policies (every RL method registered with ``authors_of``): at
+5, 20, 40 and 60 % they drive all twelve policies (Wu's four, each leader, and the leader with its followers
+above 5 %)."""
+AUTHORS_OF = LiveMapping(
+    lambda: {
+        ours: theirs
+        for ours, theirs in _all_authors_of().items()
+        if METHODS[ours].setting in {spec.setting for spec in PARITY_POLICIES}
+    }
+)
+"""Of :data:`ALL_AUTHORS_OF`, the two notebook 06 trains at 5 % as the originals were (:data:`PARITY_POLICIES`)."""
 GOAL_HIGHER, GOAL_LOWER = 0.9, 1.1
 """Ours / theirs at least 0.9 where higher is better; at most 1.1 on DRAC."""
 
@@ -97,9 +106,9 @@ def _implausible(flags: dict, method: str, penetration: float) -> str:
 
 def policies_of(method: str, penetration: float) -> str:
     """Our policies that drive ``method`` at ``penetration`` (the leader alone at 5 %, with its followers above)."""
-    if method == "wu":
+    kind = METHODS[method].setting
+    if kind == "wu":
         return wu_name(penetration)
-    kind = method.removeprefix("ours_")
     if penetration <= 0.05:
         return leader_name(kind)
     return f"{leader_name(kind)} + {follower_name(kind, penetration)}"

@@ -10,6 +10,7 @@ Records are ``{switch, method, penetration, metric, base, switched, shift}`` wit
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +20,7 @@ import pandas as pd
 from carl_lib.config import FREE_FLOW_HOLD_KEYS, SUMO_CAP_KEYS, Config
 from carl_lib.controllers import classic_controllers
 from carl_lib.evaluation.grid import Grid, grid_tasks, load_metrics, run_grids
+from carl_lib.evaluation.methods import MethodSpec, available, get_method
 from carl_lib.evaluation.rollout import RolloutConfigError, check_rollout
 from carl_lib.reporting.tables import PAPER_METRICS, aggregate
 
@@ -28,20 +30,37 @@ class Switch:
     """One paper-vs-code difference: the keys that switch together and the methods whose rows they can move."""
 
     keys: dict[str, tuple[str, ...]]
-    methods: tuple[str, ...] | None = None
-    """None: every method."""
+    methods: tuple[str, ...] | Callable[[MethodSpec], bool] | None = None
+    """None: every method; names; or which registered methods, read when the switch is applied."""
     classic: bool = False
     """Also every classical RV controller (the registry's, when the switch is applied)."""
 
     def moves(self, method: str) -> bool:
-        return self.methods is None or method in self.methods or (self.classic and method in classic_controllers())
+        if self.classic and method in classic_controllers():
+            return True
+        if callable(self.methods):
+            return method in available() and self.methods(get_method(method))
+        return self.methods is None or method in self.methods
 
 
-CARL = ("ours_safety", "ours_efficiency", "ours_authors_safety", "ours_authors_efficiency")
-RL = ("wu", "wu_authors", *CARL)
+def rl(spec: MethodSpec) -> bool:
+    return spec.family == "rl"
+
+
+def carl(spec: MethodSpec) -> bool:
+    return spec.family == "rl" and spec.leads_followers
+
+
+def wu_type(spec: MethodSpec) -> bool:
+    return spec.family == "rl" and spec.wu_type
+
+
+def authors_carl(spec: MethodSpec) -> bool:
+    return carl(spec) and spec.authors_of is not None
+
 
 SWITCHES: dict[str, Switch] = {
-    "RV acceleration bound": Switch({"rv": ("accel_bound_mps2",)}, RL, classic=True),
+    "RV acceleration bound": Switch({"rv": ("accel_bound_mps2",)}, rl, classic=True),
     "LACC gains and lag": Switch({"lacc": ("k1", "k2", "h_s", "command_delay_steps")}, ("lacc",)),
     "FollowerStopper third region": Switch({"follower_stopper": ("third_branch_uses_ego_speed",)}, ("fs",)),
     "perturbation count": Switch(
@@ -50,14 +69,12 @@ SWITCHES: dict[str, Switch] = {
     "perturbation intensity": Switch({"perturbation": ("intensity_min_abs_mps2", "rl_intensity_range_mps2")}),
     "duration mode trend": Switch({"perturbation": ("duration_mode_trend",)}),
     "perturbation window": Switch({"perturbation": ("end_step",)}),
-    "bunched start": Switch({"ring": ("bunching_m", "bunching_scope")}, RL),
+    "bunched start": Switch({"ring": ("bunching_m", "bunching_scope")}, rl),
     "SUMO's IDM as the speed cap": Switch({"failsafe": SUMO_CAP_KEYS}),
-    "SUMO's IDM driving RL RVs in warm-up": Switch({"rv": ("warmup_driver",)}, RL),
-    "Wu's RVs dispersed": Switch({"rv": ("wu_placement",)}, ("wu", "wu_authors")),
-    "free-flow hold": Switch({"rl": FREE_FLOW_HOLD_KEYS}, CARL),
-    "the authors' platoon leader, as coded": Switch(
-        {"authors": ("platoon_leader",)}, ("ours_authors_safety", "ours_authors_efficiency")
-    ),
+    "SUMO's IDM driving RL RVs in warm-up": Switch({"rv": ("warmup_driver",)}, rl),
+    "Wu's RVs dispersed": Switch({"rv": ("wu_placement",)}, wu_type),
+    "free-flow hold": Switch({"rl": FREE_FLOW_HOLD_KEYS}, carl),
+    "the authors' platoon leader, as coded": Switch({"authors": ("platoon_leader",)}, authors_carl),
     "DRAC factor": Switch({"metrics": ("drac_gap_factor",)}),
     "IDM* safety vehicles": Switch({"metrics": ("baseline_safety_scope",)}, ("idm",)),
 }

@@ -35,12 +35,14 @@ def flow_window_summaries(cfg: Config, method: str, bc_model=None, backend: str 
     import numpy as np
 
     from carl_lib.authors.drivers import AuthorsCarlDriver
+    from carl_lib.evaluation.methods import get_method
     from carl_lib.evaluation.rollout import simulate_batch
     from carl_lib.reporting import flow_reference as ref
 
     seeds = list(ref.SEEDS)
     recs = simulate_batch(cfg, method, 0.05, seeds, bc_model=bc_model, backend=backend)
-    stager = AuthorsCarlDriver(cfg, "safety", 0.05, np.random.default_rng(0)) if method != "wu_authors" else None
+    carl = not get_method(method).wu_type  # CARL's leaders: the classifier's stages too
+    stager = AuthorsCarlDriver(cfg, "safety", 0.05, np.random.default_rng(0)) if carl else None
     return {
         s: ref.window_summary(
             r.speed, r.gap, r.info.get("held_steps"), stager.stage(r.travelled, r.speed) if stager else None
