@@ -49,5 +49,5 @@ claims:
 # "24 %"; the two shares are CARL's I-24 set and its IDM simulation as ../shared/reference/i24_motion.md ("sanity
 # anchors") gives them (92.4 - 68.9 = 23.5 points), not numbers of the paper's LaTeX or of the original's code;
 # §Congestion Classifier: the classifier's validation accuracy. Percent, as the paper prints them.
-fig1: {real_share_pct: 68.9, idm_share_pct: 92.4}
+fig1: {real_share_pct: 68.9, idm_share_pct: 92.4, gap_pct_points: 24}   # gap: the paper's "24 %"
 classifier: {validation_accuracy_pct: 95.5}

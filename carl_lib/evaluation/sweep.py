@@ -4,7 +4,8 @@ Density is set by the ring's length with the profile's vehicle count (22 vehicle
 rings of 314.3, 258.8 and 220 m). Each density's rollouts form one grid under ``<out>/d<density>/``, resumable
 like Table II's. A ring's *wave amplitude* is the across-vehicle speed standard deviation averaged over the
 metric window; it counts as stabilised when that is at most ``sweep.stable_fraction`` of the IDM ring's at the
-same density while it keeps moving (mean speed at least ``sweep.moving_fraction`` of the IDM ring's).
+same density while it keeps moving (mean speed at least ``sweep.moving_fraction`` of the IDM ring's) and its RVs
+drive plausibly (Table II's driving checks, :func:`sweep_flags`).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from carl_lib.config import Config
+from carl_lib.evaluation.driving_checks import driving_flags, rv_headways
 from carl_lib.evaluation.grid import Grid, Task, grid_tasks, load_metrics, run_grids
 from carl_lib.evaluation.metric_registry import table_metrics
 
@@ -32,10 +34,11 @@ def ring_length_m(n_vehicles: int, density_veh_per_km: float) -> float:
 
 
 def density_config(cfg: Config, density_veh_per_km: float) -> Config:
-    """``cfg`` on the ring of that density, its rollouts on the sweep's backend and without trajectory files (the
-    metrics keep the speed series the wave amplitude needs)."""
+    """``cfg`` on the ring of that density, its rollouts on the sweep's backend with the RVs' rows of the metric
+    window as trajectories (the driving checks read their gaps; the metrics keep the speed series the wave amplitude
+    needs)."""
     length = ring_length_m(cfg.ring.n_vehicles, density_veh_per_km)
-    return cfg.replace(ring={"length_m": length}, rollout={"backend": cfg.sweep.backend, "trajectory": "none"})
+    return cfg.replace(ring={"length_m": length}, rollout={"backend": cfg.sweep.backend, "trajectory": "rv_window"})
 
 
 def sweep_tasks(cfg: Config) -> list[Task]:
@@ -102,8 +105,33 @@ def sweep_table(cfg: Config, out: Path) -> pd.DataFrame:
     calm = table.wave_amplitude_mps <= cfg.sweep.stable_fraction * table.density_veh_per_km.map(
         idm["wave_amplitude_mps"]
     )
-    table["stabilised"] = calm & ~stalled(table, cfg.sweep.moving_fraction)
+    table["driving_flags"] = sweep_flags(cfg, out, table, tasks)
+    table["stabilised"] = calm & ~stalled(table, cfg.sweep.moving_fraction) & (table.driving_flags == "")
     return table
+
+
+def sweep_flags(cfg: Config, out: Path, table: pd.DataFrame, tasks: list[Task]) -> pd.Series:
+    """Each row's driving flags, as Table II's (:func:`~carl_lib.evaluation.driving_checks.driving_flags`: a
+    stalled ring, RVs beyond the sensing zone or bumper to bumper), against the IDM ring of its density; the reasons
+    joined by "; ", "" for plausible driving. A flagged ring never counts as stabilised."""
+    window = (cfg.rollout.window_start_step, cfg.rollout.window_end_step)
+    reasons = pd.Series("", index=table.index)
+    for d in cfg.sweep.densities_veh_per_km:
+        at = table[table.density_veh_per_km == d].set_index(["method", "penetration"])
+        idm = at.loc[("idm", 0.0)]
+        headways = rv_headways(tasks, density_folder(out, d), window)
+        flags = driving_flags(
+            at.mean_speed_mps,
+            headways,
+            idm.mean_speed_mps,
+            cfg.congestion.zone_m,
+            at.throughput_vph,
+            idm.throughput_vph,
+        )
+        for (method, penetration), said in flags.items():
+            row = (table.density_veh_per_km == d) & (table.method == method) & (table.penetration == penetration)
+            reasons[row] = "; ".join(said)
+    return reasons
 
 
 def stalled(table: pd.DataFrame, moving_fraction: float) -> pd.Series:

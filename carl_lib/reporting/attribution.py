@@ -30,16 +30,91 @@ def ranking(records: list[dict]) -> pd.DataFrame:
 
 
 LABEL_WIDTH, WRAP_WIDTH = 28, 25
-"""Switch names longer than ``LABEL_WIDTH`` characters wrap at ``WRAP_WIDTH``, so that the bars and the axis label
-keep their width in one column."""
-BAR_HEIGHT_IN = 0.24
-"""Figure height per switch beyond the smallest figure (2.6 in), so that wrapped names do not overlap."""
+"""Switch names longer than ``LABEL_WIDTH`` characters wrap at ``WRAP_WIDTH``, so that the markers keep their width
+in one column."""
+LINE_IN = 0.1
+"""Figure height per line of the switches' names: a two-line name takes two, so that no two names overlap."""
+LINEAR_WITHIN_PCT = 10.0
+"""The change axis is linear within ± this many per cent, logarithmic beyond: a +528 % and a -3 % both show."""
+METRIC_STYLE = (("o", "#0072B2"), ("^", "#E69F00"), ("s", "#009E73"), ("D", "#D55E00"))
+"""Each metric's marker and colour (Okabe and Ito's hues), in the records' metric order."""
+
+
+def _decade_ticks(low: float, high: float, most_per_side: int = 3) -> list[float]:
+    """The powers of ten from the linear region out, each side within [low, high] (0 is the line drawn there); every
+    other one when a side would hold more than ``most_per_side`` (the ticks of a narrow column)."""
+    ticks = []
+    for sign, edge in ((-1, -low), (1, high)):
+        decades = [10.0**k for k in range(1, 12) if LINEAR_WITHIN_PCT <= 10.0**k <= edge]
+        step = 1 if len(decades) <= most_per_side else 2
+        ticks += [sign * d for d in decades[::step]]
+    return sorted(ticks)
+
+
+def _decade_label(x: float) -> str:
+    if x == 0:
+        return "0"
+    k = int(round(np.log10(abs(x))))
+    return f"{'+' if x > 0 else '−'}{abs(x):.0f}" if k <= 2 else f"${'+' if x > 0 else '-'}10^{{{k}}}$"
+
+
+def draw_ranking(records: list[dict]):
+    """The switches ranked (the largest :func:`ranking` mean on top, its value at the right), each method's change
+    of each metric relative to the unswitched row, signed, on an axis that holds every one of them."""
+    from carl_lib.evaluation.metric_registry import MetricField
+    from carl_lib.reporting import figure_checks, figures
+
+    table = ranking(records)
+    names = [textwrap.fill(n, WRAP_WIDTH) if len(n) > LABEL_WIDTH else n for n in table.index]
+    lines = [name.count("\n") + 1 for name in names]
+    fig, ax = figures.figure("single", 1.2 + LINE_IN * (sum(lines) + len(lines)))
+    if table.empty:
+        return fig
+    rows = -np.cumsum([0.0, *[(a + b) / 2 + 1 for a, b in zip(lines, lines[1:])]])  # top down, apart by their lines
+    at = dict(zip(table.index, rows))
+    cells = pd.DataFrame(records)
+    cells["pct"] = 100 * cells["shift"]
+    labels = MetricField("label")
+    for k, (metric, (marker, colour)) in enumerate(zip(dict.fromkeys(cells.metric), METRIC_STYLE)):
+        of = cells[(cells.metric == metric) & np.isfinite(cells.pct)]
+        y = np.array([at[name] for name in of.switch]) + (k - 1.5) * 0.16  # apart by metric
+        ax.scatter(of.pct, y, s=6, marker=marker, color=colour, lw=0, zorder=3, label=labels.get(metric, metric))
+    ax.axvline(0, color="k", lw=0.6)
+    ax.set_xscale("symlog", linthresh=LINEAR_WITHIN_PCT, linscale=0.4)  # the decades the room
+    shown = cells.pct[np.isfinite(cells.pct)]
+    low = shown.min() * 1.3 if shown.min() < -100 else max(shown.min() * 1.3, -110)  # a fall stops at -100 %
+    ax.set_xlim(min(-LINEAR_WITHIN_PCT, low), max(LINEAR_WITHIN_PCT, shown.max() * 1.3))
+    ax.set_xticks(_decade_ticks(*ax.get_xlim()))
+    ax.xaxis.set_major_formatter(lambda x, _: _decade_label(x))
+    ax.minorticks_off()
+    ax.set_yticks(rows, names)
+    ax.set_ylim(rows[-1] - 1, rows[0] + 1)
+    for name, y in at.items():
+        ax.annotate(
+            f"{table.loc[name, 'mean']:.2f}",
+            (1, y),
+            xycoords=("axes fraction", "data"),
+            xytext=(3, 0),
+            textcoords="offset points",
+            va="center",
+            fontsize=7,
+            color="0.3",
+        )
+    ax.annotate(
+        "rank", (1, 1), xycoords="axes fraction", xytext=(3, 2), textcoords="offset points", fontsize=7, color="0.3"
+    )
+    ax.set_xlabel("change of the metric's mean, switched vs base (%)", loc="right")
+    fig.legend(loc="outside lower center", ncols=4, fontsize=7, frameon=False, markerscale=1.6)
+    if missed := figure_checks.outside_view(ax, x=shown):
+        raise ValueError(f"attribution figure: changes beyond its axis: {missed[:3]}")
+    return fig
 
 
 RANKING_NOTE = (
     "Each metric's column: the mean over the methods the switch moves of |switched − base| / the mean of their "
-    "magnitudes (0: unmoved, 2: one of them 0); `mean`: over the metrics. The figure shows each method's change "
-    "signed.\n\n"
+    "magnitudes (0: unmoved, 2: one of them 0); `mean`: over the metrics, the ranking. The figure shows each "
+    "method's change of each metric's mean relative to the unswitched one (`shift` in the CSV), signed, on an axis "
+    "linear within ±10 % and logarithmic beyond, and each switch's `mean` at the right.\n\n"
 )
 
 
@@ -73,40 +148,15 @@ def export(
     title: str = "",
     key: pd.DataFrame | None = None,
 ) -> list[Path]:
-    """``<stem>.csv`` (every record), ``<stem>_ranking.md`` and a bar figure of the ranking, into each folder;
-    ``title`` (:func:`caption`) heads the Markdown and the figure; ``key`` (:func:`switch_key`), what each switch
-    sets, follows the ranking in the Markdown."""
+    """``<stem>.csv`` (every record), ``<stem>_ranking.md`` and the ranking's figure (:func:`draw_ranking`) into
+    each folder; ``title`` (:func:`caption`) heads the Markdown; ``key`` (:func:`switch_key`), what each switch sets,
+    follows the ranking in the Markdown."""
     from carl_lib.artifacts import write_text_atomic
     from carl_lib.reporting import figures
     from carl_lib.reporting.tables import LABELS, to_markdown, write_frame
 
     table = ranking(records)
-    fig, ax = figures.figure("single", max(2.8, 1.0 + BAR_HEIGHT_IN * len(table)))
-    if not table.empty:
-        order = list(table.index[::-1])  # the largest on top
-        ax.barh(range(len(order)), table["mean"].loc[order], color="0.8", height=0.7, label="mean |change|")
-        # each method's change in each metric, signed (left: fell, right: rose), one marker and hue per metric
-        cells = pd.DataFrame(records)
-        cells["signed"] = np.sign(cells["switched"] - cells["base"]) * change(cells["base"], cells["switched"])
-        for k, (metric, marker) in enumerate(zip(dict.fromkeys(cells.metric), "o^sD")):
-            of = cells[cells.metric == metric]
-            rows = np.array([order.index(name) for name in of.switch]) + (k - 1.5) * 0.14  # apart by metric
-            ax.scatter(
-                of.signed, rows, s=5, marker=marker, color=f"C{k}", lw=0, zorder=3, label=LABELS.get(metric, metric)
-            )
-        ax.axvline(0, color="k", lw=0.6)
-        names = [textwrap.fill(name, WRAP_WIDTH) if len(name) > LABEL_WIDTH else name for name in order]
-        ax.set_yticks(range(len(order)), names)
-        ax.set_xlim(-2.05, 2.05)
-        fig.legend(loc="outside lower center", ncols=3, fontsize=7, frameon=False, markerscale=1.6)
-    # right-aligned: the switch names take the left of the column, so a centred label would run off its right
-    ax.set_xlabel(
-        "change (switched − base) / mean of their magnitudes\n(−2 to 2); a marker: one method's metric",
-        loc="right",
-    )
-    if title:
-        heading = title + (f"; what each switch sets: {stem}_ranking.md" if key is not None else "")
-        ax.set_title(textwrap.fill(heading, 60), fontsize=7, loc="right")
+    fig = draw_ranking(records)
     shown = table.rename(columns=LABELS).round(3).reset_index().astype(str)
     text = (f"{title}.\n\n" if title else "") + RANKING_NOTE + to_markdown(shown)
     if key is not None:  # the switches this attribution ran (a short profile skips some)

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import matplotlib
 
+from carl_lib.reporting.figure_checks import clipped_text, overlapping_text, shared_colours
+
 SINGLE_COLUMN_IN = 3.5
 DOUBLE_COLUMN_IN = 7.16
 
@@ -84,15 +86,41 @@ def small_text(fig) -> list[str]:
 
 def save(fig, folder: Path, stem: str) -> list[Path]:
     """``<stem>.pdf`` and ``<stem>.png`` without time stamps, so equal inputs give equal bytes. Refuses a figure
-    with text below :data:`MIN_TEXT_PT`, before any file is written."""
+    with text below :data:`MIN_TEXT_PT`, overlapping text, text beyond its edges or two categories of one legend in
+    one colour
+    (:mod:`~carl_lib.reporting.figure_checks`, on the layout the files have), before any file is written."""
+    from carl_lib.artifacts import write_bytes_atomic
+
     if small := small_text(fig):
         raise ValueError(f"{stem}: text below {MIN_TEXT_PT:g} pt: {'; '.join(small[:5])}")
+    found: list[str] = []
+    pdf_bytes = _rendered(fig, "pdf", {"CreationDate": None, "ModDate": None, "Producer": None, "Creator": None})
+
+    # checked as the PNG is drawn, with its renderer: no draw of its own, which would move the layout
+    def check(event) -> None:
+        found.extend(overlapping_text(fig, event.renderer) + clipped_text(fig, event.renderer))
+
+    watch = fig.canvas.mpl_connect("draw_event", check)
+    try:
+        png_bytes = _rendered(fig, "png", {"Software": None})
+    finally:
+        fig.canvas.mpl_disconnect(watch)
+    if found := list(dict.fromkeys(found)) + shared_colours(fig):  # (a savefig may draw twice)
+        raise ValueError(f"{stem}: {'; '.join(found[:5])}")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     pdf, png = folder / f"{stem}.pdf", folder / f"{stem}.png"
-    fig.savefig(pdf, metadata={"CreationDate": None, "ModDate": None, "Producer": None, "Creator": None})
-    fig.savefig(png, metadata={"Software": None})
+    write_bytes_atomic(pdf, pdf_bytes)
+    write_bytes_atomic(png, png_bytes)
     return SavedFiles([pdf, png])
+
+
+def _rendered(fig, fmt: str, metadata: dict) -> bytes:
+    import io
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=fmt, metadata=metadata)
+    return buffer.getvalue()
 
 
 def save_all(fig, folders: list[Path], stem: str) -> list[Path]:
