@@ -91,7 +91,7 @@ def _run_all(profile: str, only: list[str] | None, progress: bool, pm) -> list[N
     import os
     import time
 
-    from carl_lib import timings
+    from carl_lib import notebook_copies, timings
 
     notebooks = discover(only)  # a value naming no notebook is refused before anything is written
     parameters = profile_parameters(profile)
@@ -124,6 +124,7 @@ def _run_all(profile: str, only: list[str] | None, progress: bool, pm) -> list[N
                 + (f" (the last complete run stays at {output})" if output.exists() else "")
             ) from None
         os.replace(partial, output)
+        notebook_copies.publish(out_dir.name, output)  # the paper's, for readers on GitHub
         timings.record(out_dir, timing, nb.stem, time.perf_counter() - start)
         runs.append(NotebookRun(nb, output))
     return runs
@@ -163,18 +164,25 @@ def banner(profile: str) -> None:
     _show_markdown(f"**Profile `{profile}`**: {what}.")
 
 
+def log(*parts) -> None:
+    """A line about how this run went (wall times, rollouts reused, the commit) to stderr: the executed copies in
+    ``runs/`` keep it, the published ones (:mod:`carl_lib.notebook_copies`) leave it out, so that theirs are the
+    results alone and reproduce to the byte."""
+    import sys
+
+    print(*parts, file=sys.stderr, flush=True)
+
+
 def provenance_note(profile: str, notebook: str) -> None:
-    """The last cell's record of this run: profile, commit, Python and the key packages (from ``meta.json``)."""
+    """The last cell's record of this run: profile, Python, seed and the key packages (from ``meta.json``); the
+    commit goes to :func:`log` (a published copy is committed with the commit after the one that made it)."""
 
     from carl_lib.products import folder
 
     meta = read_json(folder(profile, notebook) / "meta.json")
     packages = ", ".join(f"{k} {v}" for k, v in sorted(meta["packages"].items()))
-    commit = (meta.get("git_commit") or "unknown")[:12]
-    _show_markdown(
-        f"*Provenance*: profile `{profile}`, commit `{commit}`, Python {meta['python']}, seed {meta['seed']}; "
-        f"{packages}."
-    )
+    log(f"commit {(meta.get('git_commit') or 'unknown')[:12]}")
+    _show_markdown(f"*Provenance*: profile `{profile}`, Python {meta['python']}, seed {meta['seed']}; {packages}.")
 
 
 def _show_markdown(text: str) -> None:

@@ -41,8 +41,8 @@ from carl_lib.limits import LimitError, loads_json, read_npz
 
 MANIFEST_DIR = REPO_ROOT / "figures" / "manifests"
 COMMITTED = {
-    "paper": ("figures/*", "carl_lib/pretrained/*", "carl_lib/pretrained/authors/*"),
-    "original": ("figures/original/*", "carl_lib/pretrained/original/*"),
+    "paper": ("figures/*", "figures/notebooks/*", "carl_lib/pretrained/*", "carl_lib/pretrained/authors/*"),
+    "original": ("figures/original/*", "figures/notebooks/original/*", "carl_lib/pretrained/original/*"),
     "original_head": ("figures/original_head/*",),  # its policies are the original profile's
 }
 """Profiles whose products are committed, as globs under the repository."""
@@ -125,6 +125,9 @@ def fingerprint(path: Path) -> dict:
     if suffix == ".zip":
         with zipfile.ZipFile(path) as z:
             return {"entries": sorted(z.namelist())}
+    if suffix == ".ipynb":  # a published executed notebook: by its cells (its numbers are the products beside it)
+        cells = loads_json(path.read_text(), str(path))["cells"]
+        return {"cells": [f"{c['cell_type']} {len(c.get('outputs', []))}" for c in cells]}
     return {}
 
 
@@ -311,7 +314,7 @@ def numeric_difference(entry: dict, path: Path, tolerance: float = TOLERANCE) ->
                 if key in stats and not _close(stats[key], made[key], tolerance, scale):
                     return f"{name}: {key} {stats[key]:.6g} -> {made[key]:.6g}"
         return ""
-    for key in ("size", "entries"):
+    for key in ("size", "entries", "cells"):
         if key in entry:
             return f"{key} {entry[key]} -> {now.get(key)}" if entry[key] != now.get(key) else ""
     return "the manifest holds nothing to compare it by number: make the manifest again (make verify UPDATE=1)"
