@@ -8,7 +8,7 @@ TORCH_INDEX ?=  # where pip finds torch's CPU wheel, if not on this machine (CI:
 ONLY ?=
 STAMP := $(VENV)/.installed
 
-.PHONY: setup reproduce test test-fast lint verify book bench clean
+.PHONY: setup reproduce test test-fast browser-test lint verify book bench clean
 
 $(STAMP): environment.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -28,12 +28,20 @@ reproduce: $(STAMP)
 test: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
-	$(PY) -m pytest -q -n 2 --dist loadgroup  # two workers; the notebooks run in order on one of them
+	$(PY) -m pytest -q -n 2 --dist loadgroup -m "not browser"  # two workers; the notebooks in order on one
+
+# browser-test: the smoke run's book in headless Chromium (Debian's package, installed when missing): every page's
+# figures load and show, no console error
+browser-test: $(STAMP)
+	command -v chromium > /dev/null || (apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium)
+	$(PY) -m carl_lib run --profile smoke --quiet
+	$(PY) -m carl_lib book --profile smoke
+	$(PY) -m pytest -q -m browser tests/test_browser.py
 
 # test-fast: the edit-test loop, everything but the notebook runs (make test runs those too)
 test-fast: $(STAMP)
 	$(PY) -m ruff check .
-	$(PY) -m pytest -q -m "not notebook"
+	$(PY) -m pytest -q -m "not notebook and not browser"
 
 # verify: run the profile (RUN=0: read the run already there), then compare every product with the committed
 # manifest, figures/manifests/<profile>.json; UPDATE=1 accepts the run as the new manifest

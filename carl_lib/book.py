@@ -44,6 +44,7 @@ myst_enable_extensions = ["dollarmath"]
 suppress_warnings = ["mystnb.unknown_mime_type", "misc.highlighting_failure"]
 exclude_patterns = ["_build"]
 html_theme_options = {{"repository_url": "", "use_download_button": False}}
+html_context = {{"default_mode": "light"}}  # the theme logs a console error without one
 """
 
 
@@ -122,6 +123,16 @@ def read_notebook(source: Path) -> dict:
     return nb
 
 
+REPOSITORY_LINK = re.compile(r"\[([^\]]+)\]\(\.\./([^)\s]+)\)")
+"""A notebook's link to a file of the repository (``[Table II](../figures/table2.md)``), which GitHub follows."""
+
+
+def repository_links_as_paths(text: str) -> str:
+    """A notebook's links into the repository as the paths they name: the book is a site of its own, whose pages
+    show those figures and tables already (and Sphinx would take the links for missing documents)."""
+    return REPOSITORY_LINK.sub(lambda m: f"{m.group(1)} (`{m.group(2)}`)", text)
+
+
 def prepare_notebook(source: Path, target: Path) -> float | None:
     """Copy an executed notebook with the bookkeeping cells tagged away and its outputs as data
     (:func:`outputs_as_data`); returns papermill's run time (s)."""
@@ -130,6 +141,8 @@ def prepare_notebook(source: Path, target: Path) -> float | None:
         tags = cell.setdefault("metadata", {}).setdefault("tags", [])
         tags.extend(HIDDEN[t] for t in list(tags) if t in HIDDEN)
         outputs_as_data(cell)
+        if cell.get("cell_type") == "markdown":
+            cell["source"] = repository_links_as_paths("".join(cell.get("source", [])))
     target.write_text(json.dumps(nb, ensure_ascii=False))
     duration = nb.get("metadata", {}).get("papermill", {}).get("duration")
     return duration if isinstance(duration, (int, float)) else None
@@ -225,9 +238,14 @@ def build_book(profile: str, out: Path | None = None, runs: Path = RUNS_DIR, str
             "",
         ]
         (src / "index.md").write_text("\n".join(index))
-        shutil.rmtree(out, ignore_errors=True)
-        args = [str(src), str(out), "-b", "html", "-q"] + (["-W", "--keep-going"] if strict else [])
+        # built beside the book it replaces, which a failed build leaves as it was
+        partial = out.parent / f".{out.name}.partial"
+        shutil.rmtree(partial, ignore_errors=True)
+        args = [str(src), str(partial), "-b", "html", "-q"] + (["-W", "--keep-going"] if strict else [])
         if build_main(args) != 0:
+            shutil.rmtree(partial, ignore_errors=True)
             raise RuntimeError(f"the book of profile {profile} did not build (Sphinx warnings are errors)")
-        (out / MARKER).write_text(profile + "\n")
+        (partial / MARKER).write_text(profile + "\n")
+        shutil.rmtree(out, ignore_errors=True)
+        partial.rename(out)
     return out / "index.html"
