@@ -255,7 +255,7 @@ def cell_in_process(cfg: Config, profile: str, method: str = "fs", penetration: 
     """One Table II cell as notebook 07 runs it (the profile's BC model where notebook 03 made it), the profile's
     seeds, in this process: the compiled twin kernel stepping them side by side, cold (numba's cache loaded, or
     compiled where there is none) and warm, against SUMO's rollouts one after another. Returns SUMO / warm twin."""
-    from carl_lib.evaluation.rollout import simulate, simulate_batch
+    from carl_lib.evaluation.rollout import profile_bc_model, simulate, simulate_batch
     from carl_lib.stages.results import evaluation_config
 
     cfg, note = evaluation_config(cfg, profile, rl=False)
@@ -265,7 +265,7 @@ def cell_in_process(cfg: Config, profile: str, method: str = "fs", penetration: 
     times = []
     for _ in range(2):
         start = time.perf_counter()
-        simulate_batch(cfg, method, penetration, seeds, backend="twin", detail=detail)
+        simulate_batch(cfg, method, penetration, seeds, profile_bc_model(cfg), backend="twin", detail=detail)
         times.append(time.perf_counter() - start)
     start = time.perf_counter()
     for seed in seeds:

@@ -432,3 +432,20 @@ def test_a_recording_limited_to_its_window_keeps_the_whole_runs_speed_series(tin
     assert speed_series(window)["step"][-1] == 700
     with pytest.raises(ValueError, match="detail"):
         simulate_batch(on_twin, "fs", 0.2, [0], detail=(600, 800))
+
+
+def test_a_batch_takes_the_model_it_is_given_and_loads_none_simulate_loads_the_profiles(tiny):
+    """simulate_batch reads no file of its own (its callers pass the model); simulate, run_rollouts and the grid
+    load the profile's."""
+    import warnings
+
+    from carl_lib.evaluation.rollout import profile_bc_model, simulate, simulate_batch
+
+    elsewhere = tiny.replace(rollout={"backend": "twin"}, perturbation={"bc_model_path": "nowhere/bc_model.npz"})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # no BC model: said once, not the point here
+        rec = simulate_batch(elsewhere, "fs", 0.2, [0])[0]
+    assert rec.info["bc_model"] is False and rec.bc_calls == 0
+    with pytest.raises(Exception, match="bc_model.npz"):
+        simulate(elsewhere, "fs", 0.2, 0)
+    assert profile_bc_model(elsewhere, perturb=False) is None

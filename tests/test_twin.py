@@ -97,9 +97,9 @@ def test_the_training_twin_agrees_with_sumo_to_round_off(cfg, monkeypatch):
 
 def test_batched_twin_rollouts_equal_single_ones(cfg):
     """Seeds batched as rings side by side give each seed's rollout as if it ran alone."""
-    from carl_lib.evaluation.rollout import simulate_batch
+    from carl_lib.evaluation.rollout import profile_bc_model, simulate_batch
 
-    batch = simulate_batch(cfg, "lacc", 0.4, [4, 5, 6], backend="twin")
+    batch = simulate_batch(cfg, "lacc", 0.4, [4, 5, 6], profile_bc_model(cfg), backend="twin")
     alone = simulate(cfg, "lacc", 0.4, 5, backend="twin")
     assert np.array_equal(batch[1].speed, alone.speed) and np.array_equal(batch[1].fuel_mg_per_s, alone.fuel_mg_per_s)
     assert batch[1].collisions == alone.collisions
@@ -109,10 +109,11 @@ def test_batched_twin_rollouts_equal_single_ones(cfg):
 def test_rings_of_different_penetrations_step_together_as_each_alone(cfg):
     """One method's penetrations batched side by side (as the twin grid runs them): each ring's rollout, fleet
     included, is the one it gives alone."""
-    from carl_lib.evaluation.rollout import simulate_batch
+    from carl_lib.evaluation.rollout import profile_bc_model, simulate_batch
 
     rings = [(0.05, 3), (0.4, 3), (0.4, 4)]
-    batch = simulate_batch(cfg, "bcm", [p for p, _ in rings], [s for _, s in rings], backend="twin")
+    shares, seeds = [p for p, _ in rings], [s for _, s in rings]
+    batch = simulate_batch(cfg, "bcm", shares, seeds, profile_bc_model(cfg), backend="twin")
     assert [rec.fleet.n_rv for rec in batch] == [1, 9, 9]
     for rec, (share, seed) in zip(batch, rings):
         alone = simulate(cfg, "bcm", share, seed, backend="twin")

@@ -178,7 +178,8 @@ def both_ways(monkeypatch, cfg, method, penetration, seeds, detail=None):
     runs = {}
     for mode in ("numpy", "compiled"):
         monkeypatch.setenv(KERNELS_SWITCH, mode)
-        runs[mode] = rollout.simulate_batch(cfg, method, penetration, seeds, backend="twin", detail=detail)
+        model = rollout.profile_bc_model(cfg)  # the profile's: the BC model's pauses covered
+        runs[mode] = rollout.simulate_batch(cfg, method, penetration, seeds, model, backend="twin", detail=detail)
     return runs["numpy"], runs["compiled"]
 
 

@@ -106,8 +106,20 @@ def simulate(
     record_from: int = 0,
     backend: str | None = None,
 ) -> Recording:
-    """Run one rollout of ``cfg.rollout.total_steps`` steps and record every step from ``record_from``."""
+    """Run one rollout of ``cfg.rollout.total_steps`` steps and record every step from ``record_from``; without
+    ``bc_model``, the profile's (:func:`profile_bc_model`)."""
+    bc_model = bc_model if bc_model is not None else profile_bc_model(cfg, perturb)
     return simulate_batch(cfg, method, penetration, [seed], bc_model, perturb, record_from, backend)[0]
+
+
+def profile_bc_model(cfg: Config, perturb: bool = True):
+    """The behavioural-cloning model the profile names (``perturbation.bc_model_path``) when its rings are
+    perturbed, else None."""
+    if not (perturb and cfg.perturbation.bc_model_path):
+        return None
+    from carl_lib.models.imitation import BCModel
+
+    return BCModel.load(bc_model_file(cfg))
 
 
 def per_seed(penetration: float | Sequence[float], seeds: Sequence[int]) -> list[float]:
@@ -146,62 +158,83 @@ def simulate_batch(
         raise ValueError(f"backend must be one of {ROLLOUT_BACKENDS} (or 'traci'), got {backend!r}")
     if backend != "twin" and len(seeds) != 1:
         raise ValueError(f"the {backend} backend runs one ring per process: pass one seed, not {len(seeds)}")
-    spec = get_method(method)
-    if bc_model is None and perturb and cfg.perturbation.bc_model_path:
-        from carl_lib.models.imitation import BCModel
-
-        bc_model = BCModel.load(bc_model_file(cfg))
-    ring = starting_ring(cfg.ring, spec.family)
-    n_rings, n = len(seeds), ring.n_vehicles
-    shares = per_seed(penetration, seeds)
-    dispersed = spec.wu_type and cfg.rv.wu_placement == "dispersed"
-    roles = {"rl": spec.family == "rl", "leads_followers": spec.leads_followers, "wu_type": spec.wu_type}
-    roles["dispersed"] = dispersed
-    fleet_of = {p: make_fleet(n, p, method, spec.controller, **roles) for p in dict.fromkeys(shares)}
-    fleets = [fleet_of[p] for p in shares]
-    rngs = [rollout_rngs(cfg, seed) for seed in seeds]
-    perturbation = for_family(cfg.perturbation, spec.family)
-    schedules = [
-        sample_schedule(perturbation, np.flatnonzero(~f.is_rv), n, ring.step_s, r[1]) if perturb else None
-        for f, r in zip(fleets, rngs)
-    ]
-    batch_fleet = fleets[0] if n_rings == 1 else stack_fleets(fleets)
-    controller = FleetController(
-        cfg, batch_fleet, [r[0] for r in rngs], schedules, bc_model, noise_block=NOISE_BLOCK_STEPS
-    )
-    drivers = [spec.driver(cfg, p, r[2]) for p, r in zip(shares, rngs)] if spec.driver else None
     total = cfg.rollout.total_steps
     first, last = detail or (record_from, total)
     if not record_from <= first <= last <= total:
         raise ValueError(f"detail {detail} must lie within the recorded steps [{record_from}, {total}]")
-    shape = (last + 1 - first, n_rings * n)
+    batch = _Batch.of(cfg, method, per_seed(penetration, seeds), seeds, bc_model, perturb)
     summary_steps = np.arange(record_from, total + 1, SUMMARY_EVERY)
-    out = empty_arrays(shape, len(summary_steps), n_rings)
+    out = empty_arrays((last + 1 - first, batch.n_rings * batch.ring.n_vehicles), len(summary_steps), batch.n_rings)
     steps = (total, record_from, first, SUMMARY_EVERY)
-    with make_backend(ring, fleets[0], backend, total + 1, n_rings) as sim:
-        if compiled_wanted() and kernel_runs(controller, sim, bool(drivers)):
-            kernel_loop(sim, controller, NOISE_BLOCK_STEPS, steps, out, drivers, _driver_accel)
+    with make_backend(batch.ring, batch.fleets[0], backend, total + 1, batch.n_rings) as sim:
+        if compiled_wanted() and kernel_runs(batch.controller, sim, bool(batch.drivers)):
+            kernel_loop(sim, batch.controller, NOISE_BLOCK_STEPS, steps, out, batch.drivers, _driver_accel)
         else:
-            reference_loop(sim, controller, drivers, _driver_accel, ring, steps, out)
-    rec, collisions, start_travelled = out.rec, out.collisions, out.start_travelled
-    perturbed, summary_speed = out.perturbed, out.summary_speed
-    ring_slice = [slice(b * n, (b + 1) * n) for b in range(n_rings)]
-    return [
-        Recording(
-            steps=np.arange(first, last + 1),
-            perturbed=perturbed[:, cols],
-            fleet=fleets[b],
-            schedule=schedules[b],
-            collisions=int(collisions[b]),
-            bc_calls=int(controller.bc_calls_per_ring[b]),
-            info={"bc_model": bc_model is not None, "backend": backend, **_hold_info(drivers, b, ring.warmup_steps)},
-            **{k: v[:, cols] for k, v in rec.items()},
-            summary_steps=summary_steps,
-            summary_speed=summary_speed[:, cols],
-            start_travelled=start_travelled[cols],
+            reference_loop(sim, batch.controller, batch.drivers, _driver_accel, batch.ring, steps, out)
+    return batch.recordings(out, np.arange(first, last + 1), summary_steps, backend)
+
+
+@dataclass
+class _Batch:
+    """What one batch of rings starts from: its ring, each ring's fleet, streams and perturbations, the fleet's
+    controller and the RV drivers (policies) of a driven method."""
+
+    ring: Any
+    fleets: list[Fleet]
+    schedules: list
+    controller: FleetController
+    drivers: list | None
+    bc_model: CloseHeadwayModel | None
+
+    @property
+    def n_rings(self) -> int:
+        return len(self.fleets)
+
+    @classmethod
+    def of(cls, cfg: Config, method: str, shares: list[float], seeds: list[int], bc_model, perturb: bool):
+        spec = get_method(method)
+        ring = starting_ring(cfg.ring, spec.family)
+        n = ring.n_vehicles
+        roles = {"rl": spec.family == "rl", "leads_followers": spec.leads_followers, "wu_type": spec.wu_type}
+        roles["dispersed"] = spec.wu_type and cfg.rv.wu_placement == "dispersed"
+        fleet_of = {p: make_fleet(n, p, method, spec.controller, **roles) for p in dict.fromkeys(shares)}
+        fleets = [fleet_of[p] for p in shares]
+        rngs = [rollout_rngs(cfg, seed) for seed in seeds]
+        perturbation = for_family(cfg.perturbation, spec.family)
+        schedules = [
+            sample_schedule(perturbation, np.flatnonzero(~f.is_rv), n, ring.step_s, r[1]) if perturb else None
+            for f, r in zip(fleets, rngs)
+        ]
+        batch_fleet = fleets[0] if len(seeds) == 1 else stack_fleets(fleets)
+        controller = FleetController(
+            cfg, batch_fleet, [r[0] for r in rngs], schedules, bc_model, noise_block=NOISE_BLOCK_STEPS
         )
-        for b, cols in enumerate(ring_slice)
-    ]
+        drivers = [spec.driver(cfg, p, r[2]) for p, r in zip(shares, rngs)] if spec.driver else None
+        return cls(ring, fleets, schedules, controller, drivers, bc_model)
+
+    def recordings(self, out, steps: np.ndarray, summary_steps: np.ndarray, backend: str) -> list[Recording]:
+        """One :class:`Recording` per ring from the batch's arrays (``out`` of :func:`empty_arrays`)."""
+        n = self.ring.n_vehicles
+        recordings = []
+        for b, fleet in enumerate(self.fleets):
+            cols = slice(b * n, (b + 1) * n)
+            hold = _hold_info(self.drivers, b, self.ring.warmup_steps)
+            recordings.append(
+                Recording(
+                    steps=steps,
+                    perturbed=out.perturbed[:, cols],
+                    fleet=fleet,
+                    schedule=self.schedules[b],
+                    collisions=int(out.collisions[b]),
+                    bc_calls=int(self.controller.bc_calls_per_ring[b]),
+                    info={"bc_model": self.bc_model is not None, "backend": backend, **hold},
+                    **{k: v[:, cols] for k, v in out.rec.items()},
+                    summary_steps=summary_steps,
+                    summary_speed=out.summary_speed[:, cols],
+                    start_travelled=out.start_travelled[cols],
+                )
+            )
+        return recordings
 
 
 def _hold_info(drivers: list | None, ring: int, warmup_steps: int) -> dict:
@@ -503,6 +536,7 @@ def run_rollouts(
     """:func:`run_rollout` for several seeds of one method, at one penetration or at one per seed, on
     ``cfg.rollout.backend`` (the twin runs them at once)."""
     shares = per_seed(penetration, seeds)
+    bc_model = bc_model if bc_model is not None else profile_bc_model(cfg)
     r = cfg.rollout
     record_from = r.window_start_step - 1 if r.trajectory == "window" else 0
     # every vehicle's state over the metric window only (and the step before it, for the first accelerations),

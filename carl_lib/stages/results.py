@@ -36,10 +36,11 @@ def flow_window_summaries(cfg: Config, method: str, bc_model=None, backend: str 
 
     from carl_lib.authors.drivers import AuthorsCarlDriver
     from carl_lib.evaluation.methods import get_method
-    from carl_lib.evaluation.rollout import simulate_batch
+    from carl_lib.evaluation.rollout import profile_bc_model, simulate_batch
     from carl_lib.reporting import flow_reference as ref
 
     seeds = list(ref.SEEDS)
+    bc_model = bc_model if bc_model is not None else profile_bc_model(cfg)
     recs = simulate_batch(cfg, method, 0.05, seeds, bc_model=bc_model, backend=backend)
     carl = not get_method(method).wu_type  # CARL's leaders: the classifier's stages too
     stager = AuthorsCarlDriver(cfg, "safety", 0.05, np.random.default_rng(0)) if carl else None
