@@ -31,15 +31,26 @@ def published_copy(profile: str, notebook: str) -> Path | None:
     return folder / f"{notebook}.ipynb"
 
 
-def _relative(text: str, root: str) -> str:
-    return text.replace(root + "/", "").replace(root, ".")
+def _relative(text: str, prefixes: dict[str, str]) -> str:
+    """``text`` with each folder prefix (longest first) replaced: a path reads the same on every machine."""
+    for prefix in sorted(prefixes, key=len, reverse=True):
+        text = text.replace(prefix, prefixes[prefix])
+    return text
+
+
+def machine_prefixes(root: Path = REPO_ROOT) -> dict[str, str]:
+    """This machine's folders as the published copies write them: the artifacts (``$CARL_ARTIFACTS`` too) as
+    ``artifacts/``, the checkout's files relative to it."""
+    from carl_lib.artifacts import artifacts_root
+
+    return {f"{artifacts_root()}/": "artifacts/", f"{root}/": "", str(root): "."}
 
 
 def sanitised(nb, root: Path = REPO_ROOT):
     """``nb`` (an nbformat notebook, changed in place and returned) without what varies between runs."""
     for key in NOTEBOOK_METADATA_DROPPED:
         nb.metadata.pop(key, None)
-    where = str(root)
+    where = machine_prefixes(root)
     for cell in nb.cells:
         for key in CELL_METADATA_DROPPED:
             cell.metadata.pop(key, None)
