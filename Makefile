@@ -7,6 +7,7 @@ PROFILE ?= paper
 TORCH_INDEX ?=  # where pip finds torch's CPU wheel, if not on this machine (CI: https://download.pytorch.org/whl/cpu)
 ONLY ?=
 STAMP := $(VENV)/.installed
+SUDO := $(if $(filter 0,$(shell id -u)),,sudo)  # apt-get as root: itself, or through sudo (GitHub's runners)
 
 .PHONY: setup reproduce test test-fast browser-test lint verify book bench clean
 
@@ -33,7 +34,7 @@ test: $(STAMP)
 # browser-test: the smoke run's book in headless Chromium (Debian's package, installed when missing): every page's
 # figures load and show, no console error
 browser-test: $(STAMP)
-	command -v chromium > /dev/null || (apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium)
+	command -v chromium > /dev/null || ($(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq --no-install-recommends chromium)
 	$(PY) -m carl_lib run --profile smoke --quiet
 	$(PY) -m carl_lib book --profile smoke
 	$(PY) -m pytest -q -m browser tests/test_browser.py

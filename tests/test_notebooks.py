@@ -120,38 +120,7 @@ def test_the_smoke_book_builds_with_warnings_as_errors(artifact_root, monkeypatc
         assert "Provenance" in page, f"{notebook}: no provenance cell"
     assert any((site / "_images").glob("*.png"))
     assert "Table II" in (site / "tables.html").read_text()
-    assert "wall time" in (site / "provenance.html").read_text()
-    screenshot_of_the_index(index, tmp_path / "index.png")
-
-
-def screenshot_of_the_index(index, png):
-    """A headless-browser screenshot of the index page is not blank (when Debian's chromium is installed)."""
-    import shutil
-    import subprocess
-
-    import numpy as np
-    from PIL import Image
-
-    browser = shutil.which("chromium") or shutil.which("chromium-browser")
-    if browser is None:
-        return  # the README documents the screenshot as a manual step
-    subprocess.run(
-        [
-            browser,
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            f"--screenshot={png}",
-            "--window-size=1280,900",
-            index.as_uri(),
-        ],
-        check=True,
-        capture_output=True,
-        timeout=120,
-    )
-    with Image.open(png) as image:
-        pixels = np.asarray(image.convert("L"), dtype=float)
-    assert pixels.shape == (900, 1280) and pixels.std() > 5, "the screenshot of the book's index is blank"
+    assert "wall time" in (site / "provenance.html").read_text()  # in a browser: tests/test_browser.py
 
 
 def test_notebooks_are_committed_without_outputs_and_with_literal_parameters():

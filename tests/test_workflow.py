@@ -43,12 +43,14 @@ def test_the_workflow_runs_the_readmes_test_command_on_the_locks_python():
     readme = (REPO_ROOT / "README.md").read_text()
     assert "make test" in readme
     steps = flow["jobs"]["test"]["steps"]
-    assert [s.get("run") for s in steps if "run" in s] == ["make test"]
+    assert [s.get("run") for s in steps if "run" in s] == ["make test", "make browser-test"]  # as .ci/run
     python = flow["env"]["PYTHON"]
     manifest = (REPO_ROOT / "figures" / "manifests" / "smoke.json").read_text()
     assert re.search(rf'"python": "{re.escape(python)}"', manifest)  # the Python the products were made with
     cache = [s for s in steps if s.get("uses", "").startswith("actions/cache@")]
     assert cache and "hashFiles('environment.lock'" in cache[0]["with"]["key"]
     smoke = [s.get("run") for s in flow["jobs"]["smoke"]["steps"] if "run" in s]
-    assert smoke == ["make verify PROFILE=smoke", "make book PROFILE=smoke"]
+    assert smoke == ["make verify PROFILE=smoke", "make browser-test"]  # the book built and opened in Chromium
+    ci = (REPO_ROOT / ".ci" / "run").read_text()
+    assert "make test\nmake browser-test" in ci
     assert {"workflow_dispatch", "schedule", "push", "pull_request"} <= set(flow[True] if True in flow else flow["on"])

@@ -1,7 +1,8 @@
 # The suite's CI on GitHub. On every push and pull request: the README's test command (`make test`), which
 # creates .venv and installs environment.lock into it (torch's CPU wheel first). On demand and every week: the
-# smoke profile run and checked against its committed manifest, and its book; the executed notebooks, the
-# figures and the book are kept as the run's artifacts.
+# smoke profile run and checked against its committed manifest, and its book (opened in headless Chromium); the
+# executed notebooks, the figures and the book are kept as the run's artifacts. After make test, every push also
+# opens the smoke book in Chromium (make browser-test).
 name: CI
 
 on:
@@ -31,6 +32,8 @@ jobs:
           key: venv-${{ runner.os }}-${{ env.PYTHON }}-${{ hashFiles('environment.lock', 'pyproject.toml') }}
       - name: The README's test command
         run: make test
+      - name: The smoke book in headless Chromium
+        run: make browser-test
 
   smoke:
     if: github.event_name == 'workflow_dispatch' || github.event_name == 'schedule'
@@ -47,8 +50,8 @@ jobs:
           key: venv-${{ runner.os }}-${{ env.PYTHON }}-${{ hashFiles('environment.lock', 'pyproject.toml') }}
       - name: The smoke profile, checked against its manifest
         run: make verify PROFILE=smoke
-      - name: Its book
-        run: make book PROFILE=smoke
+      - name: Its book, opened in headless Chromium
+        run: make browser-test
       - uses: actions/upload-artifact@v4
         if: always()
         with:
