@@ -1,20 +1,26 @@
 """One stage per notebook: each declares what it reads of the earlier notebooks and what it writes, its notebook
 starts it, and a run reads and writes only what it declared."""
 
+import importlib
 import json
+import pkgutil
 import re
 
 import pytest
 
+import carl_lib.stages
 from carl_lib import products
 from carl_lib.config import REPO_ROOT
-from carl_lib.stages import classifier, filter, histogram, imitation, perturbations, results, sweep, training
+from carl_lib.notebooks import discover
+from carl_lib.stages import classifier, imitation, results  # the stages some tests start
 from carl_lib.stages.stage import Stage
 
-MODULES = (filter, histogram, imitation, perturbations, classifier, training, results, sweep)
-STAGES = {m.STAGE.notebook: m for m in MODULES}
-ORDER = [products.FILTER, products.HISTOGRAM, products.IMITATION, products.PERTURBATIONS, products.CLASSIFIER]
-ORDER += [products.TRAINING, products.RESULTS, products.SWEEP]
+MODULES = [importlib.import_module(f"carl_lib.stages.{m.name}") for m in pkgutil.iter_modules(carl_lib.stages.__path__)]
+# every module of the package
+STAGES = {m.STAGE.notebook: m for m in MODULES if isinstance(getattr(m, "STAGE", None), Stage)}
+"""Every stage the package declares (a module with a ``STAGE``), by its notebook: read, not listed by hand."""
+ORDER = [path.stem for path in discover()]
+"""The notebooks in their numbered order: each one stage's."""
 
 
 def code_of(notebook: str) -> str:
