@@ -263,16 +263,17 @@ def _bench(args: argparse.Namespace) -> int:
     return bench_main(args.steps, args.profile, args.sumo_seeds, tuple(args.i24_minutes))
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m carl_lib", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-
+def _notebook_commands(sub) -> None:
+    """``run``: the notebooks through papermill."""
     run = sub.add_parser("run", help="execute the notebooks in order through papermill")
     run.add_argument("--profile", default="paper", help="params/<profile>.yaml (default: paper)")
     run.add_argument("--only", nargs="+", help="notebook numbers or names, e.g. 07")
     run.add_argument("--quiet", action="store_true", help="no progress bars")
     run.set_defaults(func=_run)
 
+
+def _rollout_commands(sub) -> None:
+    """``rollout``: evaluation rollouts from the command line."""
     ro = sub.add_parser("rollout", help="evaluation rollouts: trajectory.parquet and metrics.json per seed")
     ro.add_argument("--method", nargs="+", help="registered method(s); default: the profile's methods")
     ro.add_argument("--penetration", type=float, help="RV share in [0, 1]; default: the profile's penetrations")
@@ -289,6 +290,9 @@ def main(argv: list[str] | None = None) -> int:
     ro.add_argument("--address", help="Ray cluster to join (default: RAY_ADDRESS, else a local Ray for this command)")
     ro.set_defaults(func=_rollout)
 
+
+def _data_commands(sub) -> None:
+    """``synth-i24``, ``filter``, ``import-authors``: the data and the authors' models."""
     sy = sub.add_parser("synth-i24", help="write a SYNTHETIC stand-in I-24 MOTION day file")
     sy.add_argument("--out", required=True)
     sy.add_argument("--seed", type=int, default=0)
@@ -307,6 +311,9 @@ def main(argv: list[str] | None = None) -> int:
     ia.add_argument("--out", help="output folder; default: carl_lib/pretrained/authors")
     ia.set_defaults(func=_import_authors)
 
+
+def _training_commands(sub) -> None:
+    """``parity``, ``train``: the policies."""
     pa = sub.add_parser("parity", help="train our Wu and efficiency leader as the originals did; compare with theirs")
     pa.add_argument("--profile", default="original")
     pa.add_argument("--workers", type=int, help="parallel processes; default: the profile's rl.workers")
@@ -326,6 +333,9 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--address", help="Ray cluster to join (default: RAY_ADDRESS, else a local Ray)")
     tr.set_defaults(func=_train)
 
+
+def _result_commands(sub) -> None:
+    """``verify``, ``compare``, ``attribute``, ``book``: the results and their checks."""
     ve = sub.add_parser("verify", help="check a run's products against the committed manifest")
     ve.add_argument("--profile", default="smoke")
     ve.add_argument("--only", nargs="+", help="products whose names start so (e.g. 07_results)")
@@ -354,6 +364,9 @@ def main(argv: list[str] | None = None) -> int:
     bk.add_argument("--lenient", action="store_true", help="Sphinx warnings are not errors")
     bk.set_defaults(func=_book)
 
+
+def _bench_command(sub) -> None:
+    """``bench``: speed benchmarks."""
     be = sub.add_parser("bench", help="speed benchmarks (ratios measured in one run)")
     be.add_argument("--steps", type=int, default=3000)
     be.add_argument("--profile", default="paper")
@@ -372,6 +385,25 @@ def main(argv: list[str] | None = None) -> int:
     )
     be.set_defaults(func=_bench)
 
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line: its commands in the order ``--help`` lists them."""
+    parser = argparse.ArgumentParser(prog="python -m carl_lib", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (
+        _notebook_commands,
+        _rollout_commands,
+        _data_commands,
+        _training_commands,
+        _result_commands,
+        _bench_command,
+    ):
+        add(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore", message="no behavioural-cloning model")
     from carl_lib.parallel import interrupt_on_sigterm
