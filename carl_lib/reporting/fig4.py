@@ -88,13 +88,11 @@ def draw(curves: dict[str, dict], table: pd.DataFrame, paper: dict, cfg: Config)
     its registered colour and line style (± 1 std across rollouts shaded); at the top edge, when it stabilised (the
     paper hollow, here filled); beside each panel, the mean speed under perturbations, the paper's and here, one
     column per RV type, so that two close values (the paper's Wu 3.35 and safety RV 3.31) stay apart."""
-    from carl_lib.evaluation.methods import authors_of, get_method, row_label
+    from carl_lib.evaluation.methods import authors_of
     from carl_lib.reporting import figures
 
     dt = cfg.ring.step_s
-    t_on, t_start, t_end = (
-        s * dt for s in (cfg.ring.warmup_steps, cfg.perturbation.start_step, cfg.perturbation.end_step)
-    )
+    events = tuple(s * dt for s in (cfg.ring.warmup_steps, cfg.perturbation.start_step, cfg.perturbation.end_step))
     panels = {"this suite's policies": [m for m in curves if authors_of(m) is None]}
     panels["the authors' policies"] = [m for m in curves if authors_of(m) is not None]
     panels = {name: methods for name, methods in panels.items() if methods}
@@ -109,53 +107,80 @@ def draw(curves: dict[str, dict], table: pd.DataFrame, paper: dict, cfg: Config)
     )
     for (name, methods), (ax, strip) in zip(panels.items(), axes):
         for i, method in enumerate(methods):
-            spec, kind = get_method(method), authors_of(method) or method
-            style = {"color": spec.colour, "ls": spec.line_style}
-            c = curves[method]
-            ax.plot(c["t_s"], c["mean_mps"], lw=0.9, label=row_label(kind), **style)
-            ax.fill_between(
-                c["t_s"],
-                c["mean_mps"] - c["std_mps"],
-                c["mean_mps"] + c["std_mps"],
-                color=spec.colour,
-                alpha=0.12,
-                lw=0,
+            _draw_method(ax, strip, i, method, curves[method], table, paper)
+        _frame_panel(ax, strip, name, methods, curves, events)
+    _label_events(axes[0, 0], events)
+    axes[-1, 0].set_xlabel("time (s)")
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    from matplotlib.lines import Line2D
+
+    grey = {"ls": "none", "mec": "0.3"}
+    handles += [Line2D([], [], marker="o", mfc="none", **grey), Line2D([], [], marker="o", mfc="0.3", **grey)]
+    names += ["the paper (▽ stabilised, ○ speed)", "here (▼, ●)"]
+    fig.legend(handles, names, loc="outside lower center", ncols=5, frameon=False)
+    return fig
+
+
+def _draw_method(ax, strip, i: int, method: str, c: dict, table: pd.DataFrame, paper: dict) -> None:
+    """One RV type (the ``i``-th of its panel): its curve and band, its stabilisation marks in row ``i`` below the
+    top edge, its speeds under perturbations in column ``i`` of the strip."""
+    from carl_lib.evaluation.methods import authors_of, get_method, row_label
+
+    spec, kind = get_method(method), authors_of(method) or method
+    style = {"color": spec.colour, "ls": spec.line_style}
+    ax.plot(c["t_s"], c["mean_mps"], lw=0.9, label=row_label(kind), **style)
+    ax.fill_between(
+        c["t_s"],
+        c["mean_mps"] - c["std_mps"],
+        c["mean_mps"] + c["std_mps"],
+        color=spec.colour,
+        alpha=0.12,
+        lw=0,
+    )
+    stable_y = 1.0 - 0.07 * (i + 0.5)
+    marks = (
+        (paper.get(kind, {}).get("stabilised_s"), "none"),
+        (table.loc[method, "stabilised_s"], spec.colour),
+    )
+    for t, face in marks:
+        if t is not None and np.isfinite(t):
+            ax.plot(
+                t,
+                stable_y,
+                marker="v",
+                ms=STABLE_MARK_PT * 0.6,
+                mfc=face,
+                mec=spec.colour,
+                ls="none",
+                transform=ax.get_xaxis_transform(),
+                clip_on=False,
             )
-            stable_y = 1.0 - 0.07 * (i + 0.5)
-            marks = (
-                (paper.get(kind, {}).get("stabilised_s"), "none"),
-                (table.loc[method, "stabilised_s"], spec.colour),
-            )
-            for t, face in marks:
-                if t is not None and np.isfinite(t):
-                    ax.plot(
-                        t,
-                        stable_y,
-                        marker="v",
-                        ms=STABLE_MARK_PT * 0.6,
-                        mfc=face,
-                        mec=spec.colour,
-                        ls="none",
-                        transform=ax.get_xaxis_transform(),
-                        clip_on=False,
-                    )
-            for dx, value, face in (
-                (-0.18, paper.get(kind, {}).get("speed_perturbed_mps"), "none"),
-                (0.18, table.loc[method, "speed_perturbed_mps"], spec.colour),
-            ):
-                if value is not None and np.isfinite(value):
-                    strip.plot(i + dx, value, marker="o", ms=4, mfc=face, mec=spec.colour, ls="none")
-        for t in (t_on, t_start, t_end):
-            ax.axvline(t, c="grey", lw=0.6, ls="--")
-        top = max(float(np.max(curves[m]["mean_mps"] + curves[m]["std_mps"])) for m in methods)
-        ax.set_ylim(0, top / (1.0 - 0.07 * (len(methods) + 0.5)))  # the stabilisation rows above the data
-        ax.set_ylabel(f"{name}\nmean speed (m/s)")
-        strip.set_xlim(-0.6, len(methods) - 0.4)
-        strip.set_xticks([])
-        strip.tick_params(labelleft=False)
-        strip.set_title("under\nperturbations", fontsize=7)
+    for dx, value, face in (
+        (-0.18, paper.get(kind, {}).get("speed_perturbed_mps"), "none"),
+        (0.18, table.loc[method, "speed_perturbed_mps"], spec.colour),
+    ):
+        if value is not None and np.isfinite(value):
+            strip.plot(i + dx, value, marker="o", ms=4, mfc=face, mec=spec.colour, ls="none")
+
+
+def _frame_panel(ax, strip, name: str, methods: list[str], curves: dict, events: tuple) -> None:
+    """A panel's event lines, its height (room for the stabilisation rows above the data), labels and strip."""
+    for t in events:
+        ax.axvline(t, c="grey", lw=0.6, ls="--")
+    top = max(float(np.max(curves[m]["mean_mps"] + curves[m]["std_mps"])) for m in methods)
+    ax.set_ylim(0, top / (1.0 - 0.07 * (len(methods) + 0.5)))  # the stabilisation rows above the data
+    ax.set_ylabel(f"{name}\nmean speed (m/s)")
+    strip.set_xlim(-0.6, len(methods) - 0.4)
+    strip.set_xticks([])
+    strip.tick_params(labelleft=False)
+    strip.set_title("under\nperturbations", fontsize=7)
+
+
+def _label_events(ax, events: tuple) -> None:
+    """Above the top panel: where the RVs switch on, and the perturbations between their lines."""
+    t_on, t_start, t_end = events
     for t, label, align in ((t_on, "RVs on", "left"), ((t_start + t_end) / 2, "perturbations", "center")):
-        axes[0, 0].annotate(
+        ax.annotate(
             label,
             (t, 1),
             xycoords=("data", "axes fraction"),
@@ -166,12 +191,3 @@ def draw(curves: dict[str, dict], table: pd.DataFrame, paper: dict, cfg: Config)
             fontsize=7,
             color="grey",
         )
-    axes[-1, 0].set_xlabel("time (s)")
-    handles, names = axes[0, 0].get_legend_handles_labels()
-    from matplotlib.lines import Line2D
-
-    grey = {"ls": "none", "mec": "0.3"}
-    handles += [Line2D([], [], marker="o", mfc="none", **grey), Line2D([], [], marker="o", mfc="0.3", **grey)]
-    names += ["the paper (▽ stabilised, ○ speed)", "here (▼, ●)"]
-    fig.legend(handles, names, loc="outside lower center", ncols=5, frameon=False)
-    return fig
