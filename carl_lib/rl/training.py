@@ -201,12 +201,10 @@ def train(
     holds its record under ``"snapshot"``. Whichever of the two is trained already is loaded, and only the other
     trains (the shorter one then on its own)."""
     import torch
-    from stable_baselines3 import PPO
 
     from carl_lib.artifacts import file_digest, require
-    from carl_lib.rl.envs import TwinVecEnv
 
-    torch.set_num_threads(1)  # about 1.7x faster PPO on two cores
+    torch.set_num_threads(1)  # about 1.7x faster PPO on two cores (and the process's torch so from here on)
     out = Path(out)
     folder = out / spec.name
     folder.mkdir(parents=True, exist_ok=True)
@@ -214,40 +212,65 @@ def train(
     leader_file = Path(leader_dir or out) / f"{spec.leader}.zip"
     leader_digest = file_digest(require(leader_file, f"training of {spec.leader}")) if spec.leader else None
     digest = training_digest(cfg, spec, classifier)
+    run = {"timesteps": timesteps, "seed": seed, "leader_sha256": leader_digest, "config_sha256": digest}
     done = _trained_record(out, spec.name, timesteps, seed, leader_digest, digest)
     if snapshot is not None:
-        if snapshot[0] > timesteps:
-            raise ValueError(f"{spec.name}: a snapshot at {snapshot[0]} steps lies beyond the run's {timesteps}")
-        if Path(snapshot[1]).resolve() == out.resolve():
-            raise ValueError(f"{spec.name}: a snapshot goes to another folder than its run's ({out})")
-        short = _trained_record(Path(snapshot[1]), spec.name, snapshot[0], seed, leader_digest, digest)
-        if short is not None or done is not None:  # one of the two is there: the other trains alone, if at all
-            alone = dict(cfg=cfg, seed=seed, classifier=classifier, leader_policy=leader_policy, progress=progress)
-            if short is None:
-                short = train(
-                    spec=spec, out=Path(snapshot[1]), timesteps=snapshot[0], leader_dir=leader_file.parent, **alone
-                )
-            elif done is None:
-                done = train(spec=spec, out=out, timesteps=timesteps, leader_dir=leader_file.parent, **alone)
-            return dict(done, loaded=done.get("loaded", True), snapshot=dict(short, loaded=short.get("loaded", True)))
+        alone = dict(cfg=cfg, spec=spec, seed=seed, classifier=classifier, leader_policy=leader_policy)
+        pair = _snapshot_pair(out, timesteps, snapshot, done, run, dict(alone, progress=progress), leader_file)
+        if pair is not None:
+            return pair
     if done is not None:
         return dict(done, loaded=True)  # trained already to this budget, behind this leader, with these values
     cfg = training_config(cfg, spec)
+    env = _training_env(cfg, spec, seed, classifier, leader_policy, folder, leader_file)
+    interrupted_at = _fresh_run(folder, run, spec.name, snapshot)
+    return _learn(cfg, spec, env, out, folder, run, interrupted_at, snapshot, progress)
+
+
+def _snapshot_pair(out: Path, timesteps: int, snapshot, done, run: dict, alone: dict, leader_file: Path):
+    """With a snapshot asked for: when one of the two runs is trained already, the other trained alone (if at all)
+    and both records; None when neither is (the long run then saves the short one on its way)."""
+    name = alone["spec"].name
+    if snapshot[0] > timesteps:
+        raise ValueError(f"{name}: a snapshot at {snapshot[0]} steps lies beyond the run's {timesteps}")
+    if Path(snapshot[1]).resolve() == out.resolve():
+        raise ValueError(f"{name}: a snapshot goes to another folder than its run's ({out})")
+    keys = (run["seed"], run["leader_sha256"], run["config_sha256"])
+    short = _trained_record(Path(snapshot[1]), name, snapshot[0], *keys)
+    if short is None and done is None:
+        return None
+    if short is None:
+        short = train(out=Path(snapshot[1]), timesteps=snapshot[0], leader_dir=leader_file.parent, **alone)
+    elif done is None:
+        done = train(out=out, timesteps=timesteps, leader_dir=leader_file.parent, **alone)
+    return dict(done, loaded=done.get("loaded", True), snapshot=dict(short, loaded=short.get("loaded", True)))
+
+
+def _training_env(cfg: Config, spec: PolicySpec, seed: int, classifier, leader_policy, folder: Path, leader_file):
+    """The vectorised environment of ``rl.backend``: twin rings in this process, or SUMO rings in subprocesses."""
+    from carl_lib.rl.envs import TwinVecEnv
+
     rl = cfg.rl
     if rl.backend == "twin":
-        env = TwinVecEnv(
+        return TwinVecEnv(
             cfg, spec.setting, spec.penetration, seed=seed, classifier=classifier, leader_policy=leader_policy
         )
-    elif rl.backend == "libsumo":
+    if rl.backend == "libsumo":
         from carl_lib.rl.envs import sumo_vec_env
 
         path = str(classifier.save(folder / "classifier.npz")) if classifier is not None else None
         leader_path = str(leader_file) if spec.leader else None
-        env = sumo_vec_env(cfg, spec.setting, spec.penetration, seed, path, leader_path)
-    else:
-        raise ValueError(f"rl.backend must be 'twin' or 'libsumo', got {rl.backend!r}")
+        return sumo_vec_env(cfg, spec.setting, spec.penetration, seed, path, leader_path)
+    raise ValueError(f"rl.backend must be 'twin' or 'libsumo', got {rl.backend!r}")
+
+
+def _ppo_values(cfg: Config, spec: PolicySpec, seed: int, folder: Path) -> dict:
+    """PPO's arguments: Table I's values (or Wu's own) and the network of the policy's family."""
+    import torch
+
+    rl = cfg.rl
     net = list(rl.net_wu if spec.family == "wu" else rl.net_ours)
-    kwargs = dict(
+    return dict(
         learning_rate=learning_rate(cfg, 0),
         n_steps=rl.n_steps,
         batch_size=rl.batch_size,
@@ -263,57 +286,48 @@ def train(
         tensorboard_log=str(folder / "tb"),
         policy_kwargs=dict(net_arch=dict(pi=net, vf=net), activation_fn=torch.nn.Tanh),
     )
-    # An interrupted run starts over: a checkpoint holds the weights and the optimizer, not the environments'
-    # state, the random streams or the rollout buffer, so a run resumed from it would end in other bytes than an
-    # uninterrupted one. Checkpoints are snapshots to look at, never read back.
-    run = {"timesteps": timesteps, "seed": seed, "leader_sha256": leader_digest, "config_sha256": digest}
+
+
+def _fresh_run(folder: Path, run: dict, name: str, snapshot) -> Path | None:
+    """Begin the run from nothing: an interrupted one starts over (a checkpoint holds the weights and the optimizer,
+    not the environments' state, the random streams or the rollout buffer, so a run resumed from it would end in
+    other bytes than an uninterrupted one; checkpoints are snapshots to look at, never read back). Returns the
+    interrupted run's last checkpoint, if there was one."""
     run_path = folder / "run.json"
     interrupted_at = latest_checkpoint(folder) if run_path.is_file() and read_json(run_path) == run else None
     if interrupted_at is not None:
         warnings.warn(
-            f"{spec.name}: its interrupted run (checkpoint {interrupted_at.name}) starts over, so that it ends in the "
+            f"{name}: its interrupted run (checkpoint {interrupted_at.name}) starts over, so that it ends in the "
             "bytes of an uninterrupted run",
-            stacklevel=2,
+            stacklevel=3,
         )
     for old_ckpt in folder.glob("checkpoints/ckpt_*_steps.zip"):
         old_ckpt.unlink()
     if snapshot is not None:  # the shorter run's folder holds no checkpoints of an earlier run of its own
-        for old_ckpt in (Path(snapshot[1]) / spec.name).glob("checkpoints/ckpt_*_steps.zip"):
+        for old_ckpt in (Path(snapshot[1]) / name).glob("checkpoints/ckpt_*_steps.zip"):
             old_ckpt.unlink()
     run_path.write_text(json.dumps(run))
-    model = PPO("MlpPolicy", env, **kwargs)
+    return interrupted_at
+
+
+def _learn(cfg: Config, spec: PolicySpec, env, out: Path, folder: Path, run: dict, interrupted_at, snapshot, progress):
+    """PPO on ``env`` for the run's timesteps, the policy and its record saved (and the snapshot's on the way)."""
+    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CheckpointCallback
 
+    timesteps = run["timesteps"]
+    model = PPO("MlpPolicy", env, **_ppo_values(cfg, spec, run["seed"], folder))
     entropy, bar, curve = _callbacks(cfg, timesteps, folder, progress)
     checkpoint = CheckpointCallback(
-        save_freq=max(1, rl.checkpoint_every // env.num_envs), save_path=str(folder / "checkpoints"), name_prefix="ckpt"
+        save_freq=max(1, cfg.rl.checkpoint_every // env.num_envs),
+        save_path=str(folder / "checkpoints"),
+        name_prefix="ckpt",
     )
     start = time.perf_counter()
+    restarted = interrupted_at.name if interrupted_at else None
 
     def finish(folder_out: Path, budget: int) -> dict:
-        """Save the policy and its record as a run of ``budget`` timesteps into ``folder_out`` ends."""
-        (folder_out / spec.name).mkdir(parents=True, exist_ok=True)
-        _save_as_run(model, budget, folder_out / f"{spec.name}.zip", cfg.rv.accel_bound_mps2)
-        record = {
-            "name": spec.name,
-            "setting": spec.setting,
-            "penetration": spec.penetration,
-            "leader": spec.leader,
-            "timesteps": int(model.num_timesteps),
-            "wall_s": time.perf_counter() - start,
-            "backend": rl.backend,
-            "seed": seed,
-            "leader_sha256": leader_digest,
-            "config_sha256": digest,
-            "restarted_after": interrupted_at.name if interrupted_at else None,
-            "curve": list(getattr(curve, "points", [])),
-        }
-        if folder_out != out:
-            record["trained_within"] = str(folder)  # the run it was saved from
-        (folder_out / spec.name / "run.json").write_text(json.dumps(dict(run, timesteps=budget)))
-        (folder_out / spec.name / "curve.json").write_text(json.dumps({"curve": record["curve"]}))
-        (folder_out / spec.name / "record.json").write_text(json.dumps(record))
-        return record
+        return _finish(model, cfg, spec, run, out, folder, folder_out, budget, start, restarted, curve)
 
     callbacks = [entropy, bar, curve, checkpoint]
     shorter = None
@@ -328,6 +342,32 @@ def train(
     if shorter is not None:
         record["snapshot"] = dict(shorter.record, loaded=False)
     return dict(record, loaded=False)
+
+
+def _finish(model, cfg, spec, run, out, folder, folder_out: Path, budget: int, start, restarted, curve) -> dict:
+    """Save the policy and its record as a run of ``budget`` timesteps into ``folder_out`` ends."""
+    (folder_out / spec.name).mkdir(parents=True, exist_ok=True)
+    _save_as_run(model, budget, folder_out / f"{spec.name}.zip", cfg.rv.accel_bound_mps2)
+    record = {
+        "name": spec.name,
+        "setting": spec.setting,
+        "penetration": spec.penetration,
+        "leader": spec.leader,
+        "timesteps": int(model.num_timesteps),
+        "wall_s": time.perf_counter() - start,
+        "backend": cfg.rl.backend,
+        "seed": run["seed"],
+        "leader_sha256": run["leader_sha256"],
+        "config_sha256": run["config_sha256"],
+        "restarted_after": restarted,
+        "curve": list(getattr(curve, "points", [])),
+    }
+    if folder_out != out:
+        record["trained_within"] = str(folder)  # the run it was saved from
+    (folder_out / spec.name / "run.json").write_text(json.dumps(dict(run, timesteps=budget)))
+    (folder_out / spec.name / "curve.json").write_text(json.dumps({"curve": record["curve"]}))
+    (folder_out / spec.name / "record.json").write_text(json.dumps(record))
+    return record
 
 
 def _trained_record(out: Path, name: str, timesteps: int, seed: int, leader_digest, digest: str) -> dict | None:
