@@ -34,7 +34,8 @@ test: $(STAMP)
 # browser-test: the smoke run's book in headless Chromium (Debian's package, installed when missing): every page's
 # figures load and show, no console error
 browser-test: $(STAMP)
-	command -v chromium > /dev/null || ($(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq --no-install-recommends chromium)
+	command -v chromium > /dev/null || command -v chromium-browser > /dev/null || \
+		($(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq --no-install-recommends chromium)
 	$(PY) -m carl_lib run --profile smoke --quiet
 	$(PY) -m carl_lib book --profile smoke
 	$(PY) -m pytest -q -m browser tests/test_browser.py

@@ -2,6 +2,7 @@ import warnings
 
 import pytest
 
+import carl_lib.rl  # noqa: F401  (the library's RL methods: Table II's RL rows, merged rows, the claims' policies)
 from carl_lib.config import load_profile
 
 

@@ -54,15 +54,21 @@ class Browser:
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
-        port = self._port()
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as answer:
-            page = next(t for t in json.load(answer) if t["type"] == "page")
-        # no Origin header: Chromium refuses a DevTools connection from an origin it was not told to allow
-        self.socket = websocket.create_connection(page["webSocketDebuggerUrl"], timeout=LOAD_S, suppress_origin=True)
-        self.ids = itertools.count(1)
-        self.events: list[dict] = []
-        for domain in ("Page", "Runtime", "Log"):
-            self.call(f"{domain}.enable")
+        self.socket = None
+        try:
+            port = self._port()
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as answer:
+                page = next(t for t in json.load(answer) if t["type"] == "page")
+            # no Origin header: Chromium refuses a DevTools connection from an origin it was not told to allow
+            url = page["webSocketDebuggerUrl"]
+            self.socket = websocket.create_connection(url, timeout=LOAD_S, suppress_origin=True)
+            self.ids = itertools.count(1)
+            self.events: list[dict] = []
+            for domain in ("Page", "Runtime", "Log"):
+                self.call(f"{domain}.enable")
+        except BaseException:
+            self.close()  # no browser or profile folder left behind
+            raise
 
     def _port(self) -> int:
         active = self.profile / "DevToolsActivePort"
@@ -125,7 +131,8 @@ class Browser:
 
     def close(self) -> None:
         try:
-            self.socket.close()
+            if self.socket is not None:
+                self.socket.close()
         finally:
             self.process.terminate()  # by its own process id: no other chromium is touched
             try:

@@ -76,10 +76,9 @@ def test_a_new_rl_method_pair_reaches_table_ii_its_merged_row_fig4_and_the_attri
     """Registered from a test module alone: each method its own Table II row and label, the pair's merged row
     (Safety columns of the safety role, the rest of the efficiency role) right before them, drawn in Fig. 4 in its
     colour and line style, moved and measured by the attribution's RL switches."""
-    import carl_lib.rl  # noqa: F401  (the library's RL methods beside the toy ones)
     from carl_lib.evaluation.grid import grid_tasks, load_metrics, run_grid
     from carl_lib.reporting import fig4, tables
-    from carl_lib.stages.attribution import SWITCHES, attribute
+    from carl_lib.stages.attribution import SWITCHES, attribute, switched
 
     cfg = CFG.replace(rollout={"backend": "twin", "n_seeds": 2})
     pair = ["toy_calm_safety", "toy_calm_efficiency"]
@@ -107,10 +106,14 @@ def test_a_new_rl_method_pair_reaches_table_ii_its_merged_row_fig4_and_the_attri
 
     assert all(SWITCHES[name].moves(m) for name in ("RV acceleration bound", "bunched start") for m in pair)
     assert not SWITCHES["Wu's RVs dispersed"].moves(pair[0]) and not SWITCHES["LACC gains and lag"].moves(pair[0])
-    other = cfg.replace(rv={"accel_bound_mps2": 0.5})
-    switches = {name: SWITCHES[name] for name in ("RV acceleration bound", "Wu's RVs dispersed")}
+    # towards a profile with another RV bound, a bunched start and Wu's RVs dispersed: the pair's rows move under
+    # the first two (RL switches) and not under the third (Wu's RVs only)
+    other = cfg.replace(rv={"accel_bound_mps2": 0.5, "wu_placement": "dispersed"}, ring={"bunching_m": 50.0})
+    names = ("RV acceleration bound", "bunched start", "Wu's RVs dispersed")
+    assert all(switched(cfg, other, SWITCHES[name]) != cfg for name in names)  # each switch changes something
+    switches = {name: SWITCHES[name] for name in names}
     records = attribute(cfg, other, ["idm", *pair], [0.05], range(1), tmp_path / "attr", workers=1, switches=switches)
-    assert {(r["switch"], r["method"]) for r in records} == {("RV acceleration bound", m) for m in pair}
+    assert {(r["switch"], r["method"]) for r in records} == {(n, m) for n in names[:2] for m in pair}
     assert all(np.isfinite(r["base"]) and np.isfinite(r["switched"]) for r in records)
 
 

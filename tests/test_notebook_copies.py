@@ -10,7 +10,11 @@ from carl_lib.config import REPO_ROOT
 def executed(seconds: float, cell_id: str, root: str) -> nbformat.NotebookNode:
     """A notebook as papermill leaves it: its metadata, a parameter cell of a fresh id, stderr, paths."""
     params = new_code_cell('profile = "paper"', id=cell_id, metadata={"tags": ["injected-parameters"]})
-    work = new_code_cell("run()", id="work", metadata={"papermill": {"duration": seconds}, "execution": {"iopub.status.busy": f"2026-12-25T0{seconds:.0f}"}})
+    work = new_code_cell(
+        "run()",
+        id="work",
+        metadata={"papermill": {"duration": seconds}, "execution": {"iopub.status.busy": f"2026-12-25T0{seconds:.0f}"}},
+    )
     work.outputs = [
         new_output("stream", name="stdout", text=f"Table II -> {root}/figures/table2.md\n"),
         new_output("stream", name="stderr", text=f"rollouts: 100%| 410/410 [{seconds:.0f} s]\n"),

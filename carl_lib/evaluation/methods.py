@@ -230,7 +230,7 @@ def policy_sources() -> dict[str, tuple[str, str]]:
             m for m in driven_methods() if METHODS[m].wu_type and (METHODS[m].authors_of is None) == (source == "ours")
         ]
         if wu:
-            out[source] = (row, wu[0])
+            out.setdefault(source, (row, wu[0]))  # the first registered: the paper's "Ours" (a later one its own)
     return out
 
 

@@ -284,6 +284,11 @@ def judge_claims(seeds: pd.DataFrame, flags: dict, policies: str = "ours") -> li
     """Each paper claim judged on ``seeds`` (``table2_seeds.csv`` of one profile) with ``policies``' CARL rows
     ("ours": this suite's; "authors": the authors' policies in the same ring), ``flags`` the profile's driving
     flags by (method, penetration)."""
+    if policies not in POLICIES:
+        raise KeyError(
+            f"no merged CARL row of {policies!r} policies is registered (registered: {sorted(POLICIES)}); "
+            "import carl_lib.rl, which registers the library's RL methods"
+        )
     merged, wu = POLICIES[policies]
     rows = [
         ttc_claim(seeds, flags, merged),

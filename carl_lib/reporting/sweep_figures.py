@@ -35,7 +35,8 @@ def cell_edges(values) -> np.ndarray:
 
 def _check_marked(ax, expected: list[tuple[float, float]], collection, what: str) -> None:
     drawn = {tuple(np.round(xy, 9)) for xy in collection.get_offsets()} if collection is not None else set()
-    missed = [xy for xy in expected if tuple(np.round(xy, 9)) not in drawn]
+    shown = [xy for xy in expected if np.isfinite(xy).all()]  # a value of NaN is drawn nowhere
+    missed = [xy for xy in shown if tuple(np.round(xy, 9)) not in drawn]
     if missed:
         raise ValueError(f"{ax.get_title() or 'a panel'}: {len(missed)} {what} cells drawn without their mark")
 
