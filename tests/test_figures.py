@@ -10,9 +10,9 @@ from carl_lib.reporting import figures
 
 @pytest.mark.parametrize("width, inches", [("single", 3.5), ("double", 7.16)])
 def test_saved_files_keep_the_column_width(tmp_path, width, inches):
-    fig, ax = figures.figure(width, 2.0)
+    fig, ax = figures.figure(width, 3.0)
     ax.plot([0, 1], [0, 1e6])
-    ax.set_ylabel("a long label that a tight bounding box would have trimmed or widened")
+    ax.set_ylabel("a label that a tight bounding box would trim")  # long, inside the figure (longer is refused)
     ax.set_title("title")
     pdf, png = figures.save(fig, tmp_path, "f")
     with Image.open(png) as image:

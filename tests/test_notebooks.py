@@ -86,8 +86,7 @@ def test_one_changed_controller_parameter_names_exactly_the_products_it_feeds(ar
     attribution |= {f"07_results/attribution_ranking.{x}" for x in ("md", "pdf", "png")}
     sweep = {"08_beyond_the_paper/sweep.csv"}
     sweep |= {f"08_beyond_the_paper/sweep_{f}.{x}" for f in ("costs", "wave_amplitude") for x in ("pdf", "png")}
-    titled = {f"07_results/fig4_speeds.{x}" for x in ("pdf", "png")}  # "profile smoke_fs" in its title
-    assert changed == table | attribution | sweep | titled
+    assert changed == table | attribution | sweep  # Fig. 4 (no FS RV, no profile in its title) stays
 
 
 def test_every_exported_figure_is_one_or_two_columns_wide(artifact_root, monkeypatch):

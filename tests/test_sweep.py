@@ -18,7 +18,7 @@ def test_density_sets_the_ring_length():
     assert ring_length_m(22, 100.0) == pytest.approx(220.0)
     cfg = density_config(load_profile("smoke"), 70.0)
     assert cfg.ring.length_m == pytest.approx(22 / 0.07)
-    assert cfg.rollout.backend == "twin" and cfg.rollout.trajectory == "none"
+    assert cfg.rollout.backend == "twin" and cfg.rollout.trajectory == "rv_window"  # the driving checks' gaps
     with pytest.raises(ValueError, match="positive"):
         ring_length_m(22, 0.0)
 

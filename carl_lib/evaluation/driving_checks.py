@@ -108,3 +108,10 @@ def driving_flags(
                 f"RVs platoon bumper to bumper (median time headway {row.median_time_headway_s:.2f} s)"
             )
     return flags
+
+
+def stalled(table: pd.DataFrame, moving_fraction: float) -> pd.Series:
+    """Rows whose ring moves slower than ``moving_fraction`` of the IDM ring's mean speed at the same density: calm
+    because it barely moves, so never counted as stabilised."""
+    idm_speed = table[table.method == "idm"].set_index("density_veh_per_km").mean_speed_mps
+    return table.mean_speed_mps < moving_fraction * table.density_veh_per_km.map(idm_speed)

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from carl_lib.config import Config
-from carl_lib.evaluation.driving_checks import driving_flags, rv_headways
+from carl_lib.evaluation.driving_checks import driving_flags, rv_headways, stalled
 from carl_lib.evaluation.grid import Grid, Task, grid_tasks, load_metrics, run_grids
 from carl_lib.evaluation.metric_registry import table_metrics
 
@@ -132,13 +132,6 @@ def sweep_flags(cfg: Config, out: Path, table: pd.DataFrame, tasks: list[Task]) 
             row = (table.density_veh_per_km == d) & (table.method == method) & (table.penetration == penetration)
             reasons[row] = "; ".join(said)
     return reasons
-
-
-def stalled(table: pd.DataFrame, moving_fraction: float) -> pd.Series:
-    """Rows whose ring moves slower than ``moving_fraction`` of the IDM ring's mean speed at the same density: calm
-    because it barely moves, so never counted as stabilised."""
-    idm_speed = table[table.method == "idm"].set_index("density_veh_per_km").mean_speed_mps
-    return table.mean_speed_mps < moving_fraction * table.density_veh_per_km.map(idm_speed)
 
 
 def stabilising_penetration(table: pd.DataFrame, method: str, density: float) -> float | None:

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from carl_lib.evaluation.driving_checks import stalled
 from carl_lib.evaluation.methods import get_method, row_label
-from carl_lib.evaluation.sweep import stalled
 from carl_lib.reporting import figure_checks, figures
 
 TTC_CAP_S = 60.0
