@@ -260,11 +260,7 @@ def run_grids(
     engines = {g.cfg.engine for g in grids}
     if len(engines) > 1:
         raise ValueError(f"grids run together share one engine, got {sorted(engines)}")
-    checks = {}  # grid index -> its standing check's grid: a sample of its tasks again in SUMO
-    for i, g in enumerate(grids):
-        if g.cfg.rollout.backend == "twin" and g.cfg.rollout.sumo_check_seeds:
-            sample = check_sample(g.tasks, g.cfg.rollout.sumo_check_seeds)
-            checks[i] = Grid(g.cfg.replace(rollout={"backend": "libsumo"}), sample, g.out / SUMO_CHECK)
+    checks = _standing_check_grids(grids)
     every = grids + list(checks.values())
     todo = [_todo(g) for g in every]
     requested = workers or grids[0].cfg.rollout.workers
@@ -278,38 +274,7 @@ def run_grids(
     finished = [start] * len(every)
     durations: list[list[float]] = [[] for _ in every]
     if jobs:
-        from carl_lib.progress import progress_bar as tqdm
-
-        bar = tqdm(total=sum(map(len, todo)), desc="rollouts", disable=not progress)
-        # spawned workers, one libsumo each, that import the modules registering the methods (e.g. carl_lib.rl's)
-        # and the metrics they record
-        methods = {t.method for ts in todo for t in ts}
-        modules = sorted(set(registering_modules(methods)) | set(metric_modules()))
-        engine, dicts = engines.pop(), [g.cfg.to_dict() for g in every]
-        remaining = list(jobs)
-        for attempt in (1, 2):  # a local worker that dies (killed, out of memory) breaks the pool: once more
-            try:
-                with worker_pool(engine, workers, modules, address) as pool:
-                    futures = {
-                        pool.submit(_run_tasks, dicts[k], job, str(every[k].out)): (k, job) for k, job in remaining
-                    }
-                    for fut in as_completed(futures):
-                        done, seconds = fut.result()
-                        k, job = futures[fut]
-                        remaining.remove((k, job))
-                        durations[k].extend([seconds / len(done)] * len(done))
-                        finished[k] = time.perf_counter()
-                        bar.update(len(done))
-                break
-            except BrokenProcessPool:
-                named = ", ".join(f"{t.method} {t.penetration:g} seed {t.seed}" for _, job in remaining for t in job)
-                if attempt == 2:
-                    raise RuntimeError(
-                        f"a worker process died twice, running {named[:400]}: see its log above, or run these "
-                        "rollouts alone (python -m carl_lib rollout --workers 1) to find the one that fails"
-                    ) from None
-                warnings.warn(f"a worker process died; its pool's unfinished rollouts run once more: {named[:400]}")
-        bar.close()
+        _run_jobs(every, todo, jobs, workers, engines.pop(), address, progress, finished, durations)
     timings = []
     for k, g in enumerate(grids):
         wall = finished[k] - start
@@ -324,6 +289,58 @@ def run_grids(
                 "rollout_mean_s": sum(durations[k]) / len(durations[k]) if durations[k] else float("nan"),
             }
         )
+    _check_against_sumo(grids, checks, timings)
+    return timings
+
+
+def _standing_check_grids(grids: list[Grid]) -> dict[int, Grid]:
+    """Grid index -> its standing check's grid: a sample of a twin grid's tasks again in SUMO."""
+    checks = {}
+    for i, g in enumerate(grids):
+        if g.cfg.rollout.backend == "twin" and g.cfg.rollout.sumo_check_seeds:
+            sample = check_sample(g.tasks, g.cfg.rollout.sumo_check_seeds)
+            checks[i] = Grid(g.cfg.replace(rollout={"backend": "libsumo"}), sample, g.out / SUMO_CHECK)
+    return checks
+
+
+def _run_jobs(every, todo, jobs, workers: int, engine: str, address, progress: bool, finished, durations) -> None:
+    """Every job in one pool of ``workers``, recording each grid's last finish and its rollouts' durations; a
+    local worker that dies (killed, out of memory) breaks the pool: its unfinished rollouts run once more."""
+    from carl_lib.progress import progress_bar as tqdm
+
+    bar = tqdm(total=sum(map(len, todo)), desc="rollouts", disable=not progress)
+    # spawned workers, one libsumo each, that import the modules registering the methods (e.g. carl_lib.rl's)
+    # and the metrics they record
+    methods = {t.method for ts in todo for t in ts}
+    modules = sorted(set(registering_modules(methods)) | set(metric_modules()))
+    dicts = [g.cfg.to_dict() for g in every]
+    remaining = list(jobs)
+    for attempt in (1, 2):
+        try:
+            with worker_pool(engine, workers, modules, address) as pool:
+                futures = {pool.submit(_run_tasks, dicts[k], job, str(every[k].out)): (k, job) for k, job in remaining}
+                for fut in as_completed(futures):
+                    done, seconds = fut.result()
+                    k, job = futures[fut]
+                    remaining.remove((k, job))
+                    durations[k].extend([seconds / len(done)] * len(done))
+                    finished[k] = time.perf_counter()
+                    bar.update(len(done))
+            break
+        except BrokenProcessPool:
+            named = ", ".join(f"{t.method} {t.penetration:g} seed {t.seed}" for _, job in remaining for t in job)
+            if attempt == 2:
+                raise RuntimeError(
+                    f"a worker process died twice, running {named[:400]}: see its log above, or run these "
+                    "rollouts alone (python -m carl_lib rollout --workers 1) to find the one that fails"
+                ) from None
+            warnings.warn(f"a worker process died; its pool's unfinished rollouts run once more: {named[:400]}")
+    bar.close()
+
+
+def _check_against_sumo(grids: list[Grid], checks: dict[int, Grid], timings: list[dict]) -> None:
+    """Each standing check against its twin grid, noted in the grid's timing; :class:`TwinDriftError` naming every
+    metric that differs."""
     drift, drifted = [], []
     for i, check in checks.items():
         found = compare_with_sumo(check.tasks, grids[i].out, check.out)
@@ -337,7 +354,6 @@ def run_grids(
             f"the twin no longer runs as SUMO does on {len(drift)} metric(s) of the standing check ({folders}); "
             "run these methods with rollout.backend: libsumo until the twin is mended:\n  " + "\n  ".join(drift)
         )
-    return timings
 
 
 SUMO_CHECK = "_sumo_check"
