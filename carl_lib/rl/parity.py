@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from carl_lib.config import Config
-from carl_lib.evaluation.methods import METHODS, LiveMapping, driven_methods
+from carl_lib.evaluation.methods import METHODS, LiveMapping, authors_row, own_methods
 from carl_lib.evaluation.metric_registry import table_metrics
 from carl_lib.rl.policies import follower_name, leader_name, wu_name
 from carl_lib.rl.training import PolicySpec, train_all
@@ -25,7 +25,8 @@ PARITY_POLICIES = (PolicySpec("wu_p05", "wu", 0.05), PolicySpec("efficiency_lead
 
 
 def _all_authors_of() -> dict[str, str]:
-    return {METHODS[m].authors_of: m for m in driven_methods() if METHODS[m].authors_of is not None}
+    pairs = {ours: authors_row(ours) for ours in own_methods()}
+    return {ours: theirs for ours, theirs in pairs.items() if theirs is not None}
 
 
 ALL_AUTHORS_OF = LiveMapping(_all_authors_of)
