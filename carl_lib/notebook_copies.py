@@ -2,7 +2,8 @@
 ``figures/notebooks/``, with their outputs and figures, which GitHub renders.
 
 A published copy is the executed one with what varies from run to run taken out, so that its bytes reproduce and
-``make verify`` checks it like any product: the standard-error stream (progress bars, warnings, the lines of
+``make verify`` checks it like any product: its standard output as one stream a cell (the kernel splits it by
+when it flushed), the standard-error stream (progress bars, warnings, the lines of
 :func:`carl_lib.notebooks.log`: wall times, rollouts reused, the commit), papermill's and the kernel's metadata
 (timings, kernel ids), the random id of papermill's parameter cell and this checkout's path
 (``/home/me/carl/artifacts/...`` becomes ``artifacts/...``). The full executed copy stays in ``runs/<profile>/``.
@@ -70,6 +71,9 @@ def sanitised(nb, root: Path = REPO_ROOT):
                         output.data[mime] = _relative(value, where)
             elif output.output_type == "error":
                 output.traceback = [_relative(line, where) for line in output.traceback]
+            if kept and output.output_type == "stream" and kept[-1].output_type == "stream":
+                kept[-1].text += output.text  # the kernel splits a cell's stdout by when it flushed: one stream
+                continue
             kept.append(output)
         cell.outputs = kept
     return nb

@@ -41,6 +41,16 @@ def test_two_runs_publish_the_same_bytes_with_their_results_and_no_timings_or_pa
     assert here not in a
 
 
+def test_a_cells_stdout_is_one_stream_however_the_kernel_split_it():
+    """The kernel splits a cell's standard output by when it flushed, which varies from run to run."""
+    split, whole = executed(1.0, "a", "/x"), executed(1.0, "a", "/x")
+    split.cells[2].outputs[:1] = [new_output("stream", name="stdout", text=t) for t in ("Table II -> ", "/x/t.md\n")]
+    whole.cells[2].outputs[0].text = "Table II -> /x/t.md\n"
+    assert nbformat.writes(notebook_copies.sanitised(split)) == nbformat.writes(notebook_copies.sanitised(whole))
+    outputs = notebook_copies.sanitised(split).cells[2].outputs
+    assert [o.output_type for o in outputs] == ["stream", "execute_result"]
+
+
 def test_only_the_published_profiles_notebooks_have_a_copy(tmp_path):
     assert notebook_copies.published_copy("paper", "05_congestion_classifier").name == "05_congestion_classifier.ipynb"
     assert notebook_copies.published_copy("original", "07_results").parent.name == "original"
